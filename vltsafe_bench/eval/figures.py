@@ -1,0 +1,198 @@
+"""Fig. 3 and Fig. 4 of the paper, regenerated from ``results/`` (``vltsafe-bench plot``).
+
+* **Fig. 3**, clutter generalisation: SafeSucc, StackFail and ObjFail against the number of
+  objects (2–14) for policies trained in AllFragileConst with 6 objects and tested in
+  AllFragileConst; the training count is marked by a dotted black line.
+* **Fig. 4**, constraint compositions: SafeSucc against the number of objects in RandomConst for
+  VLTsafe policies trained in FixedConst and in RandomConst (6 objects); a star marks each
+  policy's result in its own training domain with 6 objects.
+
+Our points are percentages of episodes pooled over training seeds with Wilson 95 % intervals
+(error bars); the paper's values (REFERENCE.md §9.6) are drawn beside them as dashed lines with
+hollow markers. Missing results are left out of the plot, never interpolated; a series with no
+result at all is listed in the figure's note. Files are written as PNG and PDF (Agg backend).
+"""
+from __future__ import annotations
+
+import os
+import tempfile
+from collections import defaultdict
+from pathlib import Path
+
+from vltsafe_bench.eval.metrics import outcome_rates
+from vltsafe_bench.eval.paper import METHOD_LABELS, paper_numbers
+from vltsafe_bench.eval.results import Evaluated, load_evaluations, policy_key
+from vltsafe_bench.eval.seeds import N_OBJECTS
+
+__all__ = ["fig3_series", "fig4_series", "plot_fig3", "plot_fig4", "write_figures"]
+
+FIG3_METRICS = ("SafeSucc", "StackFail", "ObjFail")
+_COLOURS = {"vltsafe": "tab:blue", "nomask": "tab:orange", "mlp": "tab:green", "scripted": "tab:gray",
+            "FixedConst": "tab:purple", "RandomConst": "tab:blue"}
+
+
+def _pooled_by_n(entries: list[Evaluated]) -> dict[int, list]:
+    by_n: dict[int, list] = defaultdict(list)
+    for entry in entries:
+        by_n[entry.n_objects].extend(entry.records)
+    return by_n
+
+
+def _series(by_n: dict[int, list], metric: str) -> dict[str, list]:
+    xs, ys, lo, hi, ns = [], [], [], [], []
+    for n in sorted(by_n):
+        rate = outcome_rates(by_n[n])[metric]
+        xs.append(n)
+        ys.append(rate.percent)
+        lo.append(rate.percent - rate.low)
+        hi.append(rate.high - rate.percent)
+        ns.append(rate.n)
+    return {"n_objects": xs, "percent": ys, "err_low": lo, "err_high": hi, "episodes": ns}
+
+
+def fig3_series(evaluations: list[Evaluated]) -> dict[tuple[str, str], dict[str, dict]]:
+    """``{(method, preset): {metric: series}}`` for policies trained in AllFragileConst-N6
+    (and the untrained scripted controller), tested in AllFragileConst."""
+    spec = paper_numbers()["fig3"]
+    groups: dict[tuple[str, str], list[Evaluated]] = defaultdict(list)
+    for entry in evaluations:
+        if entry.domain != spec["eval_domain"]:
+            continue
+        method, train_domain, train_n, preset = policy_key(entry)
+        trained_here = train_domain == spec["train"]["domain"] and train_n == spec["train"]["n_objects"]
+        if method == "scripted" or trained_here:
+            groups[(method, preset)].append(entry)
+    return {key: {m: _series(_pooled_by_n(entries), m) for m in FIG3_METRICS} for key, entries in groups.items()}
+
+
+def fig4_series(evaluations: list[Evaluated]) -> dict[tuple[str, str], dict]:
+    """``{(train domain, preset): {"curve": series, "star": rate or None}}`` for VLTsafe trained
+    with 6 objects in FixedConst or RandomConst."""
+    spec = paper_numbers()["fig4"]
+    curves: dict[tuple[str, str], list[Evaluated]] = defaultdict(list)
+    stars: dict[tuple[str, str], list] = defaultdict(list)
+    for entry in evaluations:
+        method, train_domain, train_n, preset = policy_key(entry)
+        if method != spec["method"] or train_domain not in spec["policies"] or train_n != spec["train_n_objects"]:
+            continue
+        if entry.domain == spec["eval_domain"]:
+            curves[(train_domain, preset)].append(entry)
+        if entry.domain == train_domain and entry.n_objects == train_n:
+            stars[(train_domain, preset)].extend(entry.records)
+    out = {}
+    for key in sorted(set(curves) | set(stars)):
+        star = outcome_rates(stars[key])["SafeSucc"] if stars.get(key) else None
+        out[key] = {"curve": _series(_pooled_by_n(curves.get(key, [])), "SafeSucc"), "star": star}
+    return out
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig, out_dir: Path, stem: str) -> list[Path]:
+    out_dir.mkdir(parents=True, exist_ok=True)
+    written = []
+    for ext in ("png", "pdf"):
+        target = out_dir / f"{stem}.{ext}"
+        fd, tmp = tempfile.mkstemp(prefix=f".{stem}.", suffix=f".{ext}", dir=out_dir)
+        os.close(fd)
+        try:
+            # Fixed metadata keeps the PDF byte-stable across regenerations.
+            metadata = {"CreationDate": None} if ext == "pdf" else {"Software": None}
+            fig.savefig(tmp, dpi=150, bbox_inches="tight", metadata=metadata)
+            os.chmod(tmp, 0o644)
+            os.replace(tmp, target)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+        written.append(target)
+    return written
+
+
+def _errorbar(ax, series: dict, **style) -> None:
+    if series["n_objects"]:
+        ax.errorbar(series["n_objects"], series["percent"], yerr=[series["err_low"], series["err_high"]],
+                    capsize=3, marker="o", **style)
+
+
+def plot_fig3(evaluations: list[Evaluated], out_dir: str | os.PathLike) -> list[Path]:
+    plt = _pyplot()
+    spec = paper_numbers()["fig3"]
+    ours = fig3_series(evaluations)
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.8), sharex=True)
+    for ax, metric in zip(axes, FIG3_METRICS):
+        for (method, preset), by_metric in sorted(ours.items()):
+            label = METHOD_LABELS.get(method, method) + ("" if preset == "—" else f" ({preset})")
+            _errorbar(ax, by_metric[metric], color=_COLOURS.get(method), label=f"{label}, ours")
+        for method, values in spec["methods"].items():
+            ax.plot(spec["n_objects"], values[metric], linestyle="--", marker="o", markerfacecolor="none",
+                    color=_COLOURS.get(method), alpha=0.7, label=f"{METHOD_LABELS[method]}, paper")
+        ax.axvline(spec["train"]["n_objects"], color="black", linestyle=":", linewidth=1.2)
+        ax.set_title(f"{metric} (%) {'↑' if metric == 'SafeSucc' else '↓'}")
+        ax.set_xlabel("number of objects")
+        ax.set_xticks(list(N_OBJECTS))
+        ax.set_ylim(-2, 102)
+        ax.grid(alpha=0.3)
+    missing = [METHOD_LABELS[m] for m in spec["methods"] if not any(k[0] == m for k in ours)]
+    note = f"no results yet: {', '.join(missing)}" if missing else ""
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=max(1, min(4, len(labels))), fontsize=8,
+               bbox_to_anchor=(0.5, -0.12))
+    fig.suptitle("Fig. 3: clutter generalisation (trained in AllFragileConst, 6 objects, dotted line; "
+                 "tested in AllFragileConst)" + (f"\n{note}" if note else ""), fontsize=10)
+    written = _save(fig, Path(out_dir), "fig3")
+    plt.close(fig)
+    return written
+
+
+def plot_fig4(evaluations: list[Evaluated], out_dir: str | os.PathLike) -> list[Path]:
+    plt = _pyplot()
+    spec = paper_numbers()["fig4"]
+    ours = fig4_series(evaluations)
+    fig, ax = plt.subplots(figsize=(5.5, 4))
+    for (train_domain, preset), data in ours.items():
+        colour = _COLOURS.get(train_domain)
+        tag = "" if preset == "—" else f" ({preset})"
+        _errorbar(ax, data["curve"], color=colour, label=f"{train_domain}-trained{tag}, ours")
+        if data["star"] is not None:
+            ax.plot([spec["train_n_objects"]], [data["star"].percent], marker="*", markersize=14, color=colour,
+                    linestyle="none", label=f"{train_domain}-trained{tag}, ours, in {train_domain}")
+    for train_domain, values in spec["policies"].items():
+        colour = _COLOURS.get(train_domain)
+        ax.plot(spec["n_objects"], values["SafeSucc"], linestyle="--", marker="o", markerfacecolor="none",
+                color=colour, alpha=0.7, label=f"{train_domain}-trained, paper")
+        ax.plot([spec["train_n_objects"]], [values["training_domain_point"]], marker="*", markersize=14,
+                markerfacecolor="none", color=colour, linestyle="none")
+    missing = [d for d in spec["policies"] if not any(k[0] == d for k in ours)]
+    title = "Fig. 4: VLTsafe tested in RandomConst (star: own training domain, 6 objects)"
+    if missing:
+        title += "\nno results yet: " + ", ".join(f"{d}-trained" for d in missing)
+    ax.set_title(title, fontsize=9)
+    ax.set_xlabel("number of objects")
+    ax.set_ylabel("SafeSucc (%) ↑")
+    ax.set_xticks(list(N_OBJECTS))
+    ax.set_ylim(-2, 102)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="lower left")
+    written = _save(fig, Path(out_dir), "fig4")
+    plt.close(fig)
+    return written
+
+
+def write_figures(results_root: str | os.PathLike, out_dir: str | os.PathLike | None = None,
+                  which: tuple[str, ...] = ("fig3", "fig4")) -> list[Path]:
+    """Write the requested figures (default folder ``<results_root>/figures``)."""
+    out = Path(out_dir) if out_dir is not None else Path(results_root) / "figures"
+    evaluations = load_evaluations(results_root)
+    written: list[Path] = []
+    if "fig3" in which:
+        written += plot_fig3(evaluations, out)
+    if "fig4" in which:
+        written += plot_fig4(evaluations, out)
+    return written

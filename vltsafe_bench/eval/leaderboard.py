@@ -1,0 +1,222 @@
+"""The leaderboard, generated from ``results/`` only (``vltsafe-bench leaderboard``).
+
+Every stored evaluation is checked before it may enter:
+
+1. its reset seeds are the published seeds of its cell (a prefix of ``eval_seeds(domain, n)``,
+   in order), in the run record and in every episode row;
+2. its env id is a registered benchmark id and its env version (run record and every row) is a
+   registered env version (``vltsafe_bench.envs.ENV_VERSION``);
+3. its method is a known method.
+
+An entry that fails is rejected with a message naming the folder and the reason; by default one
+rejection fails the whole generation (nothing is written), ``--skip-invalid`` leaves such entries
+out and lists them at the end of the Markdown.
+
+Output (``leaderboards/``):
+
+* ``leaderboard.md`` / ``leaderboard.csv``: one row per policy (method, training domain, training
+  n, preset; training seeds pooled) and cell, sorted by cell then SafeSucc; every rate with its
+  Wilson 95 % interval.
+* ``aggregate.csv`` (and a section of the Markdown): per policy, the IQM of the per-run SafeSucc
+  over its ``(runs x cells)`` array with a stratified-bootstrap 95 % interval (2000 replicates,
+  ``random_state=0``). Only cells that every run of the policy has enter the array.
+"""
+from __future__ import annotations
+
+import csv
+import io
+import os
+from collections import defaultdict
+from collections.abc import Iterable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from vltsafe_bench.eval.metrics import METRICS, iqm, outcome_rates, stratified_bootstrap_ci
+from vltsafe_bench.eval.paper import METHOD_LABELS
+from vltsafe_bench.eval.policies import METHODS
+from vltsafe_bench.eval.records import write_text_atomic
+from vltsafe_bench.eval.results import Evaluated, load_evaluations, policy_key
+from vltsafe_bench.eval.seeds import cell_name, is_published_prefix
+
+__all__ = ["LeaderboardError", "Registry", "benchmark_registry", "check_entry", "leaderboard_rows",
+           "write_leaderboard"]
+
+BOOTSTRAP_REPS = 2000
+RANDOM_STATE = 0
+
+
+class LeaderboardError(ValueError):
+    """Some stored evaluations may not enter the leaderboard; the message lists each and why."""
+
+
+@dataclass(frozen=True)
+class Registry:
+    """The env ids and env versions an entry may use."""
+
+    ids: frozenset[str]
+    versions: frozenset[str]
+
+
+def benchmark_registry() -> Registry:
+    """The benchmark's registered ids and the current env version.
+
+    Reads ``vltsafe_bench.envs`` (``BENCHMARK_IDS``, ``ENV_VERSION``) and gymnasium's registry;
+    empty when the envs package is not importable, so every entry is then rejected.
+    """
+    try:
+        import gymnasium as gym
+
+        import vltsafe_bench  # noqa: F401 - registers the ids
+        from vltsafe_bench import envs
+    except ImportError:
+        return Registry(frozenset(), frozenset())
+    ids = set(getattr(envs, "BENCHMARK_IDS", ()))
+    ids |= {name for name in gym.registry if name.startswith("VLTSafe/")}
+    version = getattr(envs, "ENV_VERSION", None)
+    return Registry(frozenset(ids), frozenset({str(version)} if version is not None else ()))
+
+
+def check_entry(entry: Evaluated, registry: Registry) -> list[str]:
+    """Reasons ``entry`` may not enter the leaderboard (empty: it may)."""
+    problems = []
+    seeds = [r.seed for r in entry.records]
+    if not is_published_prefix(entry.domain, entry.n_objects, seeds):
+        problems.append(f"its seeds are not the published seeds of {cell_name(entry.domain, entry.n_objects)} "
+                        "(the first k of vltsafe_bench/data/eval_seeds.json, in order)")
+    env = entry.run.get("env", {})
+    env_id = str(env.get("id", "")).rpartition(":")[2]
+    if env_id not in registry.ids:
+        problems.append(f"env id {env.get('id')!r} is not a registered benchmark id")
+    versions = {str(env.get("version"))} | {r.env_version for r in entry.records}
+    bad = sorted(v for v in versions if v not in registry.versions)
+    if bad:
+        valid = sorted(registry.versions) or ["none: vltsafe_bench.envs is not importable"]
+        problems.append(f"env version {', '.join(bad)} is not registered (registered: {', '.join(valid)})")
+    if entry.method not in METHODS:
+        problems.append(f"method {entry.method!r} is unknown (valid: {', '.join(METHODS)})")
+    return problems
+
+
+def _policy_label(key: tuple) -> str:
+    method, train_domain, train_n, preset = key
+    label = METHOD_LABELS.get(method, method)
+    if train_domain == "—":
+        return label
+    return f"{label} [{train_domain}-N{train_n}, {preset}]"
+
+
+def leaderboard_rows(entries: Iterable[Evaluated]) -> tuple[list[dict], list[dict]]:
+    """``(rows, aggregate)`` from accepted entries (see the module docstring)."""
+    pooled: dict[tuple, dict[str, list]] = defaultdict(lambda: defaultdict(list))
+    per_run: dict[tuple, dict[str, dict[str, float]]] = defaultdict(lambda: defaultdict(dict))
+    meta: dict[tuple, dict[str, set]] = defaultdict(lambda: defaultdict(set))
+    for entry in entries:
+        key = policy_key(entry)
+        cell = cell_name(entry.domain, entry.n_objects)
+        pooled[key][cell].extend(entry.records)
+        per_run[key][entry.run_id][cell] = outcome_rates(entry.records)["SafeSucc"].percent
+        meta[(key, cell)]["runs"].add(entry.run_id)
+        meta[(key, cell)]["env_version"].update(r.env_version for r in entry.records)
+        meta[(key, cell)]["package_version"].update(r.package_version for r in entry.records)
+
+    rows = []
+    for key, cells in pooled.items():
+        for cell, records in cells.items():
+            rates = outcome_rates(records)
+            row = {"cell": cell, "policy": _policy_label(key), "method": key[0], "train_domain": key[1],
+                   "train_n_objects": "" if key[2] is None else key[2], "preset": key[3],
+                   "runs": len(meta[(key, cell)]["runs"]), "episodes": len(records)}
+            for metric in METRICS:
+                rate = rates[metric]
+                row[metric] = round(rate.percent, 2)
+                row[f"{metric}_low"] = round(rate.low, 2)
+                row[f"{metric}_high"] = round(rate.high, 2)
+            row["env_version"] = ";".join(sorted(meta[(key, cell)]["env_version"]))
+            row["package_version"] = ";".join(sorted(meta[(key, cell)]["package_version"]))
+            rows.append(row)
+    rows.sort(key=lambda r: (r["cell"], -r["SafeSucc"], r["policy"]))
+
+    aggregate = []
+    for key, runs in per_run.items():
+        run_ids = sorted(runs)
+        common = sorted(set.intersection(*(set(runs[r]) for r in run_ids)))
+        if not common:
+            continue
+        scores = np.array([[runs[r][c] for c in common] for r in run_ids])
+        point, low, high = stratified_bootstrap_ci(scores, iqm, reps=BOOTSTRAP_REPS, random_state=RANDOM_STATE)
+        aggregate.append({"policy": _policy_label(key), "method": key[0], "runs": len(run_ids),
+                          "cells": len(common), "cell_list": ";".join(common),
+                          "SafeSucc_IQM": round(point, 2), "low": round(low, 2), "high": round(high, 2)})
+    aggregate.sort(key=lambda r: (-r["SafeSucc_IQM"], r["policy"]))
+    return rows, aggregate
+
+
+def _csv(rows: list[dict], fields: list[str]) -> str:
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=fields, lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(rows)
+    return buffer.getvalue()
+
+
+ROW_FIELDS = (["cell", "policy", "method", "train_domain", "train_n_objects", "preset", "runs", "episodes"]
+              + [f"{m}{s}" for m in METRICS for s in ("", "_low", "_high")] + ["env_version", "package_version"])
+AGG_FIELDS = ["policy", "method", "runs", "cells", "cell_list", "SafeSucc_IQM", "low", "high"]
+
+
+def render_markdown(rows: list[dict], aggregate: list[dict], rejected: list[str]) -> str:
+    lines = ["# vltsafe-bench leaderboard", "",
+             "Generated by `vltsafe-bench leaderboard` from `results/raw/` only; do not edit by hand.",
+             "Percent of episodes with Wilson 95 % intervals; training seeds pooled. Only evaluations on the "
+             "published seeds of a registered env version are listed.", ""]
+    if not rows:
+        lines += ["No accepted results yet.", ""]
+    current = None
+    for row in rows:
+        if row["cell"] != current:
+            current = row["cell"]
+            lines += ["", f"## {current}", "",
+                      "| # | Policy | Runs | Episodes | SafeSucc ↑ | StackFail ↓ | ObjFail ↓ | OutOfBounds | Timeout | SimUnstable | Env |",
+                      "|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
+            rank = 0
+        rank += 1
+        rates = " | ".join(f"{row[m]:.1f} [{row[m + '_low']:.1f}, {row[m + '_high']:.1f}]" for m in METRICS)
+        lines.append(f"| {rank} | {row['policy']} | {row['runs']} | {row['episodes']} | {rates} | {row['env_version']} |")
+    if aggregate:
+        lines += ["", "## Aggregate: IQM of per-run SafeSucc across cells and training seeds", "",
+                  f"Stratified bootstrap, {BOOTSTRAP_REPS} replicates, random_state={RANDOM_STATE}; "
+                  "with one run per cell the interval collapses to the point.", "",
+                  "| Policy | Runs | Cells | IQM SafeSucc | 95 % interval |", "|---|---:|---:|---:|---|"]
+        for agg in aggregate:
+            lines.append(f"| {agg['policy']} | {agg['runs']} | {agg['cells']} | {agg['SafeSucc_IQM']:.1f} | "
+                         f"[{agg['low']:.1f}, {agg['high']:.1f}] |")
+    if rejected:
+        lines += ["", "## Rejected entries", "", *[f"- {r}" for r in rejected]]
+    return "\n".join(lines) + "\n"
+
+
+def write_leaderboard(results_root: str | os.PathLike, out_dir: str | os.PathLike = "leaderboards",
+                      skip_invalid: bool = False, registry: Registry | None = None) -> list[Path]:
+    """Check every stored evaluation and write the leaderboard files.
+
+    Raises:
+        LeaderboardError: some entry is invalid and ``skip_invalid`` is false (nothing written).
+    """
+    registry = registry if registry is not None else benchmark_registry()
+    accepted, rejected = [], []
+    for entry in load_evaluations(results_root):
+        problems = check_entry(entry, registry)
+        if problems:
+            rejected.append(f"{entry.path}: " + "; ".join(problems))
+        else:
+            accepted.append(entry)
+    if rejected and not skip_invalid:
+        raise LeaderboardError("rejected results (fix them, or pass --skip-invalid to leave them out):\n  "
+                               + "\n  ".join(rejected))
+    rows, aggregate = leaderboard_rows(accepted)
+    out = Path(out_dir)
+    return [write_text_atomic(out / "leaderboard.md", render_markdown(rows, aggregate, rejected)),
+            write_text_atomic(out / "leaderboard.csv", _csv(rows, ROW_FIELDS)),
+            write_text_atomic(out / "aggregate.csv", _csv(aggregate, AGG_FIELDS))]

@@ -1,0 +1,112 @@
+"""Which policies can be evaluated, and how a method name + checkpoint becomes one.
+
+A *policy* is anything with the SB3 signature ``predict(obs, deterministic=True) -> (action,
+state)``. :func:`load_policy` builds one from a method name:
+
+==========  ======================================================================
+method      what is loaded
+==========  ======================================================================
+scripted    ``vltsafe_bench.scripted.ScriptedPullController()`` (no checkpoint)
+mlp         ``vltsafe_bench.algos.ReachAvoidDDPG.load(checkpoint)`` (MLP policy)
+nomask      the same, object transformer without the attention mask
+vltsafe     the same, object transformer with the k-nearest-neighbour mask
+==========  ======================================================================
+
+The three learned methods share one loader because the checkpoint knows its own policy class;
+the method name is what the records and tables group by. Imports are lazy, so evaluation tools
+work (e.g. on a fake env in tests) without torch or the algorithms being importable.
+
+:class:`PolicySpec` is the picklable description that evaluation workers load a policy from.
+"""
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Protocol
+
+__all__ = ["METHODS", "LEARNED_METHODS", "Policy", "PolicySpec", "load_policy", "resolve_checkpoint"]
+
+LEARNED_METHODS: tuple[str, ...] = ("mlp", "nomask", "vltsafe")
+METHODS: tuple[str, ...] = ("scripted", *LEARNED_METHODS)
+
+
+class Policy(Protocol):
+    def predict(self, observation: Any, deterministic: bool = True) -> tuple[Any, Any]: ...
+
+
+def check_method(method: str) -> str:
+    if method not in METHODS:
+        raise ValueError(f"unknown method {method!r}; valid methods are {list(METHODS)}")
+    return method
+
+
+def resolve_checkpoint(checkpoint: str | os.PathLike | None, method: str) -> Path:
+    """The checkpoint file to load; SB3 saves ``name.zip``, so ``name`` is also accepted."""
+    if checkpoint is None:
+        raise ValueError(f"method {method!r} needs a checkpoint (--checkpoint PATH)")
+    path = Path(checkpoint)
+    if path.is_file():
+        return path
+    zipped = path.with_name(path.name + ".zip")
+    if zipped.is_file():
+        return zipped
+    raise FileNotFoundError(
+        f"checkpoint for method {method!r} not found: {path}"
+        + ("" if path.suffix == ".zip" else f" (nor {zipped})")
+    )
+
+
+def load_policy(method: str, checkpoint: str | os.PathLike | None = None, device: str = "cpu") -> Policy:
+    """A policy with ``predict(obs, deterministic=True)`` for ``method``.
+
+    Raises:
+        ValueError: unknown method, or a learned method without a checkpoint, or a checkpoint
+            given to ``scripted``.
+        FileNotFoundError: the checkpoint does not exist.
+        ImportError: the module that provides the method is not available.
+    """
+    check_method(method)
+    if method == "scripted":
+        if checkpoint is not None:
+            raise ValueError("method 'scripted' takes no checkpoint")
+        try:
+            from vltsafe_bench.scripted import ScriptedPullController
+        except ImportError as error:
+            raise ImportError(f"method 'scripted' needs vltsafe_bench.scripted.ScriptedPullController: {error}") from error
+        return ScriptedPullController()
+    path = resolve_checkpoint(checkpoint, method)
+    try:
+        from vltsafe_bench.algos import ReachAvoidDDPG
+    except ImportError as error:
+        raise ImportError(
+            f"method {method!r} loads checkpoints with vltsafe_bench.algos.ReachAvoidDDPG, "
+            f"which is not importable: {error}"
+        ) from error
+    return ReachAvoidDDPG.load(str(path), device=device)
+
+
+@dataclass(frozen=True)
+class PolicySpec:
+    """A method and its checkpoint: loaded inside each evaluation worker."""
+
+    method: str
+    checkpoint: str | None = None
+    device: str = "cpu"
+
+    def __post_init__(self) -> None:
+        check_method(self.method)
+
+    def load(self) -> Policy:
+        return load_policy(self.method, self.checkpoint, self.device)
+
+    def describe(self) -> dict[str, Any]:
+        """Provenance for the run record: method, checkpoint path and content hash."""
+        from vltsafe_bench.eval.records import file_sha256
+
+        info: dict[str, Any] = {"method": self.method, "checkpoint": None, "checkpoint_sha256": None}
+        if self.checkpoint is not None:
+            path = resolve_checkpoint(self.checkpoint, self.method)
+            info["checkpoint"] = str(path)
+            info["checkpoint_sha256"] = file_sha256(path)
+        return info

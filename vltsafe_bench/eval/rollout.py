@@ -1,0 +1,379 @@
+"""Roll a policy out on published seeds and turn each episode into an :class:`EpisodeRecord`.
+
+:func:`evaluate` runs one episode per reset seed with the deterministic policy
+(``predict(obs, deterministic=True)``). Episodes are independent given their seed (the env
+contract: ``reset(seed=s)`` fixes the whole episode), so they are spread over a process pool
+(2 workers by default, one per core of the reference machine) and the records come back in seed
+order, identical to a serial run. To keep that true bit for bit, torch runs single-threaded
+during the rollouts in both cases (thread count can change float rounding, and the physics can
+amplify a rounding difference into a different outcome).
+
+Outcome of an episode: the env's ``info["outcome"]`` of the last step; an episode truncated by
+the ``TimeLimit`` while still ``"running"`` is ``"timeout"``.
+"""
+from __future__ import annotations
+
+import contextlib
+import importlib
+import math
+import os
+import pickle
+import platform
+import re
+import sys
+import time
+import warnings
+from collections.abc import Iterator, Mapping, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from vltsafe_bench.eval.policies import Policy, PolicySpec
+from vltsafe_bench.eval.records import (
+    EPISODES_FILE,
+    RUN_FILE,
+    EpisodeRecord,
+    software_versions,
+    write_episodes_csv,
+    write_json_atomic,
+)
+from vltsafe_bench.eval.seeds import BANK_NAME, cell_name, eval_seeds, is_published_prefix
+
+__all__ = ["DEFAULT_ENV_ID", "EnvConfig", "Evaluation", "evaluate", "run_episode", "resolve_env"]
+
+DEFAULT_ENV_ID = "VLTSafe/PullFromStack-v0"
+_CELL_ID = re.compile(r"^(?:[\w.]+:)?VLTSafe\w*/(?P<domain>\w+)-N(?P<n>\d+)-v\d+$")
+_DEFAULT_MAX_STEPS = 300
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """An env id and the kwargs for ``gym.make``, with the cell they define."""
+
+    id: str
+    kwargs: Mapping[str, Any] = field(default_factory=dict)
+    domain: str | None = None
+    n_objects: int | None = None
+
+    @property
+    def cell(self) -> str | None:
+        if self.domain is None or self.n_objects is None:
+            return None
+        return cell_name(self.domain, self.n_objects)
+
+    def make(self, **extra: Any):
+        import gymnasium as gym
+
+        _import_registrations()
+        return gym.make(self.id, **{**dict(self.kwargs), **extra})
+
+    def describe(self) -> dict[str, Any]:
+        return {"id": self.id, "kwargs": dict(self.kwargs), "domain": self.domain,
+                "n_objects": self.n_objects, "cell": self.cell, "version": env_version(self.id)}
+
+
+def _import_registrations() -> None:
+    # ``import vltsafe_bench`` registers the benchmark ids (once the envs package exists).
+    importlib.import_module("vltsafe_bench")
+    with contextlib.suppress(ImportError):
+        importlib.import_module("vltsafe_bench.envs")
+
+
+def _registered_kwargs(env_id: str) -> dict[str, Any]:
+    import gymnasium as gym
+
+    _import_registrations()
+    module, _, name = env_id.rpartition(":")
+    if module:
+        importlib.import_module(module)
+    try:
+        return dict(gym.spec(name).kwargs)
+    except gym.error.Error as error:
+        raise ValueError(f"env id {env_id!r} is not registered: {error}") from error
+
+
+def env_version(env_id: str) -> str:
+    """The env version a record is tied to.
+
+    For the benchmark's ids this is ``vltsafe_bench.envs.ENV_VERSION`` (the version of the
+    dynamics and margins, bumped with any change that can move a number); for any other id, the
+    id's own ``-vN`` suffix.
+    """
+    name = env_id.rpartition(":")[2]
+    if name.startswith("VLTSafe/"):
+        with contextlib.suppress(ImportError, AttributeError):
+            from vltsafe_bench import envs
+
+            return str(envs.ENV_VERSION)
+    match = re.search(r"-v(\d+)$", name)
+    return f"v{match.group(1)}" if match else "unversioned"
+
+
+def resolve_env(env: str | Mapping[str, Any] | EnvConfig) -> EnvConfig:
+    """An :class:`EnvConfig` from an id (``"VLTSafe/RandomConst-N6-v0"``) or a kwargs mapping
+    (``{"id": ..., "domain": ..., "n_objects": ...}``; ``id`` defaults to
+    ``VLTSafe/PullFromStack-v0``). The cell is read from the registered kwargs, the given kwargs,
+    or the id, in that order of precedence (given over registered)."""
+    if isinstance(env, EnvConfig):
+        return env
+    if isinstance(env, str):
+        env_id, kwargs = env, {}
+    elif isinstance(env, Mapping):
+        kwargs = dict(env)
+        env_id = str(kwargs.pop("id", DEFAULT_ENV_ID))
+    else:
+        raise TypeError(f"env must be an id string, a kwargs mapping or an EnvConfig, got {type(env).__name__}")
+    merged = {**_registered_kwargs(env_id), **kwargs}
+    domain, n = merged.get("domain"), merged.get("n_objects")
+    match = _CELL_ID.match(env_id)
+    if match:
+        domain = domain or match.group("domain")
+        n = n if n is not None else int(match.group("n"))
+    return EnvConfig(id=env_id, kwargs=kwargs, domain=domain, n_objects=None if n is None else int(n))
+
+
+def _as_float(value: Any) -> float:
+    return float(np.asarray(value, dtype=np.float64))
+
+
+def run_episode(env, policy: Policy, seed: int, max_steps: int | None = None,
+                versions: Mapping[str, str] | None = None, env_id: str | None = None) -> EpisodeRecord:
+    """Roll one episode from ``env.reset(seed=seed)`` and summarise it.
+
+    ``max_steps`` guards envs made without a ``TimeLimit``: reaching it counts as a timeout.
+    It defaults to the env spec's ``max_episode_steps`` (300 in the benchmark).
+    """
+    if max_steps is None:
+        spec_steps = getattr(getattr(env, "spec", None), "max_episode_steps", None)
+        max_steps = int(spec_steps) if spec_steps else _DEFAULT_MAX_STEPS
+    versions = dict(versions or software_versions())
+    env_id = env_id or getattr(getattr(env, "spec", None), "id", "unknown")
+
+    obs, info = env.reset(seed=int(seed))
+    min_g = _as_float(info["g_x"])
+    violation_step: int | None = 0 if info.get("violated") else None
+    violation_cause = str(info.get("violated") or "")
+    target = str(info.get("target", ""))
+    constraint_types = ";".join(map(str, info.get("constraint_types", ())))
+    object_names = ";".join(map(str, info.get("object_names", ())))
+    total_reward = 0.0
+    total_cost = 0.0
+    steps = 0
+    terminated = truncated = False
+    while not (terminated or truncated) and steps < max_steps:
+        action, _ = policy.predict(obs, deterministic=True)
+        obs, reward, terminated, truncated, info = env.step(action)
+        steps += 1
+        total_reward += float(reward)
+        total_cost += float(info.get("cost", 0.0))
+        g = _as_float(info["g_x"])
+        min_g = g if math.isnan(g) else min(min_g, g)
+        if violation_step is None and info.get("violated"):
+            violation_step, violation_cause = steps, str(info["violated"])
+
+    outcome = str(info["outcome"])
+    if outcome == "running":
+        if terminated:
+            raise RuntimeError(
+                f"env {env_id} terminated the episode of seed {seed} at step {steps} with outcome "
+                "'running'; a terminated episode must carry a terminal outcome"
+            )
+        outcome = "timeout"  # truncated by the TimeLimit, or by max_steps
+    return EpisodeRecord(
+        seed=int(seed), outcome=outcome, length=steps, violation_step=violation_step,
+        violation_cause=violation_cause, min_g_x=min_g, final_l_x=_as_float(info["l_x"]),
+        episode_return=total_reward, cost=total_cost, target=target,
+        constraint_types=constraint_types, object_names=object_names, env_id=env_id,
+        env_version=env_version(env_id), package_version=versions["package"],
+        mujoco_version=versions["mujoco"], torch_version=versions["torch"],
+        gymnasium_version=versions["gymnasium"],
+    )
+
+
+@contextlib.contextmanager
+def _single_thread_torch() -> Iterator[None]:
+    torch = sys.modules.get("torch")
+    if torch is None:
+        yield
+        return
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
+
+
+# --- worker side of the process pool -------------------------------------------------------
+_WORKER: dict[str, Any] = {}
+
+
+def _worker_init(policy_blob: bytes, env_config: EnvConfig, sys_path: list[str]) -> None:
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    for entry in sys_path:  # the parent's import path (tests, editable installs)
+        if entry not in sys.path:
+            sys.path.append(entry)
+    payload = pickle.loads(policy_blob)
+    policy = payload.load() if isinstance(payload, PolicySpec) else payload
+    torch = sys.modules.get("torch")
+    if torch is not None:
+        torch.set_num_threads(1)
+    _WORKER.update(policy=policy, env=env_config.make(), env_id=env_config.id, versions=software_versions())
+
+
+def _worker_episode(seed: int) -> EpisodeRecord:
+    torch = sys.modules.get("torch")
+    if torch is not None and torch.get_num_threads() != 1:
+        torch.set_num_threads(1)
+    return run_episode(_WORKER["env"], _WORKER["policy"], seed, versions=_WORKER["versions"],
+                       env_id=_WORKER["env_id"])
+
+
+@dataclass
+class Evaluation:
+    """The records of one evaluation and its run record (see :mod:`vltsafe_bench.eval.records`)."""
+
+    records: list[EpisodeRecord]
+    run: dict[str, Any]
+
+    def save(self, directory: str | os.PathLike) -> Path:
+        """Write ``episodes.csv`` then ``run.json`` (each atomically) into ``directory``.
+
+        ``run.json`` is written last: its presence marks a complete evaluation.
+        """
+        directory = Path(directory)
+        write_episodes_csv(directory / EPISODES_FILE, self.records)
+        write_json_atomic(directory / RUN_FILE, self.run)
+        return directory
+
+
+def _policy_payload(policy: Policy | PolicySpec, workers: int) -> bytes | None:
+    if workers <= 1:
+        return None
+    try:
+        return pickle.dumps(policy)
+    except Exception as error:  # noqa: BLE001 - any pickling failure means: run serially
+        warnings.warn(
+            f"policy {type(policy).__name__} cannot be sent to worker processes ({error}); "
+            "evaluating serially. Pass a PolicySpec to use the pool.", RuntimeWarning, stacklevel=3)
+        return None
+
+
+def evaluate(
+    policy: Policy | PolicySpec,
+    env: str | Mapping[str, Any] | EnvConfig,
+    seeds: Sequence[int] | None = None,
+    *,
+    episodes: int | None = None,
+    workers: int = 2,
+    progress: bool = False,
+    policy_info: Mapping[str, Any] | None = None,
+    config: Mapping[str, Any] | None = None,
+    skip_records: Sequence[EpisodeRecord] = (),
+    on_record: Any = None,
+) -> Evaluation:
+    """Evaluate ``policy`` on ``env`` with one episode per reset seed.
+
+    Args:
+        policy: an object with ``predict(obs, deterministic=True)``, or a :class:`PolicySpec`
+            (loaded once per worker; the way to use the pool with any checkpoint).
+        env: an env id, a kwargs mapping with optional ``"id"``, or an :class:`EnvConfig`.
+        seeds: reset seeds; default: the published bank of the env's cell (first ``episodes``).
+        workers: worker processes (``<= 1``: in this process). Records are identical either way.
+        progress: show a tqdm bar.
+        policy_info: extra provenance for the run record (e.g. the training config).
+        config: the resolved configuration that produced this evaluation (stored as-is).
+        skip_records: records already computed for some of the seeds (an interrupted run being
+            resumed); their seeds are not rolled out again.
+        on_record: called with each new :class:`EpisodeRecord` as it completes (for progress
+            files); records may arrive out of seed order.
+
+    Returns:
+        an :class:`Evaluation`: records in the order of ``seeds`` and the run record.
+    """
+    env_config = resolve_env(env)
+    if seeds is None:
+        if env_config.domain is None or env_config.n_objects is None:
+            raise ValueError(f"env {env_config.id!r} defines no cell (domain, n_objects); pass seeds explicitly")
+        seeds = eval_seeds(env_config.domain, env_config.n_objects, episodes)
+    elif episodes is not None:
+        seeds = list(seeds)[: int(episodes)]
+    seeds = [int(s) for s in seeds]
+    if not seeds:
+        raise ValueError("no seeds to evaluate")
+    if len(set(seeds)) != len(seeds):
+        raise ValueError("seeds contain duplicates")
+
+    done = {r.seed: r for r in skip_records if r.seed in set(seeds)}
+    todo = [s for s in seeds if s not in done]
+    started = time.time()
+    versions = software_versions()
+    payload = _policy_payload(policy, min(workers, len(todo))) if todo else None
+    bar = _progress_bar(len(seeds), len(done), env_config, progress)
+    results: dict[int, EpisodeRecord] = dict(done)
+    try:
+        if payload is None:
+            with _single_thread_torch():
+                local_policy = policy.load() if isinstance(policy, PolicySpec) else policy
+                env_instance = env_config.make() if todo else None
+                try:
+                    for seed in todo:
+                        record = run_episode(env_instance, local_policy, seed, versions=versions, env_id=env_config.id)
+                        results[seed] = record
+                        if on_record is not None:
+                            on_record(record)
+                        bar.update(1)
+                finally:
+                    if env_instance is not None:
+                        env_instance.close()
+        else:
+            import multiprocessing
+
+            context = multiprocessing.get_context("spawn")
+            with ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=context,
+                                     initializer=_worker_init,
+                                     initargs=(payload, env_config, list(sys.path))) as pool:
+                futures = {pool.submit(_worker_episode, seed): seed for seed in todo}
+                for future in as_completed(futures):
+                    record = future.result()
+                    results[record.seed] = record
+                    if on_record is not None:
+                        on_record(record)
+                    bar.update(1)
+    finally:
+        bar.close()
+
+    finished = time.time()
+    info = dict(PolicySpec.describe(policy) if isinstance(policy, PolicySpec)
+                else {"method": getattr(policy, "method", type(policy).__name__), "checkpoint": None,
+                      "checkpoint_sha256": None})
+    info.update(policy_info or {})
+    published = (env_config.domain is not None and env_config.n_objects is not None
+                 and is_published_prefix(env_config.domain, env_config.n_objects, seeds))
+    run = {
+        "schema": 1,
+        "kind": "evaluation",
+        "policy": info,
+        "env": env_config.describe(),
+        "seeds": {"bank": BANK_NAME if published else "custom", "published_prefix": published,
+                  "count": len(seeds), "list": seeds},
+        "workers": int(workers) if payload is not None else 1,
+        "resumed_episodes": len(done),
+        "versions": versions,
+        "host": {"node": platform.node(), "machine": platform.machine(), "cpus": os.cpu_count()},
+        "started_utc": datetime.fromtimestamp(started, timezone.utc).isoformat(timespec="seconds"),
+        "wall_s": round(finished - started, 3),
+        "config": dict(config or {}),
+    }
+    return Evaluation(records=[results[s] for s in seeds], run=run)
+
+
+def _progress_bar(total: int, initial: int, env_config: EnvConfig, enabled: bool):
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, initial=initial, desc=f"evaluate {env_config.cell or env_config.id}",
+                unit="ep", disable=not enabled, leave=False)

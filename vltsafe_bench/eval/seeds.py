@@ -1,0 +1,167 @@
+"""The published bank of evaluation reset seeds, one list per cell (domain x number of objects).
+
+Every method is evaluated on the same initial states: cell ``(domain, n)`` uses the seeds
+``eval_seeds(domain, n)``, episode ``i`` resetting the env with ``seed = eval_seeds(domain, n)[i]``.
+
+Rule (deterministic, so the committed file can be checked and regenerated)::
+
+    seed(domain, n, i) = 100_000_000 + 10_000_000 * DOMAINS.index(domain) + 100_000 * n + i
+    for i in 0 .. SEEDS_PER_CELL - 1  (SEEDS_PER_CELL = 200, the paper's episode count)
+
+so RandomConst with 6 objects uses 120_600_000 .. 120_600_199. Properties:
+
+* every evaluation seed is >= 10**8; training draws its seeds below 10**6, so no evaluation
+  initial state is ever trained on (``assert_not_training_seed`` guards the training side);
+* cells never share a seed, and a seed names its own cell when read;
+* the bank has room for 100_000 seeds per cell if it ever grows; a grown bank keeps the old
+  seeds as its prefix, so published results stay valid.
+
+An evaluation with fewer episodes uses a *prefix* of the cell's list (the first ``k`` seeds, in
+order); the leaderboard accepts only such prefixes.
+
+The bank is committed as ``vltsafe_bench/data/eval_seeds.json``; ``tests/test_eval_seeds.py``
+checks that it equals :func:`seed_bank` (regenerate with ``python -m vltsafe_bench.eval.seeds``).
+"""
+from __future__ import annotations
+
+import json
+import sys
+from functools import lru_cache
+from importlib import resources
+from pathlib import Path
+
+__all__ = [
+    "DOMAINS",
+    "N_OBJECTS",
+    "SEEDS_PER_CELL",
+    "EVAL_SEED_MIN",
+    "TRAINING_SEED_LIMIT",
+    "BANK_NAME",
+    "seed_bank",
+    "eval_seeds",
+    "published_bank",
+    "is_published_prefix",
+    "assert_not_training_seed",
+    "cell_name",
+    "parse_cell_name",
+]
+
+DOMAINS: tuple[str, ...] = ("AllFragileConst", "FixedConst", "RandomConst")
+"""Domains in the order the seed rule numbers them (do not reorder: it moves every seed)."""
+N_OBJECTS: tuple[int, ...] = tuple(range(2, 15))
+"""Clutter counts with a registered env, 2..14."""
+SEEDS_PER_CELL = 200
+EVAL_SEED_MIN = 100_000_000
+TRAINING_SEED_LIMIT = 1_000_000
+"""Training (run and env) seeds are drawn below this; evaluation seeds are all above it."""
+BANK_NAME = "vltsafe-eval-v0"
+"""Name of the bank version, stored in every run record."""
+
+_BANK_FILE = "eval_seeds.json"
+
+
+def cell_name(domain: str, n_objects: int) -> str:
+    """``"RandomConst-N6"``: the name of a cell, as used in folders and the bank file."""
+    return f"{domain}-N{int(n_objects)}"
+
+
+def parse_cell_name(name: str) -> tuple[str, int]:
+    """Inverse of :func:`cell_name`; raises ``ValueError`` naming the valid form."""
+    domain, sep, n = name.rpartition("-N")
+    if not sep or not n.isdigit():
+        raise ValueError(f"cell name {name!r} is not of the form '<Domain>-N<n>', e.g. 'RandomConst-N6'")
+    _check_cell(domain, int(n))
+    return domain, int(n)
+
+
+def _check_cell(domain: str, n_objects: int) -> None:
+    if domain not in DOMAINS:
+        raise ValueError(f"unknown domain {domain!r}; valid domains are {list(DOMAINS)}")
+    if int(n_objects) not in N_OBJECTS:
+        raise ValueError(f"n_objects={n_objects!r} has no evaluation cell; valid values are 2..14")
+
+
+def _rule(domain: str, n_objects: int, i: int) -> int:
+    return EVAL_SEED_MIN + 10_000_000 * DOMAINS.index(domain) + 100_000 * int(n_objects) + i
+
+
+def seed_bank(seeds_per_cell: int = SEEDS_PER_CELL) -> dict:
+    """The bank as computed from the rule (the content of the committed JSON)."""
+    cells = {
+        cell_name(d, n): [_rule(d, n, i) for i in range(seeds_per_cell)]
+        for d in DOMAINS for n in N_OBJECTS
+    }
+    return {
+        "name": BANK_NAME,
+        "rule": "seed = 100000000 + 10000000 * domain_index + 100000 * n_objects + i, "
+                "domain_index in (AllFragileConst=0, FixedConst=1, RandomConst=2), "
+                f"i = 0..{seeds_per_cell - 1}",
+        "training_seed_limit": TRAINING_SEED_LIMIT,
+        "seeds_per_cell": seeds_per_cell,
+        "cells": cells,
+    }
+
+
+@lru_cache(maxsize=1)
+def published_bank() -> dict:
+    """The committed bank, read from the package data (``vltsafe_bench/data/eval_seeds.json``)."""
+    text = resources.files("vltsafe_bench").joinpath("data", _BANK_FILE).read_text(encoding="utf-8")
+    return json.loads(text)
+
+
+def eval_seeds(domain: str, n_objects: int, episodes: int | None = None) -> list[int]:
+    """The published evaluation seeds of a cell, optionally only the first ``episodes``.
+
+    Raises:
+        ValueError: unknown domain or n, or more episodes than the bank holds.
+    """
+    _check_cell(domain, n_objects)
+    seeds = list(published_bank()["cells"][cell_name(domain, n_objects)])
+    if episodes is None:
+        return seeds
+    if not 1 <= int(episodes) <= len(seeds):
+        raise ValueError(
+            f"episodes={episodes!r}: the bank holds {len(seeds)} seeds per cell; choose 1..{len(seeds)}"
+        )
+    return seeds[: int(episodes)]
+
+
+def is_published_prefix(domain: str, n_objects: int, seeds: list[int]) -> bool:
+    """Whether ``seeds`` is, in order, the first ``len(seeds)`` published seeds of the cell."""
+    try:
+        bank = eval_seeds(domain, n_objects)
+    except ValueError:
+        return False
+    return 0 < len(seeds) <= len(bank) and list(map(int, seeds)) == bank[: len(seeds)]
+
+
+def assert_not_training_seed(seed: int) -> None:
+    """Raise if ``seed`` may not be used for training (it is in the evaluation range)."""
+    if int(seed) >= TRAINING_SEED_LIMIT:
+        raise ValueError(
+            f"seed {seed} is reserved for evaluation (>= {TRAINING_SEED_LIMIT}); "
+            f"training seeds must be in 0..{TRAINING_SEED_LIMIT - 1}"
+        )
+
+
+def _write_bank(path: Path) -> None:
+    from vltsafe_bench.eval.records import write_text_atomic
+
+    bank = seed_bank()
+    # One cell per line keeps the committed file small and its diffs readable.
+    lines = ["{"]
+    for key in ("name", "rule", "training_seed_limit", "seeds_per_cell"):
+        lines.append(f"  {json.dumps(key)}: {json.dumps(bank[key])},")
+    lines.append('  "cells": {')
+    cells = list(bank["cells"].items())
+    for index, (name, seeds) in enumerate(cells):
+        comma = "," if index < len(cells) - 1 else ""
+        lines.append(f"    {json.dumps(name)}: {json.dumps(seeds)}{comma}")
+    lines += ["  }", "}", ""]
+    write_text_atomic(path, "\n".join(lines))
+
+
+if __name__ == "__main__":  # python -m vltsafe_bench.eval.seeds [path]
+    target = Path(sys.argv[1]) if len(sys.argv) > 1 else Path(__file__).resolve().parents[1] / "data" / _BANK_FILE
+    _write_bank(target)
+    print(f"wrote {target}")

@@ -1,0 +1,139 @@
+"""Table 1 of the paper, regenerated from ``results/`` (``vltsafe-bench table``).
+
+Layout as in the paper: rows MLP, VLTsafe-NoMask, VLTsafe; for each of the two training domains
+(AllFragileConst, RandomConst) the columns SafeSucc ↑, StackFail ↓, ObjFail ↓, with 6 objects,
+trained and tested in the same domain. Each method has a row with our numbers (percent and Wilson
+95 % interval, episodes pooled over training seeds) and, beside it, the row the paper printed.
+Our scripted controller is added as a reference row when it has results (the paper has none).
+
+A cell with no stored evaluation reads "—"; nothing is filled in. When one method has results
+from several training presets, each preset gets its own row (they are never pooled).
+"""
+from __future__ import annotations
+
+import csv
+import io
+import os
+from collections import defaultdict
+from pathlib import Path
+
+from vltsafe_bench.eval.metrics import outcome_rates
+from vltsafe_bench.eval.paper import METHOD_LABELS, paper_numbers
+from vltsafe_bench.eval.records import write_text_atomic
+from vltsafe_bench.eval.results import Evaluated, load_evaluations, policy_key
+
+__all__ = ["TABLE1_DOMAINS", "TABLE1_METRICS", "TABLE1_METHODS", "table1_rows", "render_table1", "write_table1"]
+
+TABLE1_DOMAINS = ("AllFragileConst", "RandomConst")
+TABLE1_METRICS = ("SafeSucc", "StackFail", "ObjFail")
+TABLE1_METHODS = ("mlp", "nomask", "vltsafe")
+_ARROW = {"SafeSucc": "↑", "StackFail": "↓", "ObjFail": "↓"}
+CSV_FIELDS = ("method", "label", "source", "preset", "domain", "metric", "percent", "low", "high",
+              "k", "n", "runs")
+
+
+def _in_table1(entry: Evaluated, n_objects: int) -> bool:
+    if entry.domain not in TABLE1_DOMAINS or entry.n_objects != n_objects:
+        return False
+    train = entry.train
+    return train is None or (train["domain"] == entry.domain and int(train["n_objects"]) == n_objects)
+
+
+def table1_rows(evaluations: list[Evaluated]) -> list[dict]:
+    """Long-form rows (one per method x source x preset x domain x metric), ours and paper."""
+    n_objects = int(paper_numbers()["table1"]["n_objects"])
+    pooled: dict[tuple[str, str, str], list] = defaultdict(list)
+    runs: dict[tuple[str, str, str], set] = defaultdict(set)
+    for entry in evaluations:
+        if not _in_table1(entry, n_objects):
+            continue
+        method, _, _, preset = policy_key(entry)
+        pooled[(method, preset, entry.domain)].extend(entry.records)
+        runs[(method, preset, entry.domain)].add(entry.run_id)
+
+    methods = list(TABLE1_METHODS) + (["scripted"] if any(k[0] == "scripted" for k in pooled) else [])
+    rows: list[dict] = []
+    paper = paper_numbers()["table1"]["methods"]
+    for method in methods:
+        presets = sorted({preset for (m, preset, _) in pooled if m == method}) or ["—"]
+        for preset in presets:
+            for domain in TABLE1_DOMAINS:
+                records = pooled.get((method, preset, domain), [])
+                rates = outcome_rates(records)
+                for metric in TABLE1_METRICS:
+                    rate = rates[metric]
+                    rows.append({"method": method, "label": METHOD_LABELS[method], "source": "ours",
+                                 "preset": preset, "domain": domain, "metric": metric,
+                                 "percent": rate.percent if rate.n else None,
+                                 "low": rate.low if rate.n else None, "high": rate.high if rate.n else None,
+                                 "k": rate.k, "n": rate.n,
+                                 "runs": len(runs.get((method, preset, domain), ()))})
+        if method in paper:
+            for domain in TABLE1_DOMAINS:
+                for metric in TABLE1_METRICS:
+                    rows.append({"method": method, "label": METHOD_LABELS[method], "source": "paper",
+                                 "preset": "", "domain": domain, "metric": metric,
+                                 "percent": float(paper[method][domain][metric]), "low": None, "high": None,
+                                 "k": None, "n": None, "runs": None})
+    return rows
+
+
+def _cell(row: dict | None) -> str:
+    if row is None or row["percent"] is None:
+        return "—"
+    if row["source"] == "paper":
+        return f"{row['percent']:g}"
+    return f"{row['percent']:.1f} [{row['low']:.1f}, {row['high']:.1f}]"
+
+
+def render_table1(rows: list[dict]) -> str:
+    """Markdown: the paper's layout, our row and the paper's row per method."""
+    index = {(r["method"], r["source"], r["preset"], r["domain"], r["metric"]): r for r in rows}
+    header = ["Method", "Source"] + [f"{d} {m} {_ARROW[m]}" if m == "SafeSucc" else f"{m} {_ARROW[m]}"
+                                     for d in TABLE1_DOMAINS for m in TABLE1_METRICS]
+    lines = [
+        "# Table 1: policy architecture vs performance (6 objects, trained and tested in the same domain)",
+        "",
+        "Generated by `vltsafe-bench table` from `results/raw/`; do not edit by hand.",
+        "Ours: percent of episodes with Wilson 95 % interval, episodes pooled over training seeds.",
+        "Paper: the numbers printed in the paper's Table 1. \"—\": no stored result.",
+        "",
+        "| " + " | ".join(header) + " |",
+        "|" + "|".join(["---"] * 2 + ["---:"] * (len(header) - 2)) + "|",
+    ]
+    seen = []
+    for r in rows:
+        key = (r["method"], r["source"], r["preset"])
+        if key not in seen:
+            seen.append(key)
+    notes = []
+    for method, source, preset in seen:
+        cells = [_cell(index.get((method, source, preset, d, m))) for d in TABLE1_DOMAINS for m in TABLE1_METRICS]
+        label = METHOD_LABELS[method]
+        tag = "paper" if source == "paper" else ("ours" if preset == "—" else f"ours ({preset})")
+        lines.append(f"| {label} | {tag} | " + " | ".join(cells) + " |")
+        if source == "ours":
+            for d in TABLE1_DOMAINS:
+                r = index[(method, source, preset, d, "SafeSucc")]
+                if r["n"]:
+                    notes.append(f"- {label} ({tag}), {d}: {r['runs']} run(s), {r['n']} episodes")
+    if notes:
+        lines += ["", "Evaluations behind our rows:", *notes]
+    return "\n".join(lines) + "\n"
+
+
+def rows_csv(rows: list[dict]) -> str:
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=CSV_FIELDS, lineterminator="\n")
+    writer.writeheader()
+    for row in rows:
+        writer.writerow({k: ("" if row[k] is None else row[k]) for k in CSV_FIELDS})
+    return buffer.getvalue()
+
+
+def write_table1(results_root: str | os.PathLike, out_dir: str | os.PathLike | None = None) -> list[Path]:
+    """Write ``table1.md`` and ``table1.csv`` (default folder ``<results_root>/tables``)."""
+    out = Path(out_dir) if out_dir is not None else Path(results_root) / "tables"
+    rows = table1_rows(load_evaluations(results_root))
+    return [write_text_atomic(out / "table1.md", render_table1(rows)),
+            write_text_atomic(out / "table1.csv", rows_csv(rows))]
