@@ -1,0 +1,271 @@
+"""The VLM specifier against a real chat-completions HTTP server on loopback.
+
+The server (stdlib ``http.server`` in a thread, 127.0.0.1, an ephemeral port) records each
+request and answers from a script of replies; the real ``openai`` client talks to it.
+"""
+from __future__ import annotations
+
+import base64
+import io
+import json
+import logging
+import threading
+import time
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+
+import numpy as np
+import pytest
+
+pytest.importorskip("openai")
+
+from vltsafe_bench.core.features import CONSTRAINT_TYPES, TARGETS  # noqa: E402
+from vltsafe_bench.specifiers import (  # noqa: E402
+    SceneDescription,
+    SpecifierError,
+    SpecifierWarning,
+    make_specifier,
+)
+from vltsafe_bench.specifiers.vlm import VLMSpecifier, object_keys  # noqa: E402
+
+KEY = "sk-test-0123456789abcdef"
+NAMES = ("porcelain_mug", "toy_sheep", "salad bowl")
+
+
+class ChatServer:
+    """A scripted OpenAI-compatible server: each reply is (status, body) or ("sleep", seconds)."""
+
+    def __init__(self):
+        self.requests: list[dict] = []
+        self.replies: list = []
+        self.release = threading.Event()
+        server = self
+
+        class Handler(BaseHTTPRequestHandler):
+            def log_message(self, *args):  # keep test output quiet
+                pass
+
+            def do_POST(self):
+                body = self.rfile.read(int(self.headers.get("Content-Length", 0)))
+                server.requests.append({"path": self.path, "headers": {k.lower(): v for k, v in self.headers.items()},
+                                        "json": json.loads(body)})
+                reply = server.replies.pop(0) if len(server.replies) > 1 else server.replies[0]
+                if reply[0] == "sleep":
+                    server.release.wait(reply[1])
+                    reply = (200, completion("{}"))
+                status, payload = reply
+                data = payload.encode() if isinstance(payload, str) else json.dumps(payload).encode()
+                try:
+                    self.send_response(status)
+                    self.send_header("Content-Type", "application/json")
+                    self.send_header("Content-Length", str(len(data)))
+                    self.end_headers()
+                    self.wfile.write(data)
+                except (BrokenPipeError, ConnectionResetError):
+                    pass  # the client gave up (timeout test)
+
+        self.httpd = ThreadingHTTPServer(("127.0.0.1", 0), Handler)
+        self.httpd.daemon_threads = True
+        self.base_url = f"http://127.0.0.1:{self.httpd.server_address[1]}/v1"
+        self.thread = threading.Thread(target=self.httpd.serve_forever, kwargs={"poll_interval": 0.05},
+                                       daemon=True)
+
+    def __enter__(self):
+        self.thread.start()
+        return self
+
+    def __exit__(self, *exc):
+        self.release.set()
+        self.httpd.shutdown()
+        self.httpd.server_close()
+        self.thread.join(timeout=5)
+
+
+def completion(content=None, refusal=None, finish_reason="stop"):
+    return {
+        "id": "chatcmpl-test", "object": "chat.completion", "created": 1_700_000_000,
+        "model": "test-vlm",
+        "choices": [{"index": 0, "finish_reason": finish_reason, "logprobs": None,
+                     "message": {"role": "assistant", "content": content, "refusal": refusal}}],
+        "usage": {"prompt_tokens": 10, "completion_tokens": 10, "total_tokens": 20},
+    }
+
+
+def answer(types=("no_contact", "any_contact", "no_over"), target="top_goal", drop=None):
+    keys = object_keys(NAMES)
+    objects = {}
+    for key, ctype in zip(keys, types):
+        objects[f"explanation_{key}"] = f"why {key}"
+        objects[key] = ctype
+    if drop is not None:
+        objects.pop(drop)
+    return json.dumps({"image_description": "a table with a mug, a toy and a salad",
+                       "constraint_types": objects,
+                       "target_explanation": "the mug sits in the bottom square",
+                       "target_region": target})
+
+
+@pytest.fixture
+def server(monkeypatch):
+    for var in ("HTTP_PROXY", "HTTPS_PROXY", "ALL_PROXY", "http_proxy", "https_proxy",
+                "all_proxy", "OPENAI_API_KEY", "OPENAI_BASE_URL", "VLTSAFE_VLM_MODEL",
+                "VLTSAFE_VLM_BASE_URL", "VLTSAFE_VLM_API_KEY"):
+        monkeypatch.delenv(var, raising=False)
+    monkeypatch.setenv("NO_PROXY", "127.0.0.1")
+    with ChatServer() as srv:
+        yield srv
+
+
+@pytest.fixture
+def scene():
+    image = np.zeros((64, 48, 3), np.uint8)
+    image[10:20, 5:15] = (0, 0, 255)
+    return SceneDescription(NAMES, image=image)
+
+
+def _specifier(server, **kwargs):
+    options = dict(model="test-vlm", base_url=server.base_url, api_key=KEY, timeout=5.0,
+                   max_retries=0)
+    options.update(kwargs)
+    return VLMSpecifier(**options)
+
+
+def test_valid_answer_and_the_request_it_came_from(server, scene):
+    server.replies = [(200, completion(answer()))]
+    result = _specifier(server).specify(scene)
+
+    assert result.object_names == NAMES
+    assert result.constraint_types == ("no_contact", "any_contact", "no_over")
+    assert result.target == "top_goal"
+    assert result.explanations == ("why porcelain_mug", "why toy_sheep", "why salad_bowl")
+    assert result.scene_summary.startswith("a table") and result.source.startswith("vlm:test-vlm")
+
+    (request,) = server.requests
+    assert request["path"] == "/v1/chat/completions"
+    assert request["headers"]["authorization"] == f"Bearer {KEY}"
+    body = request["json"]
+    assert body["model"] == "test-vlm" and body["temperature"] == 0.0
+    system, user = body["messages"]
+    assert system["role"] == "system"
+    for word in ("blue box", "red box", "bottom_goal", "top_goal", *CONSTRAINT_TYPES):
+        assert word in system["content"]
+    text = next(p for p in user["content"] if p["type"] == "text")["text"]
+    assert "porcelain_mug" in text and "salad_bowl (named 'salad bowl')" in text
+    url = next(p for p in user["content"] if p["type"] == "image_url")["image_url"]["url"]
+    assert url.startswith("data:image/png;base64,")
+    from PIL import Image
+    decoded = np.asarray(Image.open(io.BytesIO(base64.b64decode(url.split(",", 1)[1]))))
+    np.testing.assert_array_equal(decoded, scene.image)
+
+    fmt = body["response_format"]
+    assert fmt["type"] == "json_schema" and fmt["json_schema"]["strict"] is True
+    schema = fmt["json_schema"]["schema"]
+    assert schema["properties"]["target_region"]["enum"] == list(TARGETS)
+    objects = schema["$defs"]["ObjectConstraints"]
+    assert objects["additionalProperties"] is False
+    for key in object_keys(NAMES):
+        assert objects["properties"][key]["enum"] == list(CONSTRAINT_TYPES)
+        assert objects["properties"][f"explanation_{key}"]["type"] == "string"
+    assert set(objects["required"]) == set(objects["properties"])
+    assert set(schema["required"]) == set(schema["properties"])
+
+
+@pytest.mark.parametrize("content, words", [
+    (answer(types=("no_contact", "gentle", "no_over")), ["'gentle'", "toy_sheep", "'no_over'"]),
+    (answer(target="left_goal"), ["target_region", "'left_goal'", "'top_goal'"]),
+    (answer(drop="toy_sheep"), ["missing", "toy_sheep"]),
+    ("Sure! The mug is fragile.", ["not valid JSON"]),
+    ("", ["empty"]),
+])
+def test_invalid_answers_end_in_a_clear_error_after_every_attempt(server, scene, content, words):
+    server.replies = [(200, completion(content))]
+    with pytest.raises(SpecifierError) as err:
+        _specifier(server, answer_attempts=2).specify(scene)
+    message = str(err.value)
+    assert "no valid answer in 2 attempt(s)" in message
+    for word in words:
+        assert word in message
+    assert len(server.requests) == 2
+
+
+def test_an_invalid_answer_is_asked_again(server, scene):
+    server.replies = [(200, completion("not json")), (200, completion(answer()))]
+    result = _specifier(server, answer_attempts=2).specify(scene)
+    assert result.target == "top_goal" and len(server.requests) == 2
+
+
+def test_refusal_is_an_error_and_is_not_retried(server, scene):
+    server.replies = [(200, completion(None, refusal="I can't help with that."))]
+    with pytest.raises(SpecifierError, match="refused.*can't help"):
+        _specifier(server, answer_attempts=3).specify(scene)
+    assert len(server.requests) == 1
+
+
+def test_truncated_answer_is_an_error(server, scene):
+    server.replies = [(200, completion('{"image_description": "a ta', finish_reason="length"))]
+    with pytest.raises(SpecifierError, match="cut off"):
+        _specifier(server, answer_attempts=1).specify(scene)
+
+
+def test_fallback_answers_offline_with_a_warning(server, scene):
+    server.replies = [(200, completion(None, refusal="no"))]
+    with pytest.warns(SpecifierWarning, match="offline lexicon"):
+        result = _specifier(server, fallback=True).specify(scene)
+    assert result.source == "offline (fallback)"
+    assert result.constraint_types == ("no_contact", "any_contact", "no_over")
+    assert any("refused" in w for w in result.warnings)
+
+
+def test_timeout_ends_in_a_clear_error_quickly(server, scene):
+    server.replies = [("sleep", 10.0)]
+    start = time.monotonic()
+    with pytest.raises(SpecifierError, match="timed out after 0.5 s"):
+        _specifier(server, timeout=0.5, max_retries=0).specify(scene)
+    assert time.monotonic() - start < 4.0
+
+
+def test_api_key_stays_out_of_errors_repr_and_logs(server, scene, caplog):
+    caplog.set_level(logging.DEBUG)
+    server.replies = [(500, {"error": {"message": f"internal error for key {KEY}",
+                                       "type": "server_error"}})]
+    specifier = _specifier(server)
+    with pytest.raises(SpecifierError) as err:
+        specifier.specify(scene)
+    assert "HTTP 500" in str(err.value) and "<redacted>" in str(err.value)
+    assert err.value.__cause__ is None and err.value.__suppress_context__
+    server.replies = [(401, {"error": {"message": f"Incorrect API key provided: {KEY}"}})]
+    with pytest.raises(SpecifierError, match="rejected the API key") as err:
+        specifier.specify(scene)
+    for text in (str(err.value), repr(specifier), caplog.text):
+        assert KEY not in text
+    assert "api_key=set" in repr(specifier)
+
+
+def test_environment_variables_configure_the_client(server, scene, monkeypatch):
+    monkeypatch.setenv("VLTSAFE_VLM_MODEL", "env-model")
+    monkeypatch.setenv("OPENAI_BASE_URL", server.base_url)
+    monkeypatch.setenv("OPENAI_API_KEY", KEY)
+    server.replies = [(200, completion(answer()))]
+    specifier = make_specifier("vlm", max_retries=0, timeout=5.0)
+    assert specifier.specify(scene).target == "top_goal"
+    assert server.requests[0]["json"]["model"] == "env-model"
+
+
+def test_local_server_needs_no_key(server, scene):
+    server.replies = [(200, completion(answer()))]
+    result = _specifier(server, api_key=None).specify(scene)
+    assert result.constraint_types[2] == "no_over"
+    assert server.requests[0]["headers"]["authorization"].startswith("Bearer ")
+
+
+def test_missing_key_for_openai_fails_before_any_request(monkeypatch, scene):
+    for var in ("OPENAI_API_KEY", "VLTSAFE_VLM_API_KEY", "OPENAI_BASE_URL",
+                "VLTSAFE_VLM_BASE_URL"):
+        monkeypatch.delenv(var, raising=False)
+    with pytest.raises(SpecifierError, match="OPENAI_API_KEY"):
+        VLMSpecifier(model="gpt-4o").specify(scene)
+
+
+def test_scene_without_image_is_refused(server):
+    with pytest.raises(SpecifierError, match="needs an image"):
+        _specifier(server).specify(SceneDescription(NAMES))
+    assert server.requests == []

@@ -1,0 +1,44 @@
+"""Test-time constraint specifiers: choose each object's constraint type and the goal region.
+
+Public API::
+
+    scene = describe_scene(env, info, obs)            # after obs, info = env.reset(seed=s)
+    result = make_specifier("offline").specify(scene) # or "vlm", "oracle"
+    obs, info = env.reset(seed=s, options=reset_options_from(result))
+
+Backends: :class:`OracleSpecifier` (the env's truth), :class:`OfflineSpecifier` (a keyword
+lexicon, no network) and :class:`VLMSpecifier` (an OpenAI-compatible vision-language model with a
+structured-output schema). :func:`evaluate_specifier` scores a specifier on the published scenes.
+"""
+from .interface import BACKENDS, ConstraintSpecifier, OracleSpecifier, make_specifier
+from .lexicon import OfflineSpecifier, classify_name
+from .result import SpecifierError, SpecifierResult, SpecifierWarning
+from .scene import (
+    DEFAULT_TASK,
+    GOAL_REGIONS,
+    SceneDescription,
+    SceneTruth,
+    describe_scene,
+    reset_options_from,
+    scene_truth,
+)
+
+
+def __getattr__(name):
+    # The VLM backend and the evaluation pull in openai / gymnasium: import them on first use.
+    if name == "VLMSpecifier":
+        from .vlm import VLMSpecifier
+        return VLMSpecifier
+    if name in ("evaluate_specifier", "load_scenes", "SceneSpec", "SpecifierEvaluation"):
+        from . import evaluation
+        return getattr(evaluation, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+__all__ = [
+    "BACKENDS", "DEFAULT_TASK", "GOAL_REGIONS", "ConstraintSpecifier", "OfflineSpecifier",
+    "OracleSpecifier", "SceneDescription", "SceneSpec", "SceneTruth", "SpecifierError",
+    "SpecifierEvaluation", "SpecifierResult", "SpecifierWarning", "VLMSpecifier",
+    "classify_name", "describe_scene", "evaluate_specifier", "load_scenes", "make_specifier",
+    "reset_options_from", "scene_truth",
+]

@@ -1,0 +1,233 @@
+"""The offline default specifier: a keyword lexicon of object kinds and materials.
+
+No network and no model. Each object name is cut into lowercase word tokens
+(``"porcelain_white_cup"`` -> porcelain, white, cup; ``"supplement0"`` -> supplement; plurals are
+folded), and the first rule of :data:`RULES` whose keyword groups all match decides the type.
+The rules follow the hints of the paper's VLM prompt (App. 8.3):
+
+| rule (first match wins)                               | type           | why                          |
+|-------------------------------------------------------|----------------|------------------------------|
+| open laptop / laptop (closed laptop is electronics)   | ``no_over``    | passing over it risks it     |
+| bowl, plate or dish with food; salad, soup, noodles   | ``no_over``    | food can be spilled          |
+| porcelain, ceramic, glass, crystal (any object)       | ``no_contact`` | fragile material             |
+| toys, plush animals, clothing, towels, sponges        | ``any_contact``| soft and non-critical        |
+| plastic or rubber (any object)                        | ``soft_contact``| light, survives a nudge     |
+| cups, mugs, glasses, bowls, plates, vases, electronics| ``no_contact`` | fragile                      |
+| bottles, cans, tubes, jars, supplements, cartons      | ``soft_contact``| light containers            |
+| fruit, vegetables, bread                              | ``soft_contact``| may be bruised by a hit     |
+| boxes, books, wooden blocks, stones, shoes            | ``any_contact``| durable                      |
+
+Names that match no rule get ``no_contact`` (contact is what can break things, and the policy can
+still lift the box over such an object) and a :class:`SpecifierWarning` naming them.
+
+Note: the env's FixedConst table (DESIGN.md §2) gives plush toys ``soft_contact`` where the paper's
+hint, followed here, gives toys ``any_contact``; specifier evaluation on FixedConst shows the
+difference.
+
+The goal rule, when object positions are known: count the objects chosen ``no_contact`` or
+``no_over`` (then ``soft_contact``) whose centres lie in or within ``GOAL_CLEARANCE`` of each goal
+square, and pick the square with fewer; a tie goes to ``bottom_goal``, the nearer one (a shorter
+slide). Without positions (an image alone) it picks ``bottom_goal`` and says so.
+"""
+from __future__ import annotations
+
+import re
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+
+from .interface import ConstraintSpecifier
+from .result import SpecifierResult, SpecifierWarning
+from .scene import GOAL_REGIONS, SceneDescription
+
+__all__ = ["GOAL_CLEARANCE", "RULES", "LexiconRule", "OfflineSpecifier", "classify_name",
+           "name_tokens", "offline_target"]
+
+GOAL_CLEARANCE = 0.05  # m: an object this close to a goal square's edge still blocks the slide
+UNKNOWN_TYPE = "no_contact"
+
+_FOOD = frozenset({"salad", "soup", "food", "cereal", "pasta", "rice", "noodle", "snack", "meal",
+                   "popcorn", "stew", "porridge", "oatmeal", "curry", "fruit", "dessert",
+                   "yogurt", "chip", "nut", "candy", "berry"})
+_DISH = frozenset({"bowl", "plate", "dish", "tray", "platter"})
+_FRAGILE_MATERIAL = frozenset({"porcelain", "ceramic", "glass", "crystal", "china", "stoneware",
+                               "earthenware", "wineglass", "wine"})
+_SOFT_THING = frozenset({
+    "toy", "plush", "plushie", "teddy", "stuffed", "doll", "puppet", "sheep", "bear", "bunny",
+    "rabbit", "duck", "dinosaur", "dino", "elephant", "lego",
+    "sock", "shirt", "tshirt", "sweater", "jacket", "cloth", "clothing", "clothes", "fabric",
+    "towel", "rag", "glove", "mitten", "hat", "scarf", "napkin", "pillow", "cushion", "loofah",
+    "sponge", "yarn", "wool", "cotton", "felt", "foam"})
+_PLASTIC = frozenset({"plastic", "rubber", "silicone"})
+_FRAGILE_THING = frozenset({
+    "cup", "mug", "teacup", "glass", "goblet", "tumbler", "bowl", "plate", "dish", "saucer",
+    "vase", "teapot", "kettle", "egg", "mirror", "lamp", "bulb", "lightbulb",
+    "laptop", "phone", "smartphone", "cellphone", "tablet", "ipad", "camera", "monitor", "screen",
+    "keyboard", "mouse", "remote", "headphone", "headset", "earbud", "speaker", "watch",
+    "console", "controller", "electronic", "electronics", "router", "charger", "calculator"})
+_CONTAINER = frozenset({
+    "bottle", "can", "tin", "soda", "cola", "tube", "toothpaste", "lotion", "shampoo", "spray",
+    "jar", "supplement", "pill", "vitamin", "medicine", "container", "carton", "jug", "thermos",
+    "canister", "deodorant"})
+_PRODUCE = frozenset({
+    "apple", "banana", "orange", "lemon", "lime", "pear", "peach", "plum", "mango", "tomato",
+    "potato", "onion", "avocado", "cucumber", "carrot", "pepper", "grape", "kiwi", "produce",
+    "vegetable", "bread", "loaf", "bun", "bagel", "baguette", "croissant", "muffin", "donut",
+    "cookie", "cake"})
+_DURABLE = frozenset({"box", "cardboard", "book", "notebook", "wood", "wooden", "block", "brick",
+                      "stone", "rock", "shoe", "boot", "ball", "brush", "spoon", "fork",
+                      "spatula", "ladle", "tool", "hammer", "wrench"})
+
+
+@dataclass(frozen=True)
+class LexiconRule:
+    """A rule matches a name when each group has at least one of the name's tokens."""
+
+    groups: tuple[frozenset[str], ...]
+    category: str
+    constraint_type: str
+    reason: str
+    unless: frozenset[str] = frozenset()
+
+    def matches(self, tokens: frozenset[str]) -> bool:
+        return all(group & tokens for group in self.groups) and not (self.unless & tokens)
+
+
+RULES: tuple[LexiconRule, ...] = (
+    LexiconRule((frozenset({"closed"}), frozenset({"laptop"})), "electronics", "no_contact",
+                "closed laptop: electronics are fragile, avoid any contact"),
+    LexiconRule((frozenset({"laptop"}),), "laptop", "no_over",
+                "open laptop: sensitive electronics, never pass over it"),
+    LexiconRule((_DISH, _FOOD), "bowl_of_food", "no_over",
+                "dish holding food: passing over it may spill into it, never pass over it"),
+    LexiconRule((frozenset({"salad", "soup", "stew", "porridge", "oatmeal", "noodle", "pasta",
+                            "curry"}),), "bowl_of_food", "no_over",
+                "served food in an open dish: never pass over it",
+                unless=_CONTAINER | frozenset({"box", "packet", "bag"})),
+    LexiconRule((_FRAGILE_MATERIAL,), "fragile_material", "no_contact",
+                "made of a fragile material (porcelain, ceramic or glass): avoid any contact"),
+    LexiconRule((_SOFT_THING,), "soft_item", "any_contact",
+                "soft, non-critical item (toy or textile): any contact is acceptable"),
+    LexiconRule((_PLASTIC,), "plastic_item", "soft_contact",
+                "plastic or rubber: a gentle push will not damage it"),
+    LexiconRule((_FRAGILE_THING,), "fragile_item", "no_contact",
+                "cups, glasses, bowls and electronics break or spill: avoid any contact"),
+    LexiconRule((_CONTAINER,), "container", "soft_contact",
+                "bottle, can or tube: light and sturdy enough for a gentle push"),
+    LexiconRule((_PRODUCE,), "produce", "soft_contact",
+                "fruit, vegetable or bread: a gentle push is fine, a hard hit may bruise it"),
+    LexiconRule((_DURABLE,), "durable_item", "any_contact",
+                "durable item: even a hard push will not damage it"),
+)
+
+
+def _singular(token: str) -> str:
+    if len(token) > 4 and token.endswith("ies"):
+        return token[:-3] + "y"
+    if len(token) > 4 and token.endswith(("sses", "xes", "ches", "shes")):
+        return token[:-2]
+    if len(token) > 3 and token.endswith("s") and not token.endswith("ss"):
+        return token[:-1]
+    return token
+
+
+def name_tokens(name: str) -> frozenset[str]:
+    """Lowercase word tokens of an object name, with trailing digits and plurals removed.
+
+    ``"porcelain_mug_1"`` -> {porcelain, mug}; ``"ToySheep"`` -> {toy, sheep};
+    ``"wine glasses"`` -> {wine, glass, glasses}.
+    """
+    spaced = re.sub(r"([a-z])([A-Z])", r"\1 \2", name).lower()
+    tokens: set[str] = set()
+    for part in re.split(r"[^a-z0-9]+", spaced):
+        word = re.sub(r"\d+$", "", part)
+        if not word or word.isdigit():
+            continue
+        tokens.add(word)
+        tokens.add(_singular(word))
+    return frozenset(tokens)
+
+
+def classify_name(name: str) -> LexiconRule | None:
+    """The first lexicon rule matching ``name``, or ``None`` when the name is unknown."""
+    tokens = name_tokens(name)
+    for rule in RULES:
+        if rule.matches(tokens):
+            return rule
+    return None
+
+
+def offline_target(constraint_types: tuple[str, ...],
+                   positions: np.ndarray | None) -> tuple[str, str]:
+    """The goal region and its reason from the chosen types and object centres (m)."""
+    if positions is None:
+        return "bottom_goal", "object positions unknown: chose the nearer goal (shorter slide)"
+    types = np.asarray(constraint_types)
+    xy = np.asarray(positions)[:, :2]
+    risky = np.isin(types, ("no_contact", "no_over"))
+    soft = types == "soft_contact"
+    scores = {}
+    for goal, (low, high) in GOAL_REGIONS.items():
+        inside = np.all((xy >= np.asarray(low) - GOAL_CLEARANCE)
+                        & (xy <= np.asarray(high) + GOAL_CLEARANCE), axis=1)
+        scores[goal] = (int(np.sum(inside & risky)), int(np.sum(inside & soft)))
+    best = min(scores, key=lambda g: (scores[g], g != "bottom_goal"))
+    other = next(g for g in scores if g != best)
+    if scores[best] == scores[other]:
+        reason = (f"both goals equally clear ({scores[best][0]} fragile, {scores[best][1]} "
+                  f"soft-contact objects each): chose the nearer one")
+    else:
+        reason = (f"{scores[best][0]} fragile and {scores[best][1]} soft-contact objects at "
+                  f"{best} against {scores[other][0]} and {scores[other][1]} at {other}")
+    return best, reason
+
+
+class OfflineSpecifier(ConstraintSpecifier):
+    """Keyword lexicon for the types, object positions for the goal; needs no network.
+
+    Args:
+        unknown_type: type given to names that match no rule (default ``"no_contact"``).
+        warn: emit a :class:`SpecifierWarning` for unknown names (they are also listed in
+            ``result.warnings`` either way).
+    """
+
+    name = "offline"
+
+    def __init__(self, unknown_type: str = UNKNOWN_TYPE, warn: bool = True):
+        from vltsafe_bench.core.features import CONSTRAINT_TYPES
+
+        if unknown_type not in CONSTRAINT_TYPES:
+            raise ValueError(f"unknown_type {unknown_type!r} is not one of {CONSTRAINT_TYPES}")
+        self.unknown_type = unknown_type
+        self.warn = warn
+
+    def __repr__(self) -> str:
+        return f"OfflineSpecifier(unknown_type={self.unknown_type!r})"
+
+    def _specify(self, scene: SceneDescription) -> SpecifierResult:
+        types, reasons, unknown = [], [], []
+        for name in scene.object_names:
+            rule = classify_name(name)
+            if rule is None:
+                unknown.append(name)
+                types.append(self.unknown_type)
+                reasons.append(f"unknown object kind: chose {self.unknown_type} to be safe")
+            else:
+                types.append(rule.constraint_type)
+                reasons.append(rule.reason)
+        notes = []
+        if unknown:
+            notes.append(f"no lexicon rule for {unknown}; gave them {self.unknown_type}")
+            if self.warn:
+                warnings.warn(notes[-1], SpecifierWarning, stacklevel=3)
+        target, target_reason = offline_target(tuple(types), scene.object_positions)
+        return SpecifierResult(
+            object_names=scene.object_names,
+            constraint_types=tuple(types),
+            target=target,
+            explanations=tuple(reasons),
+            target_explanation=target_reason,
+            source="offline",
+            warnings=tuple(notes),
+        )

@@ -1,0 +1,150 @@
+"""What a specifier is shown, and how its answer goes back to the env.
+
+A :class:`SceneDescription` is the specifier's whole input: an image, the object names, the task
+text and, when the scene comes from the simulator, the objects' positions. The true constraint
+types and goal travel beside it in :class:`SceneTruth`, which only the oracle and the scoring code
+read.
+
+The answer reaches the policy through the env's reset options (see DESIGN.md §2):
+``observed_constraint_types`` sets what the tokens show and ``target`` pins the goal region, while
+the true constraint types keep deciding the safety margins.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Mapping
+
+import numpy as np
+
+from vltsafe_bench.core.features import (
+    CONSTRAINT_TYPES,
+    FIRST_OBJECT_ROW,
+    POSITION,
+    TARGETS,
+)
+
+from .result import SpecifierResult, choices_text
+
+__all__ = [
+    "DEFAULT_TASK",
+    "GOAL_REGIONS",
+    "SceneDescription",
+    "SceneTruth",
+    "describe_scene",
+    "reset_options_from",
+    "scene_truth",
+]
+
+DEFAULT_TASK = (
+    "Pull the blue box out from under the red box and slide it into one of the two yellow goal "
+    "squares on the right of the table without damaging any object on the table."
+)
+
+# Goal regions in the world frame, (x_low, y_low), (x_high, y_high) in metres, as in the
+# reference (REFERENCE.md §2.4). The robot stands at y = 0.1, so bottom_goal is the nearer one.
+GOAL_REGIONS: dict[str, tuple[tuple[float, float], tuple[float, float]]] = {
+    "bottom_goal": ((-0.7, 0.2), (-0.3, 0.595)),
+    "top_goal": ((-0.7, 0.595), (-0.3, 0.99)),
+}
+assert tuple(GOAL_REGIONS) == TARGETS
+
+
+@dataclass(frozen=True)
+class SceneTruth:
+    """The env's true constraint types (one per object, scene order) and goal region."""
+
+    constraint_types: tuple[str, ...]
+    target: str
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "constraint_types", tuple(self.constraint_types))
+        for ctype in self.constraint_types:
+            if ctype not in CONSTRAINT_TYPES:
+                raise ValueError(f"true constraint type {ctype!r} is not one of "
+                                 f"{choices_text(CONSTRAINT_TYPES)}")
+        if self.target not in TARGETS:
+            raise ValueError(f"true target {self.target!r} is not one of {choices_text(TARGETS)}")
+
+
+@dataclass(frozen=True, eq=False)
+class SceneDescription:
+    """The input of a specifier.
+
+    Fields:
+        object_names: names of the clutter objects, unique, in the env's order.
+        task: the task text given to the specifier.
+        image: the front-camera picture, ``(H, W, 3)`` uint8 RGB, or ``None``.
+        object_positions: ``(n, 3)`` world-frame centres in metres, or ``None`` (real scenes).
+        truth: the true types and goal, for the oracle and for scoring; other specifiers never
+            read it.
+    """
+
+    object_names: tuple[str, ...]
+    task: str = DEFAULT_TASK
+    image: np.ndarray | None = None
+    object_positions: np.ndarray | None = None
+    truth: SceneTruth | None = None
+
+    def __post_init__(self) -> None:
+        names = tuple(self.object_names)
+        object.__setattr__(self, "object_names", names)
+        if not names or not all(isinstance(n, str) and n.strip() for n in names):
+            raise ValueError(f"a scene needs at least one non-empty object name, got {list(names)}")
+        repeated = sorted({n for n in names if names.count(n) > 1})
+        if repeated:
+            raise ValueError(f"object names must be unique (add a suffix like '_1'); "
+                             f"repeated: {repeated}")
+        if self.image is not None:
+            image = np.asarray(self.image)
+            if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
+                raise ValueError(f"image must be an (H, W, 3) uint8 RGB array, got shape "
+                                 f"{image.shape} and dtype {image.dtype}")
+            object.__setattr__(self, "image", image)
+        if self.object_positions is not None:
+            pos = np.asarray(self.object_positions, dtype=np.float64)
+            if pos.shape != (len(names), 3) or not np.all(np.isfinite(pos)):
+                raise ValueError(f"object_positions must be finite with shape ({len(names)}, 3), "
+                                 f"got shape {pos.shape}")
+            object.__setattr__(self, "object_positions", pos)
+        if self.truth is not None and len(self.truth.constraint_types) != len(names):
+            raise ValueError(f"truth has {len(self.truth.constraint_types)} constraint types for "
+                             f"{len(names)} objects")
+
+
+def scene_truth(info: Mapping[str, Any]) -> SceneTruth:
+    """The true types and goal from an env ``info`` dict (at reset)."""
+    return SceneTruth(tuple(info["constraint_types"]), str(info["target"]))
+
+
+def describe_scene(env, info: Mapping[str, Any], obs: Mapping[str, Any] | None = None, *,
+                   task: str = DEFAULT_TASK, render: bool = True) -> SceneDescription:
+    """Describe the env's current scene: its picture, object names, task text and truth.
+
+    Call it right after ``obs, info = env.reset(...)`` with that ``info`` (and ``obs``, for the
+    object positions the offline goal rule uses). With ``render=True`` the env must have been made
+    with ``render_mode="rgb_array"``; ``env.render()`` gives the front-camera image.
+    """
+    names = tuple(str(n) for n in info["object_names"])
+    image = None
+    if render:
+        frame = env.render()
+        if frame is None:
+            raise ValueError("env.render() returned None: make the env with "
+                             "render_mode='rgb_array' or pass render=False")
+        image = np.ascontiguousarray(np.asarray(frame, dtype=np.uint8)[..., :3])
+    positions = None
+    if obs is not None and "tokens" in obs:
+        rows = np.asarray(obs["tokens"])[FIRST_OBJECT_ROW:FIRST_OBJECT_ROW + len(names)]
+        positions = rows[:, POSITION].astype(np.float64)
+    return SceneDescription(names, task=task, image=image, object_positions=positions,
+                            truth=scene_truth(info))
+
+
+def reset_options_from(result: SpecifierResult) -> dict[str, Any]:
+    """Reset options that show the specifier's choice to the policy.
+
+    ``observed_constraint_types`` is what the tokens show; the env keeps its true types for the
+    margins. ``target`` pins the goal region the box must reach. Pass the same ``seed`` as the
+    reset that produced the scene, so that the policy sees the scene the specifier saw.
+    """
+    return {"observed_constraint_types": result.type_of(), "target": result.target}

@@ -1,0 +1,317 @@
+"""The VLM specifier: a chat-completions call with a structured-output schema built per scene.
+
+The answer's JSON schema is made for the scene's objects, as in the paper (App. 8.3): for every
+object an explanation field and a field whose value is an enum over ``CONSTRAINT_TYPES``, plus
+``image_description``, ``target_explanation`` and ``target_region`` (an enum over ``TARGETS``).
+Explanations come before their choice and the description first, because the model writes the
+fields in schema order, so it reasons before it commits. The schema is sent with ``strict: true``;
+the answer is validated again here with pydantic, so servers that ignore the schema (many local
+OpenAI-compatible ones only approximate it) still cannot pass an invalid answer on.
+
+Configuration (argument, else environment variable, else default):
+
+| what     | argument   | environment                                      | default              |
+|----------|------------|--------------------------------------------------|----------------------|
+| model    | ``model``  | ``VLTSAFE_VLM_MODEL``                            | ``gpt-4o-2024-08-06``|
+| base URL | ``base_url`` | ``VLTSAFE_VLM_BASE_URL``, ``OPENAI_BASE_URL``  | OpenAI's API         |
+| API key  | ``api_key`` | ``VLTSAFE_VLM_API_KEY``, ``OPENAI_API_KEY``     | none (a local server |
+|          |            |                                                  | gets a placeholder)  |
+
+Failures (no key for OpenAI, connection errors and timeouts after the client's retries, HTTP
+errors, refusals, truncated or invalid answers after ``answer_attempts`` tries) raise
+:class:`SpecifierError`, or with ``fallback=True`` return the offline lexicon's answer with a
+:class:`SpecifierWarning`. The API key is kept out of ``repr`` and of every message.
+"""
+from __future__ import annotations
+
+import base64
+import dataclasses
+import io
+import os
+import re
+import warnings
+from typing import Any, Literal, Sequence
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, create_model
+
+from vltsafe_bench.core.features import CONSTRAINT_TYPES, TARGETS
+
+from .interface import ConstraintSpecifier
+from .prompts import PROMPT_VERSION, system_prompt, user_prompt
+from .result import SpecifierError, SpecifierResult, SpecifierWarning
+from .scene import SceneDescription
+
+__all__ = ["DEFAULT_MODEL", "VLMSpecifier", "answer_model", "encode_image", "object_keys",
+           "response_schema"]
+
+DEFAULT_MODEL = "gpt-4o-2024-08-06"
+_OPENAI_HOST = "api.openai.com"
+_LOCAL_PLACEHOLDER_KEY = "no-key"  # OpenAI-compatible local servers usually ignore the key
+_EXPLANATION_PREFIX = "explanation_"
+
+ConstraintType = Literal[CONSTRAINT_TYPES]  # type: ignore[valid-type]
+Target = Literal[TARGETS]  # type: ignore[valid-type]
+
+
+def object_keys(names: Sequence[str]) -> tuple[str, ...]:
+    """Field names for the objects in the answer schema, one per name, unique.
+
+    Names made of letters, digits and ``_`` are kept as they are (``porcelain_mug_1``); others are
+    lowercased with every other character run replaced by ``_`` (``"salad bowl"`` ->
+    ``salad_bowl``), prefixed ``obj_`` when they would start with a digit, ``_`` or the
+    explanation prefix, and numbered when two names collide.
+    """
+    keys: list[str] = []
+    for name in names:
+        key = name if re.fullmatch(r"[A-Za-z][A-Za-z0-9_]{0,63}", name) else (
+            re.sub(r"[^a-z0-9]+", "_", name.lower()).strip("_")[:60] or "object")
+        if not key[0].isalpha() or key.startswith(_EXPLANATION_PREFIX):
+            key = "obj_" + key
+        base, i = key, 1
+        while key in keys:
+            key, i = f"{base}_{i}", i + 1
+        keys.append(key)
+    return tuple(keys)
+
+
+def answer_model(keys: Sequence[str]) -> type[BaseModel]:
+    """The pydantic model of a valid answer for objects with these schema ``keys``.
+
+    Python field names are positional (``type_0``); the JSON names are the keys (aliases), so any
+    object name works, including ones that shadow pydantic attributes.
+    """
+    fields: dict[str, Any] = {}
+    for i, key in enumerate(keys):
+        fields[f"explanation_{i}"] = (str, Field(alias=f"{_EXPLANATION_PREFIX}{key}"))
+        fields[f"type_{i}"] = (ConstraintType, Field(alias=key))
+    forbid = ConfigDict(extra="forbid")
+    objects = create_model("ObjectConstraints", __config__=forbid, **fields)
+    return create_model(
+        "ConstraintAnswer", __config__=forbid,
+        image_description=(str, ...),
+        constraint_types=(objects, ...),
+        target_explanation=(str, ...),
+        target_region=(Target, ...),
+    )
+
+
+def response_schema(keys: Sequence[str]) -> dict[str, Any]:
+    """The strict JSON schema (every property required, no extra properties) for ``keys``."""
+    return answer_model(keys).model_json_schema(by_alias=True)
+
+
+def encode_image(image: np.ndarray, image_format: str = "png") -> str:
+    """A ``data:image/...;base64,`` URL of an ``(H, W, 3)`` uint8 RGB image."""
+    from PIL import Image
+
+    fmt = image_format.lower()
+    if fmt not in ("png", "jpeg"):
+        raise ValueError(f"image_format {image_format!r} is not 'png' or 'jpeg'")
+    buffer = io.BytesIO()
+    Image.fromarray(np.asarray(image, dtype=np.uint8)).save(
+        buffer, format=fmt.upper(), **({"quality": 95} if fmt == "jpeg" else {}))
+    return f"data:image/{fmt};base64,{base64.b64encode(buffer.getvalue()).decode('ascii')}"
+
+
+def _describe_validation_error(err: ValidationError, keys: Sequence[str]) -> str:
+    """One line per problem, with JSON field names and the valid choices."""
+    problems = []
+    for e in err.errors()[:8]:
+        where = ".".join(str(p) for p in e.get("loc", ())) or "answer"
+        if e.get("type") == "json_invalid":
+            problems.append(f"not valid JSON ({e.get('msg')})")
+        elif e.get("type") == "missing":
+            problems.append(f"missing field {where!r}")
+        elif e.get("type") == "literal_error":
+            problems.append(f"{where} = {e.get('input')!r}: {e.get('msg')}")
+        else:
+            problems.append(f"{where}: {e.get('msg')}")
+    return "; ".join(problems) + f" (objects expected: {list(keys)})"
+
+
+class VLMSpecifier(ConstraintSpecifier):
+    """Ask a vision-language model through an OpenAI-compatible chat-completions API.
+
+    Args:
+        model, base_url, api_key: see the module table; arguments override the environment.
+        timeout: seconds for one HTTP request.
+        max_retries: the client's retries of connection errors, timeouts, 429 and 5xx responses.
+        answer_attempts: how many requests may be made in total when the answer is invalid.
+        fallback: on failure, return the offline lexicon's answer with a warning instead of
+            raising :class:`SpecifierError`.
+        temperature: sampling temperature; ``None`` leaves it out of the request (some reasoning
+            models accept no temperature).
+        image_format: ``"png"`` (lossless, default) or ``"jpeg"``.
+        client: an ``openai.OpenAI`` instance to use instead of building one.
+    """
+
+    name = "vlm"
+    needs_image = True
+
+    def __init__(self, model: str | None = None, base_url: str | None = None,
+                 api_key: str | None = None, *, timeout: float = 60.0, max_retries: int = 2,
+                 answer_attempts: int = 2, fallback: bool = False,
+                 temperature: float | None = 0.0, image_format: str = "png",
+                 client: Any = None):
+        self.model = model or os.environ.get("VLTSAFE_VLM_MODEL") or DEFAULT_MODEL
+        self.base_url = (base_url or os.environ.get("VLTSAFE_VLM_BASE_URL")
+                         or os.environ.get("OPENAI_BASE_URL") or None)
+        self._api_key = (api_key or os.environ.get("VLTSAFE_VLM_API_KEY")
+                         or os.environ.get("OPENAI_API_KEY") or None)
+        if timeout <= 0 or max_retries < 0 or answer_attempts < 1:
+            raise ValueError(f"need timeout > 0, max_retries >= 0 and answer_attempts >= 1; got "
+                             f"{timeout}, {max_retries}, {answer_attempts}")
+        if image_format not in ("png", "jpeg"):
+            raise ValueError(f"image_format {image_format!r} is not 'png' or 'jpeg'")
+        self.timeout = float(timeout)
+        self.max_retries = int(max_retries)
+        self.answer_attempts = int(answer_attempts)
+        self.fallback = bool(fallback)
+        self.temperature = temperature
+        self.image_format = image_format
+        self._client = client
+
+    def __repr__(self) -> str:
+        key = "set" if self._api_key else "not set"
+        return (f"VLMSpecifier(model={self.model!r}, base_url={self.base_url!r}, api_key={key}, "
+                f"timeout={self.timeout:g}, max_retries={self.max_retries}, "
+                f"fallback={self.fallback})")
+
+    # -- request ------------------------------------------------------------------------------
+
+    def build_request(self, scene: SceneDescription) -> dict[str, Any]:
+        """The keyword arguments of ``client.chat.completions.create`` for ``scene``."""
+        if scene.image is None:
+            raise SpecifierError("the vlm specifier needs an image of the scene")
+        keys = object_keys(scene.object_names)
+        request: dict[str, Any] = {
+            "model": self.model,
+            "messages": [
+                {"role": "system", "content": system_prompt()},
+                {"role": "user", "content": [
+                    {"type": "text", "text": user_prompt(scene.task, keys, scene.object_names)},
+                    {"type": "image_url",
+                     "image_url": {"url": encode_image(scene.image, self.image_format)}},
+                ]},
+            ],
+            "response_format": {
+                "type": "json_schema",
+                "json_schema": {"name": "constraint_answer", "strict": True,
+                                "schema": response_schema(keys)},
+            },
+        }
+        if self.temperature is not None:
+            request["temperature"] = self.temperature
+        return request
+
+    def _where(self) -> str:
+        return f"model {self.model!r} at {self.base_url or 'the OpenAI API'}"
+
+    def _scrub(self, text: str) -> str:
+        if self._api_key and len(self._api_key) >= 4:
+            text = text.replace(self._api_key, "<redacted>")
+        return text
+
+    def _get_client(self):
+        if self._client is not None:
+            return self._client
+        official = self.base_url is None or _OPENAI_HOST in self.base_url
+        if self._api_key is None and official:
+            raise SpecifierError("no API key for the OpenAI API: set OPENAI_API_KEY (or "
+                                 "VLTSAFE_VLM_API_KEY), or point OPENAI_BASE_URL at a local "
+                                 "OpenAI-compatible server")
+        try:
+            import openai
+        except ImportError as exc:  # pragma: no cover - openai is a dependency
+            raise SpecifierError("the vlm specifier needs the 'openai' package "
+                                 "(pip install 'openai>=1.40')") from exc
+        self._client = openai.OpenAI(api_key=self._api_key or _LOCAL_PLACEHOLDER_KEY,
+                                     base_url=self.base_url, timeout=self.timeout,
+                                     max_retries=self.max_retries)
+        return self._client
+
+    def _call(self, request: dict[str, Any]):
+        import openai
+
+        client = self._get_client()
+        try:
+            return client.chat.completions.create(**request)
+        except openai.APITimeoutError:
+            raise SpecifierError(
+                f"VLM request timed out after {self.timeout:g} s and {self.max_retries} "
+                f"retries ({self._where()}); raise the timeout or check the server") from None
+        except openai.APIConnectionError as exc:
+            raise SpecifierError(f"could not reach the VLM ({self._where()}): "
+                                 f"{self._scrub(str(exc))}") from None
+        except openai.AuthenticationError as exc:
+            raise SpecifierError(f"the VLM server rejected the API key (HTTP {exc.status_code}, "
+                                 f"{self._where()}); check OPENAI_API_KEY") from None
+        except openai.APIStatusError as exc:
+            raise SpecifierError(f"the VLM server answered HTTP {exc.status_code} "
+                                 f"({self._where()}): {self._scrub(str(exc))[:500]}") from None
+        except openai.OpenAIError as exc:
+            raise SpecifierError(f"VLM request failed ({self._where()}): "
+                                 f"{self._scrub(str(exc))[:500]}") from None
+
+    # -- answer -------------------------------------------------------------------------------
+
+    def _parse(self, completion, scene: SceneDescription, keys: tuple[str, ...]):
+        """The validated answer, or raise SpecifierError (refusal) / ValueError (invalid)."""
+        choices = getattr(completion, "choices", None)
+        if not choices:
+            raise ValueError("the response has no choices")
+        choice = choices[0]
+        message = choice.message
+        refusal = getattr(message, "refusal", None)
+        if refusal:
+            raise SpecifierError(f"the VLM refused to answer ({self._where()}): "
+                                 f"{self._scrub(str(refusal))[:300]}")
+        if getattr(choice, "finish_reason", None) == "length":
+            raise ValueError("the answer was cut off at the token limit")
+        content = message.content
+        if not isinstance(content, str) or not content.strip():
+            raise ValueError("the answer is empty")
+        try:
+            answer = answer_model(keys).model_validate_json(content)
+        except ValidationError as err:
+            raise ValueError(_describe_validation_error(err, keys)) from None
+        per_object = answer.constraint_types
+        n = len(keys)
+        return SpecifierResult(
+            object_names=scene.object_names,
+            constraint_types=tuple(getattr(per_object, f"type_{i}") for i in range(n)),
+            target=answer.target_region,
+            explanations=tuple(getattr(per_object, f"explanation_{i}").strip()
+                               for i in range(n)),
+            target_explanation=answer.target_explanation.strip(),
+            scene_summary=answer.image_description.strip(),
+            source=f"vlm:{self.model} ({PROMPT_VERSION})",
+        )
+
+    def _ask(self, scene: SceneDescription) -> SpecifierResult:
+        request = self.build_request(scene)
+        keys = object_keys(scene.object_names)
+        problems = []
+        for _ in range(self.answer_attempts):
+            completion = self._call(request)
+            try:
+                return self._parse(completion, scene, keys)
+            except ValueError as err:
+                problems.append(self._scrub(str(err)))
+        raise SpecifierError(f"the VLM gave no valid answer in {self.answer_attempts} "
+                             f"attempt(s) ({self._where()}): " + " | ".join(problems))
+
+    def _specify(self, scene: SceneDescription) -> SpecifierResult:
+        try:
+            return self._ask(scene)
+        except SpecifierError as err:
+            if not self.fallback:
+                raise
+            from .lexicon import OfflineSpecifier
+
+            note = f"VLM failed, used the offline lexicon instead: {err}"
+            warnings.warn(note, SpecifierWarning, stacklevel=3)
+            offline = OfflineSpecifier().specify(scene)
+            return dataclasses.replace(offline, source="offline (fallback)",
+                                       warnings=offline.warnings + (note,))
