@@ -1,0 +1,341 @@
+"""The VLTSafe pull-from-stack task as a Gymnasium environment.
+
+## Description
+
+A Franka Panda holds the bottom of two stacked cereal boxes by a suction-like weld at the
+box's exposed end. It must pull the bottom box out from under the top box and slide it into
+the chosen goal region on the −x side of the table, without disturbing the top box and
+while respecting each clutter object's constraint type. This rebuilds the task of "Vision-
+Language Guided Safe Dynamic Manipulation via Object-Centric Transformers" (VLTSafe).
+
+## Action space
+
+`Box(-1, 1, (3,), float32)`: a displacement of the end-effector's mocap target by
+`0.02 * a` metres per step, clipped to the mocap workspace x ∈ [−0.5, 0.5], y ∈ [0.3, 0.8],
+z ∈ [0.06, 0.6]. The target accumulates (it is not re-centred on the measured end-effector).
+
+| index | action                       | unit (after scaling) |
+|-------|------------------------------|----------------------|
+| 0     | move target along world x    | 0.02 m per step      |
+| 1     | move target along world y    | 0.02 m per step      |
+| 2     | move target along world z    | 0.02 m per step      |
+
+Out-of-range entries are clipped; NaN or infinite entries raise `ValueError`.
+
+## Observation space
+
+`Dict(tokens=Box(float32, (17, 18)), token_mask=Box(float32, (17,)))`: one token per body,
+padded to 14 clutter slots so one policy runs on every `n_objects` (layout in
+`vltsafe_bench.core.features`). Rows: 0 end-effector, 1 bottom box, 2 top box, 3.. clutter in
+the episode's slot order (a fresh random permutation every episode unless `objects` is given).
+
+| features | meaning                                                                   | unit |
+|----------|---------------------------------------------------------------------------|------|
+| 0–2      | position: end-effector origin; centre of a body's axis-aligned box        | m    |
+| 3–5      | linear velocity (end-effector: finite difference over the step)           | m/s  |
+| 6–8      | half-extents of the body's current axis-aligned box (0 for end-effector)  | m    |
+| 9–15     | one-hot: ee, bottom_box, top_box, no_contact, soft_contact, any_contact, no_over (observed type) | – |
+| 16–17    | one-hot target: bottom_goal, top_goal (on every real token)               | –    |
+
+## Margins (metres, positive is good; `vltsafe_bench.core.margins`)
+
+Computed on the state of the observation returned:
+- `l_x` target margin: minus the L∞ signed distance of the bottom box's centre to the goal box
+  (x ∈ [−0.7, −0.3], y split at 0.595, z ∈ [−0.01, 0.13]); `l_x > 0` inside.
+- `g_stack`: the top box within ±0.20 m in x and y of its settled position and at most 0.025 m
+  above it (it may drop).
+- per object, bottom box vs object axis-aligned boxes, 5 mm threshold: `no_contact` 3-D
+  clearance − 5 mm; `no_over` footprint clearance − 5 mm; `soft_contact` +inf while apart, else
+  1 m/s − relative speed; `any_contact` +inf.
+- `g_x = min(g_stack, objects)`; `g_x < 0` is a violation. Reward: `min(l_x, g_x)`.
+
+## Starting state
+
+Bottom box uniform in x ∈ [0.105, 0.395], y ∈ [0.555, 0.645]; top box on it, offset
+U(0.03, 0.04) m in +x, dropped from 2 cm; clutter uniform on the table (x ∈ [−0.65, 0.7],
+y ∈ [0.3, 0.9], shrunk by each radius) by rejection sampling: no overlap with placed bodies,
+and the bottom box starts clear of every constraint. The arm starts at the reference's hand
+pose; after 20 settling steps the end-effector descends onto the suction point 8 cm along −x
+from the bottom box's centre and the weld switches on at the first gripper–box contact. A
+start that already violates a constraint is resampled. Goal: one of the two regions, uniformly.
+
+## Episode end
+
+`terminated` on success (`l_x > 0` and no violation), on violation (`g_x < 0`), when the
+end-effector or a box leaves x ∈ (−0.69, 0.69), y ∈ (0.2, 0.99), z ∈ (−0.2, 1.0), or on a
+physics instability (non-finite state or a MuJoCo bad-state warning; the last valid
+observation is returned). Truncation at 300 steps comes from the `TimeLimit` wrapper.
+
+## Info
+
+`l_x`, `g_x`, `g_stack` (float), `g_objects` (float32 (14,), +inf on padding),
+`constraint_types`, `observed_constraint_types`, `object_names` (tuples of str in slot order),
+`target`, `cost` (1.0 if `g_x < 0`), `is_success`, `outcome` (running, success, stack_fail,
+object_fail, out_of_bounds, sim_unstable), `violated` ("stack", an object name or "").
+
+## Arguments
+
+- `domain`: "AllFragileConst" | "FixedConst" | "RandomConst" (default).
+- `n_objects`: 2..14 (default 6). Default objects: a random subset of the six training kinds
+  (n ≤ 6); beyond six, further copies of the training kinds (suffix `_1`, `_2`).
+- `render_mode`: None | "rgb_array" (256×256 front camera).
+- `uncrowded`: also reject starts that crowd the slide path or put clutter in the goal
+  (the reference's `reset_uncrowded`; default False as in its released config).
+- `physics`: a `SceneOptions` or dict (box masses in kg, box friction).
+- Reset options: `constraint_types`, `observed_constraint_types` (dict name→type or list in
+  slot order), `target`, `objects` (list of pool names, in slot order).
+
+## Version history
+
+- v0: first release.
+"""
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from vltsafe_bench import domains
+from vltsafe_bench.core import features as F
+from vltsafe_bench.core.margins import GOAL_REGIONS, object_margins, safety_margin, stack_margin, target_margin
+from vltsafe_bench.core.outcomes import classify, inside_workspace
+from vltsafe_bench.core.placement import sample_placement
+from vltsafe_bench.core.tokens import build_tokens
+from vltsafe_bench.sim.objects import OBJECT_POOL, TRAINING_KINDS, instance_names, object_kind
+from vltsafe_bench.sim.scene import SceneOptions
+from vltsafe_bench.sim.simulator import ACTION_SCALE, SUBSTEPS, Simulator
+
+DT = 0.002 * SUBSTEPS  # s per env step
+SETTLE_STEPS = 20
+GRASP_GAIN = 0.1  # fraction of the remaining distance the target moves per approach step
+GRASP_MAX_STEPS = 200
+GRASP_ALIGNED = 0.003  # m, x-y error below which the end-effector descends
+GRASP_HOVER = 0.05  # m above the suction point while lining up
+START_RESAMPLES = 10
+RESET_OPTION_KEYS = ("constraint_types", "observed_constraint_types", "target", "objects")
+
+
+def _check_choice(name: str, value, choices) -> None:
+    if value not in choices:
+        raise ValueError(f"unknown {name} {value!r}; valid choices: {', '.join(map(str, choices))}")
+
+
+def _types_option(name: str, value, object_names: tuple[str, ...]) -> tuple[str, ...]:
+    """Constraint types from a reset option: dict name→type or list in slot order."""
+    if isinstance(value, Mapping):
+        unknown = sorted(set(value) - set(object_names))
+        missing = [n for n in object_names if n not in value]
+        if unknown or missing:
+            raise ValueError(f"{name} must give a type for exactly the episode's objects "
+                             f"{list(object_names)}; unknown: {unknown}, missing: {missing}")
+        types = tuple(value[n] for n in object_names)
+    else:
+        types = tuple(value)
+        if len(types) != len(object_names):
+            raise ValueError(f"{name} has {len(types)} entries but the episode has "
+                             f"{len(object_names)} objects {list(object_names)}")
+    for t in types:
+        _check_choice(f"constraint type in {name}", t, F.CONSTRAINT_TYPES)
+    return types
+
+
+class PullFromStackEnv(gym.Env):
+    __doc__ = __doc__
+    metadata = {"render_modes": ["rgb_array"], "render_fps": int(round(1 / DT))}
+
+    def __init__(self, domain: str = "RandomConst", n_objects: int = 6, render_mode: str | None = None,
+                 uncrowded: bool = False, physics: SceneOptions | Mapping | None = None):
+        domains.check_domain(domain)
+        if isinstance(n_objects, bool) or not isinstance(n_objects, (int, np.integer)) \
+                or not F.MIN_OBJECTS <= n_objects <= F.MAX_OBJECTS:
+            raise ValueError(f"n_objects must be an integer in {F.MIN_OBJECTS}..{F.MAX_OBJECTS}, "
+                             f"got {n_objects!r}")
+        if render_mode is not None:
+            _check_choice("render_mode", render_mode, self.metadata["render_modes"])
+        self.domain = domain
+        self.n_objects = int(n_objects)
+        self.render_mode = render_mode
+        self.uncrowded = bool(uncrowded)
+        self.physics = physics if isinstance(physics, SceneOptions) else SceneOptions(**dict(physics or {}))
+        self.action_space = spaces.Box(-1.0, 1.0, (3,), np.float32)
+        self.observation_space = spaces.Dict({
+            "tokens": spaces.Box(-np.inf, np.inf, (F.N_TOKENS, F.N_FEATURES), np.float32),
+            "token_mask": spaces.Box(0.0, 1.0, (F.N_TOKENS,), np.float32),
+        })
+        self._simulators: dict[tuple[str, ...], Simulator] = {}
+        self.sim = self._simulator(tuple(sorted(TRAINING_KINDS[: min(self.n_objects, 6)]
+                                                + TRAINING_KINDS[: max(self.n_objects - 6, 0)])))
+        self._episode = None
+
+    # --- MuJoCo handles, as Gymnasium's MuJoCo envs expose them (valid until the next reset).
+    @property
+    def model(self):
+        return self.sim.model
+
+    @property
+    def data(self):
+        return self.sim.data
+
+    def _simulator(self, sorted_kinds: tuple[str, ...]) -> Simulator:
+        if sorted_kinds not in self._simulators:
+            if self.render_mode is None and len(self._simulators) >= 16:
+                self._simulators.pop(next(iter(self._simulators)))
+            self._simulators[sorted_kinds] = Simulator(sorted_kinds, self.physics)
+        return self._simulators[sorted_kinds]
+
+    # --- episode set-up --------------------------------------------------------------------
+
+    def _default_kinds(self) -> list[str]:
+        """n kinds from the training six: a random subset, then further random copies."""
+        kinds: list[str] = []
+        while len(kinds) < self.n_objects:
+            order = self.np_random.permutation(len(TRAINING_KINDS))[: self.n_objects - len(kinds)]
+            kinds += [TRAINING_KINDS[i] for i in order]
+        return kinds
+
+    def _parse_options(self, options) -> dict:
+        options = dict(options or {})
+        unknown = sorted(set(options) - set(RESET_OPTION_KEYS))
+        if unknown:
+            raise ValueError(f"unknown reset option(s) {unknown}; valid options: {', '.join(RESET_OPTION_KEYS)}")
+        if "target" in options:
+            _check_choice("target", options["target"], F.TARGETS)
+        if "objects" in options:
+            objects = list(options["objects"])
+            if len(objects) != self.n_objects:
+                raise ValueError(f"objects has {len(objects)} entries but n_objects={self.n_objects}")
+            for name in objects:
+                object_kind(name)
+        return options
+
+    def _draw_episode(self, options: dict) -> dict:
+        rng = self.np_random
+        if "objects" in options:
+            slot_kinds = list(options["objects"])
+        else:
+            slot_kinds = [slot_kinds for slot_kinds in self._default_kinds()]
+        sorted_kinds = tuple(sorted(slot_kinds))
+        sim = self._simulator(sorted_kinds)
+        # Slot i shows simulator object order[i]; names come from the sorted instance list.
+        remaining = {}
+        for index, kind in enumerate(sorted_kinds):
+            remaining.setdefault(kind, []).append(index)
+        order = np.array([remaining[kind].pop(0) for kind in slot_kinds])
+        if "objects" not in options:
+            order = order[rng.permutation(len(order))]
+        names = tuple(sim.instances[i] for i in order)
+        if "constraint_types" in options:
+            true_types = _types_option("constraint_types", options["constraint_types"], names)
+        else:
+            true_types = domains.sample_constraint_types(self.domain, names, rng)
+        observed = (_types_option("observed_constraint_types", options["observed_constraint_types"], names)
+                    if "observed_constraint_types" in options else true_types)
+        target = options["target"] if "target" in options else F.TARGETS[int(rng.integers(len(F.TARGETS)))]
+        return dict(sim=sim, order=order, names=names, types=true_types, observed=observed, target=target)
+
+    def _start(self, episode: dict) -> None:
+        sim: Simulator = episode["sim"]
+        order = episode["order"]
+        halves = sim.resting_half_extents()
+        lifts = sim.resting_bottom_offset()
+        boxes, slot_positions = sample_placement(
+            self.np_random, halves[:2], halves[2:][order], lifts[2:][order], episode["types"],
+            episode["target"], self.uncrowded)
+        object_positions = np.zeros_like(slot_positions)
+        object_positions[order] = slot_positions
+        sim.reset(boxes, object_positions)
+        for _ in range(SETTLE_STEPS):
+            sim.step_physics()
+        episode["settled_top"] = sim.read().box_centre[1].copy()
+        for _ in range(GRASP_MAX_STEPS):
+            if sim.gripper_touches_bottom_box():
+                break
+            # Line up above the suction point first, then descend onto it.
+            goal = sim.suction_position()
+            error = goal - sim.ee_position
+            if np.abs(error[:2]).max() > GRASP_ALIGNED:
+                goal = goal + (0.0, 0.0, GRASP_HOVER)
+            approach = GRASP_GAIN * (goal - sim.target) / ACTION_SCALE
+            sim.move_target(np.clip(approach, -1.0, 1.0))
+            sim.step_physics()
+        sim.attach()
+
+    # --- gymnasium API ---------------------------------------------------------------------
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        options = self._parse_options(options)
+        for _ in range(START_RESAMPLES):
+            episode = self._draw_episode(options)
+            self.sim = episode["sim"]
+            self._episode = episode
+            self._start(episode)
+            self._prev_ee = self.sim.ee_position
+            observation, info = self._observe(np.zeros(3))
+            if info["outcome"] == "running":
+                break
+        self._last = (observation, info)
+        return observation, info
+
+    def step(self, action):
+        action = np.asarray(action, dtype=np.float64).reshape(-1)
+        if action.shape != (3,):
+            raise ValueError(f"action must have 3 entries, got shape {np.shape(action)}")
+        bad = ~np.isfinite(action)
+        if bad.any():
+            raise ValueError(f"action entries {np.flatnonzero(bad).tolist()} are not finite: {action.tolist()}")
+        if self._episode is None:
+            raise RuntimeError("call reset() before step()")
+        sim = self.sim
+        sim.move_target(np.clip(action, -1.0, 1.0))
+        previous = self._prev_ee
+        sim.step_physics()
+        if not sim.stable():
+            observation, info = self._last
+            info = dict(info, outcome="sim_unstable", violated="", is_success=False)
+            return observation, 0.0, True, False, info
+        ee = sim.ee_position
+        observation, info = self._observe((ee - previous) / DT, ee)
+        self._prev_ee = ee
+        self._last = (observation, info)
+        reward = min(info["l_x"], info["g_x"])
+        return observation, reward, info["outcome"] != "running", False, info
+
+    def _observe(self, ee_velocity: np.ndarray, ee_position: np.ndarray | None = None):
+        episode = self._episode
+        state = self.sim.read()
+        order = episode["order"]
+        centres, halves, velocities = state.object_centre[order], state.object_half[order], state.object_velocity[order]
+        low, high = GOAL_REGIONS[episode["target"]]
+        bottom = state.box_centre[0]
+        l_x = float(target_margin(bottom, low, high))
+        g_stack = float(stack_margin(state.box_centre[1], episode["settled_top"]))
+        g_objects = object_margins(episode["types"], bottom, state.box_half[0], state.box_velocity[0],
+                                   centres, halves, velocities)
+        g_x = float(safety_margin(g_stack, g_objects))
+        ee = state.ee_position if ee_position is None else ee_position
+        in_workspace = inside_workspace(np.stack([ee, bottom, state.box_centre[1]]))
+        outcome, violated = classify(l_x, g_stack, g_objects, episode["names"], in_workspace, True)
+        tokens, mask = build_tokens(ee, ee_velocity, state.box_centre, state.box_velocity, state.box_half,
+                                    centres, velocities, halves, episode["observed"], episode["target"])
+        padded = np.full(F.MAX_OBJECTS, np.inf, dtype=np.float32)
+        padded[: len(g_objects)] = g_objects
+        info = {
+            "l_x": l_x, "g_x": g_x, "g_stack": g_stack, "g_objects": padded,
+            "constraint_types": episode["types"], "observed_constraint_types": episode["observed"],
+            "object_names": episode["names"], "target": episode["target"],
+            "cost": 1.0 if g_x < 0 else 0.0, "is_success": outcome == "success",
+            "outcome": outcome, "violated": violated,
+        }
+        return {"tokens": tokens, "token_mask": mask}, info
+
+    def render(self):
+        if self.render_mode != "rgb_array":
+            return None
+        return self.sim.render("front")
+
+    def close(self):
+        for sim in self._simulators.values():
+            sim.close_renderer()

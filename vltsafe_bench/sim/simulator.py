@@ -1,0 +1,254 @@
+"""A thin shell around MuJoCo: control, stepping and the read-out of the task state.
+
+The env hands this class actions and placements and gets plain arrays back (``SceneState``);
+all task logic (margins, outcomes, tokens) lives in ``vltsafe_bench.core``.
+
+Actuation follows the reference (REFERENCE.md §1.2): a mocap target dragged by the action and
+welded to the end-effector, the arm's motors set to ``qfrc_bias`` once per env step (gravity
+and Coriolis compensation), fingers commanded closed.
+"""
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from vltsafe_bench.sim import scene
+from vltsafe_bench.sim.objects import instance_names
+
+SUBSTEPS = 5  # mj_step calls per env step: dt = 0.01 s
+ACTION_SCALE = 0.02  # m of mocap motion per unit action per step
+MOCAP_LOW = np.array([-0.5, 0.3, 0.06])
+MOCAP_HIGH = np.array([0.5, 0.8, 0.6])
+HAND_HOME = np.array([0.0, 0.6, 0.3])
+ARM_HOME_QPOS = np.array([1.5, 0.0, 0.0, -1.5, 0.0, 1.5, 0.0])
+FINGER_HOME_QPOS = np.array([0.020833, -0.020833])
+FINGERS_CLOSED = np.array([-1.0, 1.0])  # clamps to the closed end of each finger's range
+HAND_RESET_STEPS = 50
+
+_WARNINGS_UNSTABLE = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS,
+                      mujoco.mjtWarning.mjWARN_BADQVEL)
+
+
+@dataclass(frozen=True)
+class SceneState:
+    """What the task needs of one physics state, as plain arrays (m, m/s, world frame).
+
+    Boxes: row 0 bottom box, row 1 top box. ``*_centre`` and ``*_half`` describe each body's
+    current axis-aligned bounding box (the union of its collision geoms); ``*_position`` is the
+    body origin.
+    """
+
+    ee_position: np.ndarray  # (3,)
+    box_position: np.ndarray  # (2, 3)
+    box_velocity: np.ndarray  # (2, 3)
+    box_centre: np.ndarray  # (2, 3)
+    box_half: np.ndarray  # (2, 3)
+    object_position: np.ndarray  # (N, 3)
+    object_velocity: np.ndarray  # (N, 3)
+    object_centre: np.ndarray  # (N, 3)
+    object_half: np.ndarray  # (N, 3)
+
+
+def _ids(model, kind, names) -> np.ndarray:
+    ids = np.array([mujoco.mj_name2id(model, kind, name) for name in names], dtype=int)
+    if (ids < 0).any():
+        missing = [n for n, i in zip(names, ids) if i < 0]
+        raise KeyError(f"scene is missing {missing}")
+    return ids
+
+
+class Simulator:
+    """One MuJoCo model and data with the index arrays the task reads every step."""
+
+    def __init__(self, kinds: tuple[str, ...], options: scene.SceneOptions = scene.SceneOptions()):
+        # Each simulator owns its model, so a user editing env.unwrapped.model edits only theirs.
+        self.model = copy.copy(scene.build_scene(tuple(kinds), options))
+        self.data = mujoco.MjData(self.model)
+        self.kinds = tuple(kinds)
+        self.instances = instance_names(self.kinds)
+        m = self.model
+        body = mujoco.mjtObj.mjOBJ_BODY
+        self._ee_body = _ids(m, body, [scene.EE_BODY])[0]
+        self._free_bodies = _ids(m, body, [scene.BOTTOM_BOX, scene.TOP_BOX]
+                                 + [scene.object_body(n) for n in self.instances])
+        jnt = m.body_jntadr[self._free_bodies]
+        self._qpos_adr = m.jnt_qposadr[jnt]
+        self._qvel_index = m.jnt_dofadr[jnt][:, None] + np.arange(3)
+        arm_joints = _ids(m, mujoco.mjtObj.mjOBJ_JOINT, scene.ARM_JOINTS)
+        finger_joints = _ids(m, mujoco.mjtObj.mjOBJ_JOINT, scene.FINGER_JOINTS)
+        self._arm_qpos = m.jnt_qposadr[arm_joints]
+        self._finger_qpos = m.jnt_qposadr[finger_joints]
+        self._arm_dofs = m.jnt_dofadr[arm_joints]
+        self._arm_actuators = _ids(m, mujoco.mjtObj.mjOBJ_ACTUATOR, scene.ARM_ACTUATORS)
+        self._finger_actuators = _ids(m, mujoco.mjtObj.mjOBJ_ACTUATOR, scene.FINGER_ACTUATORS)
+        self._mocap = m.body_mocapid[_ids(m, body, [scene.MOCAP_BODY])[0]]
+        self._suction = _ids(m, mujoco.mjtObj.mjOBJ_EQUALITY, [scene.SUCTION_WELD])[0]
+        self._suction_site = _ids(m, mujoco.mjtObj.mjOBJ_SITE, [scene.SUCTION_SITE])[0]
+        self._gripper_geoms = _ids(m, mujoco.mjtObj.mjOBJ_GEOM, scene.GRIPPER_COLLISION_GEOMS)
+        self._bottom_geoms = np.flatnonzero(m.geom_bodyid == self._free_bodies[0])
+        # Collision geoms of every free body, grouped by body in token order, for the AABBs.
+        groups = [np.flatnonzero((m.geom_bodyid == b) & (m.geom_contype | m.geom_conaffinity > 0))
+                  for b in self._free_bodies]
+        self._aabb_geoms = np.concatenate(groups)
+        self._aabb_starts = np.cumsum([0] + [len(g) for g in groups[:-1]])
+        self._one_geom_each = all(len(g) == 1 for g in groups)
+        self._aabb_local_centre = m.geom_aabb[self._aabb_geoms, :3].copy()
+        self._aabb_local_half = m.geom_aabb[self._aabb_geoms, 3:].copy()
+        self._home = self._settle_home()
+        self._warnings = np.zeros(len(_WARNINGS_UNSTABLE), dtype=int)
+        self.renderer = None
+
+    # --- reset -----------------------------------------------------------------------------
+
+    def _settle_home(self) -> tuple[np.ndarray, np.ndarray]:
+        """Arm joint state after the reference's hand reset (50 control steps to HAND_HOME).
+
+        It does not depend on the episode (the objects are parked away from the arm), so it
+        is simulated once per model and replayed by ``reset_arm``.
+        """
+        self._reset_data()
+        for _ in range(HAND_RESET_STEPS):
+            self.set_target(HAND_HOME)
+            self.step_physics()
+        return self.data.qpos.copy(), self.data.qvel.copy()
+
+    def _reset_data(self) -> None:
+        m, d = self.model, self.data
+        mujoco.mj_resetData(m, d)
+        d.qpos[self._arm_qpos] = ARM_HOME_QPOS
+        d.qpos[self._finger_qpos] = FINGER_HOME_QPOS
+        d.ctrl[self._finger_actuators] = FINGERS_CLOSED
+        d.eq_active[self._suction] = 0
+        d.mocap_quat[self._mocap] = scene.GRIPPER_DOWN_QUAT
+        d.mocap_pos[self._mocap] = HAND_HOME
+        mujoco.mj_forward(m, d)
+
+    def reset(self, box_positions: np.ndarray, object_positions: np.ndarray) -> None:
+        """Start an episode: arm at its home pose, bodies at the given resting positions (m).
+
+        Orientations are the identity and velocities zero.
+        """
+        self._reset_data()
+        d = self.data
+        qpos, qvel = self._home
+        d.qpos[:] = qpos
+        d.qvel[:] = qvel
+        positions = np.concatenate([box_positions, object_positions.reshape(-1, 3)])
+        d.qpos[self._qpos_adr[:, None] + np.arange(3)] = positions
+        d.qpos[self._qpos_adr[:, None] + np.arange(3, 7)] = (1.0, 0.0, 0.0, 0.0)
+        d.qvel[self._qvel_index] = 0.0
+        d.qvel[self._qvel_index + 3] = 0.0
+        d.time = 0.0
+        mujoco.mj_forward(self.model, d)
+        self._warnings[:] = [d.warning[w].number for w in _WARNINGS_UNSTABLE]
+
+    def suction_position(self) -> np.ndarray:
+        return self.data.site_xpos[self._suction_site].copy()
+
+    def gripper_touches_bottom_box(self) -> bool:
+        d = self.data
+        if d.ncon == 0:
+            return False
+        geom = d.contact.geom[: d.ncon]
+        gripper = np.isin(geom, self._gripper_geoms)
+        bottom = np.isin(geom, self._bottom_geoms)
+        return bool(((gripper[:, 0] & bottom[:, 1]) | (gripper[:, 1] & bottom[:, 0])).any())
+
+    def attach(self) -> None:
+        """Switch the suction weld on: the grip site is pulled onto the suction site."""
+        self.data.eq_active[self._suction] = 1
+
+    @property
+    def attached(self) -> bool:
+        return bool(self.data.eq_active[self._suction])
+
+    # --- control ---------------------------------------------------------------------------
+
+    @property
+    def target(self) -> np.ndarray:
+        return self.data.mocap_pos[self._mocap]
+
+    def set_target(self, position: np.ndarray) -> None:
+        self.data.mocap_pos[self._mocap] = np.clip(position, MOCAP_LOW, MOCAP_HIGH)
+
+    def move_target(self, action: np.ndarray) -> None:
+        """Move the mocap target by ``ACTION_SCALE * action`` (m), clipped to the workspace."""
+        self.set_target(self.data.mocap_pos[self._mocap] + ACTION_SCALE * action)
+
+    def step_physics(self) -> None:
+        d = self.data
+        # Gravity and Coriolis compensation, held for the whole control step (as the reference).
+        d.ctrl[self._arm_actuators] = d.qfrc_bias[self._arm_dofs]
+        mujoco.mj_step(self.model, d, SUBSTEPS)
+
+    def stable(self) -> bool:
+        """False once the physics blew up: non-finite state or a MuJoCo bad-state warning."""
+        d = self.data
+        numbers = [d.warning[w].number for w in _WARNINGS_UNSTABLE]
+        if numbers != list(self._warnings):
+            return False
+        return bool(np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all())
+
+    # --- read-out --------------------------------------------------------------------------
+
+    @property
+    def ee_position(self) -> np.ndarray:
+        return self.data.xpos[self._ee_body].copy()
+
+    def read(self) -> SceneState:
+        d = self.data
+        rotation = d.geom_xmat[self._aabb_geoms].reshape(-1, 3, 3)
+        centre = d.geom_xpos[self._aabb_geoms] + np.einsum("nij,nj->ni", rotation, self._aabb_local_centre)
+        half = np.einsum("nij,nj->ni", np.abs(rotation), self._aabb_local_half)
+        if not self._one_geom_each:
+            low = np.minimum.reduceat(centre - half, self._aabb_starts)
+            high = np.maximum.reduceat(centre + half, self._aabb_starts)
+            centre, half = (low + high) / 2, (high - low) / 2
+        position = d.xpos[self._free_bodies]
+        velocity = d.qvel[self._qvel_index]
+        return SceneState(
+            ee_position=d.xpos[self._ee_body].copy(),
+            box_position=position[:2], box_velocity=velocity[:2],
+            box_centre=centre[:2], box_half=half[:2],
+            object_position=position[2:], object_velocity=velocity[2:],
+            object_centre=centre[2:], object_half=half[2:],
+        )
+
+    def resting_half_extents(self) -> np.ndarray:
+        """(N+2, 3) AABB half-extents of boxes and objects at identity orientation (m)."""
+        if self._one_geom_each:
+            return self._aabb_local_half.copy()
+        rows = []
+        for start, stop in zip(self._aabb_starts, list(self._aabb_starts[1:]) + [len(self._aabb_geoms)]):
+            local_pos = self.model.geom_pos[self._aabb_geoms[start:stop]] + self._aabb_local_centre[start:stop]
+            low = (local_pos - self._aabb_local_half[start:stop]).min(0)
+            high = (local_pos + self._aabb_local_half[start:stop]).max(0)
+            rows.append((high - low) / 2)
+        return np.array(rows)
+
+    def resting_bottom_offset(self) -> np.ndarray:
+        """(N+2,) height of each body origin above its lowest point at identity orientation (m)."""
+        lows = []
+        stops = list(self._aabb_starts[1:]) + [len(self._aabb_geoms)]
+        for start, stop in zip(self._aabb_starts, stops):
+            geoms = self._aabb_geoms[start:stop]
+            z = self.model.geom_pos[geoms, 2] + self._aabb_local_centre[start:stop, 2]
+            lows.append(-(z - self._aabb_local_half[start:stop, 2]).min())
+        return np.array(lows)
+
+    def render(self, camera: str = "front", width: int = 256, height: int = 256) -> np.ndarray:
+        if camera not in scene.CAMERAS:
+            raise ValueError(f"unknown camera {camera!r}; valid cameras: {', '.join(scene.CAMERAS)}")
+        if self.renderer is None or (self.renderer.width, self.renderer.height) != (width, height):
+            self.close_renderer()
+            self.renderer = mujoco.Renderer(self.model, height=height, width=width)
+        self.renderer.update_scene(self.data, camera=camera)
+        return self.renderer.render()
+
+    def close_renderer(self) -> None:
+        if self.renderer is not None:
+            self.renderer.close()
+            self.renderer = None
