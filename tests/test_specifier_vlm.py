@@ -269,3 +269,33 @@ def test_scene_without_image_is_refused(server):
     with pytest.raises(SpecifierError, match="needs an image"):
         _specifier(server).specify(SceneDescription(NAMES))
     assert server.requests == []
+
+
+def test_specify_command_with_the_vlm_backend(server, tmp_path, monkeypatch, capsys):
+    from PIL import Image
+
+    from vltsafe_bench.specifiers.commands import main
+
+    path = tmp_path / "scene.png"
+    Image.fromarray(np.zeros((16, 16, 3), np.uint8)).save(path)
+    monkeypatch.setenv("OPENAI_API_KEY", KEY)
+    argv = ["specify", "--image", str(path), "--objects", *NAMES, "--backend", "vlm",
+            "--model", "test-vlm", "--base-url", server.base_url, "--retries", "0"]
+    server.replies = [(200, completion(answer()))]
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    assert "goal: top_goal" in out and "why toy_sheep" in out and KEY not in out
+
+    server.replies = [(200, completion(None, refusal="no"))]
+    assert main(argv) == 1
+    err = capsys.readouterr().err
+    assert "refused" in err and KEY not in err
+    assert main([*argv, "--fallback"]) == 0
+    assert "offline (fallback)" in capsys.readouterr().out
+
+    n_requests = len(server.requests)
+    assert main([*argv, "--dry-run"]) == 0
+    request = json.loads(capsys.readouterr().out)
+    assert len(server.requests) == n_requests  # a dry run sends nothing
+    assert request["response_format"]["json_schema"]["strict"] is True
+    assert "characters)" in request["messages"][1]["content"][1]["image_url"]["url"]

@@ -25,12 +25,13 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from vltsafe_bench.core.features import CONSTRAINT_TYPES, POSITION
+from vltsafe_bench.eval.metrics import wilson_interval
 
 from .interface import ConstraintSpecifier, OracleSpecifier
 from .scene import describe_scene, reset_options_from
 
 __all__ = ["SceneSpec", "EpisodePair", "SpecifierEvaluation", "evaluate_specifier",
-           "load_scenes", "wilson_interval"]
+           "load_scenes"]
 
 SCENES_FILE = "specifier_scenes.json"
 
@@ -60,17 +61,6 @@ def load_scenes(path: str | Path | None = None, env_ids: Sequence[str] | None = 
             raise ValueError(f"env ids {missing} are not in the scenes file; it has {known}")
         scenes = tuple(s for s in scenes if s.env_id in env_ids)
     return scenes
-
-
-def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
-    """Wilson score interval of a binomial proportion (95 % by default), as fractions."""
-    if n == 0:
-        return (math.nan, math.nan)
-    p = successes / n
-    denom = 1.0 + z * z / n
-    centre = (p + z * z / (2 * n)) / denom
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
-    return (max(0.0, centre - half), min(1.0, centre + half))
 
 
 @dataclass(frozen=True)
