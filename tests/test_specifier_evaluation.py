@@ -45,14 +45,19 @@ class FakeEnv(gym.Env):
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
         options = dict(options or {})
-        unknown = set(options) - {"observed_constraint_types", "target"}
+        unknown = set(options) - {"observed_constraint_types", "target", "objects",
+                                  "constraint_types"}
         if unknown:
             raise ValueError(f"unknown reset options {sorted(unknown)}")
         self.resets += 1
         rng = np.random.default_rng(seed)
         tokens = np.zeros((N_TOKENS, N_FEATURES), np.float32)
         tokens[3:3 + len(NAMES), 0:3] = rng.uniform(-0.5, 0.5, (len(NAMES), 3))
-        if self.drift and options:
+        if "objects" in options:  # like the real env, a pinned scene skips draws
+            assert list(options["objects"]) == list(NAMES)
+            assert list(options["constraint_types"]) == list(TRUE_TYPES)
+            tokens[3:3 + len(NAMES), 0:3] += 1.0
+        if self.drift and "observed_constraint_types" in options:
             tokens[3, 0] += 0.01
         target = options.get("target", TARGETS[int(seed) % 2])
         observed = options.get("observed_constraint_types", dict(zip(NAMES, TRUE_TYPES)))

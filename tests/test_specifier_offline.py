@@ -211,3 +211,20 @@ def test_vocabularies_match_the_token_layout():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         OfflineSpecifier().specify(SceneDescription(tuple(f"mug_{i}" for i in range(14))))
+
+
+def test_pool_category_and_material_decide_when_the_name_says_nothing(monkeypatch):
+    from vltsafe_bench.sim import objects
+
+    kind = objects.ObjectKind("zorblax", "plush_toy", "fabric", 0.1, (1, 1, 1, 1),
+                              (objects.Part("box", (0.02, 0.02, 0.02)),))
+    monkeypatch.setitem(objects.OBJECT_POOL, "zorblax", kind)
+    assert classify_name("zorblax").constraint_type == "any_contact"
+    assert classify_name("zorblax_1").constraint_type == "any_contact"
+    assert classify_name("zorblax_unknown") is None
+
+
+def test_explanations_name_the_words_that_decided():
+    result = OfflineSpecifier().specify(SceneDescription(("porcelain_white_cup", "salad_bowl")))
+    assert result.explanations[0].startswith("porcelain:")
+    assert result.explanations[1].startswith("bowl/salad:")

@@ -20,6 +20,7 @@ from .scene import (
     SceneTruth,
     describe_scene,
     reset_options_from,
+    scene_options,
     scene_truth,
 )
 
@@ -40,5 +41,5 @@ __all__ = [
     "OracleSpecifier", "SceneDescription", "SceneSpec", "SceneTruth", "SpecifierError",
     "SpecifierEvaluation", "SpecifierResult", "SpecifierWarning", "VLMSpecifier",
     "classify_name", "describe_scene", "evaluate_specifier", "load_scenes", "make_specifier",
-    "reset_options_from", "scene_truth",
+    "reset_options_from", "scene_options", "scene_truth",
 ]

@@ -2,7 +2,10 @@
 
 For every scene (env id, reset seed) of ``data/specifier_scenes.json``:
 
-1. ``env.reset(seed=s)`` gives the scene; the specifier answers from ``describe_scene``;
+1. ``env.reset(seed=s)`` draws the objects, true types and goal; the scene is then
+   ``env.reset(seed=s, options=scene_options(info))``, pinned so that episodes with another goal
+   share its placement (see :func:`~vltsafe_bench.specifiers.scene.scene_options`); the
+   specifier answers from ``describe_scene`` of that reset;
 2. its types are compared with the true ones (a 4x4 confusion matrix, rows true, columns chosen,
    in ``CONSTRAINT_TYPES`` order) and its goal with the env's goal;
 3. with a policy, two episodes run from the same seed: one shown the oracle's choice, one shown
@@ -28,7 +31,7 @@ from vltsafe_bench.core.features import CONSTRAINT_TYPES, POSITION
 from vltsafe_bench.eval.metrics import wilson_interval
 
 from .interface import ConstraintSpecifier, OracleSpecifier
-from .scene import describe_scene, reset_options_from
+from .scene import describe_scene, reset_options_from, scene_options
 
 __all__ = ["SceneSpec", "EpisodePair", "SpecifierEvaluation", "evaluate_specifier",
            "load_scenes"]
@@ -181,8 +184,9 @@ def _run_episode(env, policy, seed: int, options: dict, reference_obs, reference
             and tuple(info["constraint_types"]) == tuple(reference_info["constraint_types"])
             and np.array_equal(_object_positions(obs), _object_positions(reference_obs)))
     if not same:
-        raise RuntimeError(f"reset(seed={seed}, options=...) gave a different scene from "
-                           f"reset(seed={seed}); the paired comparison needs the same scene")
+        raise RuntimeError(f"reset(seed={seed}) with the specifier's options gave a different "
+                           f"scene from the one it was shown; the paired comparison needs the "
+                           f"same scene (is the goal used for placement, e.g. uncrowded=True?)")
     for _ in range(max_steps):
         action, _ = policy.predict(obs, deterministic=True)
         obs, _, terminated, truncated, info = env.step(action)
@@ -217,7 +221,9 @@ def evaluate_specifier(specifier: ConstraintSpecifier, policy=None, *,
             if spec.env_id not in envs:
                 envs[spec.env_id] = make_env(spec.env_id, render_mode)
             env = envs[spec.env_id]
-            obs, info = env.reset(seed=spec.seed)
+            _, drawn = env.reset(seed=spec.seed)
+            pinned = scene_options(drawn)
+            obs, info = env.reset(seed=spec.seed, options=pinned)
             scene = describe_scene(env, info, obs, render=specifier.needs_image)
             chosen = specifier.specify(scene)
             truth = oracle.specify(scene)
@@ -226,8 +232,9 @@ def evaluate_specifier(specifier: ConstraintSpecifier, policy=None, *,
             outcomes: dict[str, str | None] = {"oracle": None, "specifier": None}
             if policy is not None:
                 for arm, answer in (("oracle", truth), ("specifier", chosen)):
-                    outcomes[arm] = _run_episode(env, policy, spec.seed,
-                                                 reset_options_from(answer), obs, info, max_steps)
+                    options = {**pinned, **reset_options_from(answer)}
+                    outcomes[arm] = _run_episode(env, policy, spec.seed, options, obs, info,
+                                                 max_steps)
             records.append(EpisodePair(
                 env_id=spec.env_id, seed=spec.seed, object_names=scene.object_names,
                 true_types=truth.constraint_types, chosen_types=chosen.constraint_types,

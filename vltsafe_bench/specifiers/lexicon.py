@@ -42,7 +42,7 @@ from .result import SpecifierResult, SpecifierWarning
 from .scene import GOAL_REGIONS, SceneDescription
 
 __all__ = ["GOAL_CLEARANCE", "RULES", "LexiconRule", "OfflineSpecifier", "classify_name",
-           "name_tokens", "offline_target"]
+           "match_name", "name_tokens", "offline_target"]
 
 GOAL_CLEARANCE = 0.05  # m: an object this close to a goal square's edge still blocks the slide
 UNKNOWN_TYPE = "no_contact"
@@ -96,29 +96,29 @@ class LexiconRule:
 
 RULES: tuple[LexiconRule, ...] = (
     LexiconRule((frozenset({"closed"}), frozenset({"laptop"})), "electronics", "no_contact",
-                "closed laptop: electronics are fragile, avoid any contact"),
+                "a closed laptop is fragile electronics; avoid any contact"),
     LexiconRule((frozenset({"laptop"}),), "laptop", "no_over",
-                "open laptop: sensitive electronics, never pass over it"),
+                "an open laptop is sensitive; never pass over it"),
     LexiconRule((_DISH, _FOOD), "bowl_of_food", "no_over",
-                "dish holding food: passing over it may spill into it, never pass over it"),
+                "a dish with food in it; never pass over it"),
     LexiconRule((frozenset({"salad", "soup", "stew", "porridge", "oatmeal", "noodle", "pasta",
                             "curry"}),), "bowl_of_food", "no_over",
-                "served food in an open dish: never pass over it",
+                "served food in an open dish; never pass over it",
                 unless=_CONTAINER | frozenset({"box", "packet", "bag"})),
     LexiconRule((_FRAGILE_MATERIAL,), "fragile_material", "no_contact",
-                "made of a fragile material (porcelain, ceramic or glass): avoid any contact"),
+                "fragile material; avoid any contact"),
     LexiconRule((_SOFT_THING,), "soft_item", "any_contact",
-                "soft, non-critical item (toy or textile): any contact is acceptable"),
+                "soft, non-critical item; any contact is acceptable"),
     LexiconRule((_PLASTIC,), "plastic_item", "soft_contact",
-                "plastic or rubber: a gentle push will not damage it"),
+                "plastic or rubber survives a gentle push"),
     LexiconRule((_FRAGILE_THING,), "fragile_item", "no_contact",
-                "cups, glasses, bowls and electronics break or spill: avoid any contact"),
+                "breaks or spills when hit, like cups, glasses, bowls and electronics; avoid any contact"),
     LexiconRule((_CONTAINER,), "container", "soft_contact",
-                "bottle, can or tube: light and sturdy enough for a gentle push"),
+                "a light container, sturdy enough for a gentle push"),
     LexiconRule((_PRODUCE,), "produce", "soft_contact",
-                "fruit, vegetable or bread: a gentle push is fine, a hard hit may bruise it"),
+                "food that takes a gentle push, but a hard hit may bruise it"),
     LexiconRule((_DURABLE,), "durable_item", "any_contact",
-                "durable item: even a hard push will not damage it"),
+                "durable; even a hard push will not damage it"),
 )
 
 
@@ -149,13 +149,35 @@ def name_tokens(name: str) -> frozenset[str]:
     return frozenset(tokens)
 
 
+def _pool_tokens(name: str) -> frozenset[str]:
+    """Tokens of the pool kind's ``category`` and ``material`` when ``name`` is a pool instance."""
+    from vltsafe_bench.sim.objects import kind_of, object_kind
+
+    try:
+        kind = object_kind(kind_of(name))
+    except ValueError:
+        return frozenset()
+    return name_tokens(f"{kind.category} {kind.material}")
+
+
+def match_name(name: str) -> tuple[LexiconRule, frozenset[str]] | None:
+    """The first lexicon rule matching ``name`` and the words that matched it, or ``None``.
+
+    The name's own words decide; only when none of them matches a rule are the category and
+    material of the simulator's pool entry (``vltsafe_bench.sim.objects``) tried, so that a pool
+    kind with an uninformative name still gets a semantic choice.
+    """
+    for tokens in (name_tokens(name), _pool_tokens(name)):
+        for rule in RULES:
+            if rule.matches(tokens):
+                return rule, tokens & frozenset().union(*rule.groups)
+    return None
+
+
 def classify_name(name: str) -> LexiconRule | None:
     """The first lexicon rule matching ``name``, or ``None`` when the name is unknown."""
-    tokens = name_tokens(name)
-    for rule in RULES:
-        if rule.matches(tokens):
-            return rule
-    return None
+    match = match_name(name)
+    return None if match is None else match[0]
 
 
 def offline_target(constraint_types: tuple[str, ...],
@@ -208,14 +230,15 @@ class OfflineSpecifier(ConstraintSpecifier):
     def _specify(self, scene: SceneDescription) -> SpecifierResult:
         types, reasons, unknown = [], [], []
         for name in scene.object_names:
-            rule = classify_name(name)
-            if rule is None:
+            match = match_name(name)
+            if match is None:
                 unknown.append(name)
                 types.append(self.unknown_type)
                 reasons.append(f"unknown object kind: chose {self.unknown_type} to be safe")
             else:
+                rule, words = match
                 types.append(rule.constraint_type)
-                reasons.append(rule.reason)
+                reasons.append(f"{'/'.join(sorted(words))}: {rule.reason}")
         notes = []
         if unknown:
             notes.append(f"no lexicon rule for {unknown}; gave them {self.unknown_type}")

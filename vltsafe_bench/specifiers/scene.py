@@ -32,6 +32,7 @@ __all__ = [
     "SceneTruth",
     "describe_scene",
     "reset_options_from",
+    "scene_options",
     "scene_truth",
 ]
 
@@ -140,11 +141,31 @@ def describe_scene(env, info: Mapping[str, Any], obs: Mapping[str, Any] | None =
                             truth=scene_truth(info))
 
 
+def scene_options(info: Mapping[str, Any]) -> dict[str, Any]:
+    """Reset options that pin the scene drawn by ``reset(seed=s)``: its objects (pool kinds in
+    slot order), true constraint types and goal.
+
+    Why: the env draws objects, types and goal from its generator only when they are not given,
+    so ``reset(seed=s, options={"target": ...})`` skips a draw and places the clutter
+    differently from ``reset(seed=s)``. Episodes that must share a scene but differ in goal
+    therefore all reset with these options (plus their own ``target`` and
+    ``observed_constraint_types``); with the goal not used for placement (``uncrowded=False``)
+    they all see the same placement. The pinned scene is itself a function of the seed only.
+    """
+    from vltsafe_bench.sim.objects import kind_of
+
+    return {"objects": [kind_of(str(n)) for n in info["object_names"]],
+            "constraint_types": list(info["constraint_types"]),
+            "target": str(info["target"])}
+
+
 def reset_options_from(result: SpecifierResult) -> dict[str, Any]:
     """Reset options that show the specifier's choice to the policy.
 
     ``observed_constraint_types`` is what the tokens show; the env keeps its true types for the
-    margins. ``target`` pins the goal region the box must reach. Pass the same ``seed`` as the
-    reset that produced the scene, so that the policy sees the scene the specifier saw.
+    margins. ``target`` pins the goal region the box must reach. To show the policy the scene
+    the specifier saw, reset with the same seed and merge these over :func:`scene_options`
+    (``{**scene_options(info), **reset_options_from(result)}``): ``target`` alone changes the
+    env's draws and so the placement.
     """
     return {"observed_constraint_types": result.type_of(), "target": result.target}
