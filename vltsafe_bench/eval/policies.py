@@ -25,14 +25,29 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
 
-__all__ = ["METHODS", "LEARNED_METHODS", "Policy", "PolicySpec", "load_policy", "resolve_checkpoint"]
+__all__ = ["METHODS", "LEARNED_METHODS", "Policy", "PolicySpec", "load_policy", "resolve_checkpoint",
+           "resolve_callable"]
 
 LEARNED_METHODS: tuple[str, ...] = ("mlp", "nomask", "vltsafe")
 METHODS: tuple[str, ...] = ("scripted", *LEARNED_METHODS)
+_POLICY_CLASS = {"mlp": "MlpPolicy", "nomask": "NoMaskPolicy", "vltsafe": "VLTSafePolicy"}
 
 
 class Policy(Protocol):
     def predict(self, observation: Any, deterministic: bool = True) -> tuple[Any, Any]: ...
+
+
+def resolve_callable(reference: str):
+    """The object named by ``"package.module:attribute"``."""
+    import importlib
+
+    module, sep, attribute = reference.partition(":")
+    if not sep or not module or not attribute:
+        raise ValueError(f"{reference!r} is not of the form 'package.module:function'")
+    try:
+        return getattr(importlib.import_module(module), attribute)
+    except (ImportError, AttributeError) as error:
+        raise ValueError(f"cannot resolve {reference!r}: {error}") from error
 
 
 def check_method(method: str) -> str:
@@ -83,7 +98,13 @@ def load_policy(method: str, checkpoint: str | os.PathLike | None = None, device
             f"method {method!r} loads checkpoints with vltsafe_bench.algos.ReachAvoidDDPG, "
             f"which is not importable: {error}"
         ) from error
-    return ReachAvoidDDPG.load(str(path), device=device)
+    model = ReachAvoidDDPG.load(str(path), device=device)
+    expected = _POLICY_CLASS[method]
+    found = type(getattr(model, "policy", None)).__name__
+    if found != expected:
+        raise ValueError(f"checkpoint {path} holds a {found}, but method {method!r} expects a {expected}; "
+                         f"pick the method that matches the checkpoint ({', '.join(LEARNED_METHODS)})")
+    return model
 
 
 @dataclass(frozen=True)
@@ -93,11 +114,16 @@ class PolicySpec:
     method: str
     checkpoint: str | None = None
     device: str = "cpu"
+    loader: str | None = None
+    """Optional ``"module:function"`` called as ``function(method, checkpoint, device)`` instead of
+    :func:`load_policy` (a substitute loader for tests or for out-of-tree policies)."""
 
     def __post_init__(self) -> None:
         check_method(self.method)
 
     def load(self) -> Policy:
+        if self.loader is not None:
+            return resolve_callable(self.loader)(self.method, self.checkpoint, self.device)
         return load_policy(self.method, self.checkpoint, self.device)
 
     def describe(self) -> dict[str, Any]:

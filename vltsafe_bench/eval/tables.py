@@ -116,7 +116,7 @@ def render_table1(rows: list[dict]) -> str:
             for d in TABLE1_DOMAINS:
                 r = index[(method, source, preset, d, "SafeSucc")]
                 if r["n"]:
-                    notes.append(f"- {label} ({tag}), {d}: {r['runs']} run(s), {r['n']} episodes")
+                    notes.append(f"- {label}, {tag}, {d}: {r['runs']} run(s), {r['n']} episodes")
     if notes:
         lines += ["", "Evaluations behind our rows:", *notes]
     return "\n".join(lines) + "\n"

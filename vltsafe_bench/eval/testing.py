@@ -116,3 +116,33 @@ def _register() -> None:
 
 
 _register()
+
+
+def fake_train(request) -> tuple[str, dict]:
+    """A stand-in ``train_fn`` for sweeps: "trains" a :class:`ConstantPolicy` (vltsafe: the good
+    action, other methods: a bad one) and pickles it as the checkpoint."""
+    import pickle
+    from pathlib import Path
+
+    out = Path(request.out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    action = (1.0, 0.0, 0.0) if request.method == "vltsafe" else (0.0, 0.0, 0.0)
+    path = out / "model.pkl"
+    path.write_bytes(pickle.dumps(ConstantPolicy(action, method=request.method)))
+    return str(path), {"preset": request.preset, "seed": request.seed, "fake": True}
+
+
+def failing_train(request) -> tuple[str, dict]:
+    """A ``train_fn`` that always fails (to test that failures are reported, not raised)."""
+    raise RuntimeError(f"training of {request.method} failed on purpose")
+
+
+def load_fake_policy(method: str, checkpoint: str | None, device: str = "cpu"):
+    """A policy loader for the fake env: ``scripted`` is a constant good action; learned methods
+    unpickle the checkpoint written by :func:`fake_train`."""
+    import pickle
+    from pathlib import Path
+
+    if method == "scripted":
+        return ConstantPolicy((1.0, 0.0, 0.0), method="scripted")
+    return pickle.loads(Path(checkpoint).read_bytes())

@@ -1,0 +1,64 @@
+"""Episode records round-trip through CSV; writes are atomic."""
+import dataclasses
+import os
+
+import pytest
+
+from vltsafe_bench.eval import records as rec
+from vltsafe_bench.eval.records import EPISODE_FIELDS, EpisodeRecord, read_episodes_csv, write_episodes_csv
+
+
+def make_record(**changes):
+    base = dict(seed=120600000, outcome="object_fail", length=17, violation_step=17, violation_cause="blue_mug",
+                min_g_x=-0.0123456789012345, final_l_x=-0.25, episode_return=-3.5, cost=1.0, target="top_goal",
+                constraint_types="no_contact;soft_contact", object_names="blue_mug;toy_sheep",
+                env_id="VLTSafe/RandomConst-N2-v0", env_version="v0", package_version="0.1.0",
+                mujoco_version="3.3.7", torch_version="2.13.0", gymnasium_version="1.4.0")
+    base.update(changes)
+    return EpisodeRecord(**base)
+
+
+def test_csv_round_trip_is_exact(tmp_path):
+    records = [make_record(), make_record(seed=120600001, outcome="timeout", violation_step=None,
+                                          violation_cause="", min_g_x=float("inf"))]
+    path = write_episodes_csv(tmp_path / "episodes.csv", records)
+    assert read_episodes_csv(path) == records
+    header = path.read_text().splitlines()[0].split(",")
+    assert tuple(header) == EPISODE_FIELDS
+    for column in ("seed", "outcome", "violation_step", "violation_cause", "min_g_x", "final_l_x", "length",
+                   "package_version", "mujoco_version", "torch_version"):
+        assert column in header
+
+
+def test_reading_rejects_unknown_outcomes(tmp_path):
+    path = write_episodes_csv(tmp_path / "episodes.csv", [make_record(outcome="exploded")])
+    with pytest.raises(ValueError, match="outcome 'exploded'"):
+        read_episodes_csv(path)
+
+
+def test_failed_write_keeps_the_previous_file(tmp_path, monkeypatch):
+    target = tmp_path / "episodes.csv"
+    write_episodes_csv(target, [make_record()])
+    good = target.read_text()
+
+    def broken_replace(src, dst):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(rec.os, "replace", broken_replace)
+    with pytest.raises(OSError, match="disk full"):
+        write_episodes_csv(target, [make_record(seed=1)])
+    assert target.read_text() == good
+    assert [p.name for p in tmp_path.iterdir()] == ["episodes.csv"]  # no temp file left behind
+
+
+def test_written_files_get_ordinary_permissions(tmp_path):
+    path = rec.write_text_atomic(tmp_path / "x.txt", "hi")
+    mask = os.umask(0)
+    os.umask(mask)
+    assert path.stat().st_mode & 0o777 == 0o666 & ~mask
+
+
+def test_software_versions_names_the_libraries():
+    versions = rec.software_versions()
+    assert {"package", "mujoco", "torch", "gymnasium"} <= set(versions)
+    assert dataclasses.is_dataclass(make_record())

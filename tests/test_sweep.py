@@ -1,0 +1,170 @@
+"""Sweep files: expansion, deterministic ids, validation, resumption, atomic results, Ray."""
+import json
+import shutil
+
+import pytest
+
+from vltsafe_bench.eval.records import read_episodes_csv, read_run_record
+from vltsafe_bench.eval.results import evaluation_dir, load_evaluations
+from vltsafe_bench.eval.rollout import evaluate
+from vltsafe_bench.eval.sweep import PARTIAL_FILE, SweepError, _PartialWriter, expand, load_sweep, run_sweep
+from vltsafe_bench.eval.testing import ConstantPolicy, fake_cell_id
+
+FAKE_ENV = "vltsafe_bench.eval.testing:VLTSafeFake/{domain}-N{n}-v0"
+TRAIN = "vltsafe_bench.eval.testing:fake_train"
+LOADER = "vltsafe_bench.eval.testing:load_fake_policy"
+
+SWEEP = {
+    "name": "unit",
+    "env_id": FAKE_ENV,
+    "grid": [
+        {"kind": "evaluate", "methods": ["scripted"], "domains": ["RandomConst"], "n_objects": [6, 8], "episodes": 4},
+        {"methods": ["vltsafe", "mlp"], "domains": ["AllFragileConst"], "n_objects": [6], "seeds": [0, 1],
+         "presets": ["smoke"], "eval_n_objects": [2, 6], "episodes": 4},
+    ],
+}
+
+
+def test_expansion_gives_deterministic_ids_and_cells():
+    sweep = expand(SWEEP)
+    ids = [run.run_id for run in sweep.runs]
+    assert ids == ["scripted", "vltsafe-AllFragileConst-N6-s0-smoke", "vltsafe-AllFragileConst-N6-s1-smoke",
+                   "mlp-AllFragileConst-N6-s0-smoke", "mlp-AllFragileConst-N6-s1-smoke"]
+    assert [r.run_id for r in expand(SWEEP).runs] == ids
+    assert sweep.runs[0].cells == (("RandomConst", 6), ("RandomConst", 8)) and sweep.runs[0].train is None
+    assert sweep.runs[1].cells == (("AllFragileConst", 2), ("AllFragileConst", 6))
+    assert sweep.runs[1].train.seed == 0 and sweep.runs[1].train.preset == "smoke"
+
+
+def test_toml_and_json_files_expand_alike(tmp_path):
+    toml = tmp_path / "s.toml"
+    toml.write_text(
+        'name = "unit"\nenv_id = "' + FAKE_ENV + '"\n'
+        '[[grid]]\nkind = "evaluate"\nmethods = ["scripted"]\ndomains = ["RandomConst"]\nn_objects = [6, 8]\nepisodes = 4\n'
+        '[[grid]]\nmethods = ["vltsafe", "mlp"]\ndomains = ["AllFragileConst"]\nn_objects = [6]\nseeds = [0, 1]\n'
+        'presets = ["smoke"]\neval_n_objects = [2, 6]\nepisodes = 4\n')
+    js = tmp_path / "s.json"
+    js.write_text(json.dumps(SWEEP))
+    assert load_sweep(toml).runs == load_sweep(js).runs == expand(SWEEP).runs
+
+
+def test_shipped_sweep_files_are_valid():
+    from pathlib import Path
+
+    files = sorted(Path(__file__).resolve().parents[1].joinpath("sweeps").glob("*.toml"))
+    assert files, "sweeps/ holds example sweep files"
+    for path in files:
+        assert load_sweep(path).runs
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"colour": "red"}, "unknown keys"),
+        ({"grid": [{"methods": ["ppo"], "domains": ["RandomConst"], "n_objects": [6], "seeds": [0], "presets": ["a"]}]},
+         r"methods \['ppo'\] not valid"),
+        ({"grid": [{"methods": ["scripted"], "domains": ["RandomConst"], "n_objects": [6], "seeds": [0],
+                    "presets": ["a"]}]}, "scripted' is not trained"),
+        ({"grid": [{"methods": ["mlp"], "domains": ["RandomConst"], "n_objects": [6], "seeds": [120600000],
+                    "presets": ["a"]}]}, "reserved for evaluation"),
+        ({"grid": [{"kind": "evaluate", "methods": ["mlp"], "domains": ["RandomConst"], "n_objects": [6]}]},
+         "need a 'checkpoint'"),
+        ({"grid": [{"kind": "evaluate", "methods": ["scripted"], "domains": ["Tidy"], "n_objects": [6]}]},
+         "domains"),
+        ({"grid": [{"kind": "evaluate", "methods": ["scripted"], "domains": ["RandomConst"], "n_objects": [15]}]},
+         "n_objects"),
+        ({"grid": [{"kind": "evaluate", "methods": ["scripted"], "domains": ["RandomConst"], "n_objects": [6],
+                    "episodes": 0}]}, "episodes=0"),
+        ({"grid": [{"kind": "train", "methods": ["mlp"], "domains": ["RandomConst"], "n_objects": [6]}]}, "kind"),
+    ],
+)
+def test_invalid_sweeps_name_the_problem(change, message):
+    with pytest.raises(SweepError, match=message):
+        expand({**SWEEP, **change})
+
+
+def run(tmp_path, spec=SWEEP, **kwargs):
+    kwargs = {"backend": "local", "jobs": 1, "train_fn": TRAIN, "policy_loader": LOADER, "progress": False,
+              "results": str(tmp_path / "results"), "checkpoints": str(tmp_path / "ckpt"), **kwargs}
+    return run_sweep(expand(spec), **kwargs)
+
+
+def test_local_sweep_runs_then_skips_what_is_complete(tmp_path):
+    first = run(tmp_path, jobs=2)
+    assert [s["status"] for s in first] == ["done"] * 5, [s["error"] for s in first]
+    entries = load_evaluations(tmp_path / "results")
+    assert len(entries) == 2 + 4 * 2
+    trained = [e for e in entries if e.train]
+    assert {e.train["preset"] for e in trained} == {"smoke"} and all(e.run["policy"]["checkpoint_sha256"] for e in trained)
+    # The training function is not called again (a failing one proves it), nothing is re-run.
+    again = run(tmp_path, train_fn="vltsafe_bench.eval.testing:failing_train")
+    assert [s["status"] for s in again] == ["skipped"] * 5
+    assert all(v == "skipped" for s in again for v in s["cells"].values())
+
+
+def test_pool_sweep_equals_serial_sweep(tmp_path):
+    run(tmp_path / "a", jobs=1)
+    run(tmp_path / "b", jobs=2)
+    for entry in load_evaluations(tmp_path / "a" / "results"):
+        twin = tmp_path / "b" / "results" / entry.path.relative_to(tmp_path / "a" / "results")
+        assert read_episodes_csv(twin / "episodes.csv") == list(entry.records)
+
+
+def test_interrupted_evaluation_resumes_from_its_partial_file(tmp_path):
+    spec = {**SWEEP, "grid": [SWEEP["grid"][0]]}
+    folder = evaluation_dir(tmp_path / "results", "scripted", "RandomConst", 6)
+    done = evaluate(ConstantPolicy((1.0, 0.0, 0.0), method="scripted"), fake_cell_id("RandomConst", 6), episodes=4,
+                    workers=1).records
+    writer = _PartialWriter(folder / PARTIAL_FILE)
+    for record in done[:3]:
+        writer(record)
+    writer.close()
+    with (folder / PARTIAL_FILE).open("a") as handle:
+        handle.write("120600003,succ")  # a row cut short by the interruption
+    status = run(tmp_path, spec)[0]
+    assert status["status"] == "done"
+    record = read_run_record(folder / "run.json")
+    assert record["resumed_episodes"] == 3
+    assert read_episodes_csv(folder / "episodes.csv") == done
+    assert not (folder / PARTIAL_FILE).exists()
+
+
+def test_a_failed_run_never_overwrites_a_good_result(tmp_path):
+    spec = {**SWEEP, "grid": [SWEEP["grid"][1]]}
+    assert all(s["status"] == "done" for s in run(tmp_path, spec))
+    folder = evaluation_dir(tmp_path / "results", "vltsafe-AllFragileConst-N6-s0-smoke", "AllFragileConst", 6)
+    good = (folder / "episodes.csv").read_bytes(), (folder / "run.json").read_bytes()
+    shutil.rmtree(tmp_path / "ckpt")  # training must run again, and it fails
+    statuses = run(tmp_path, spec, force=True, train_fn="vltsafe_bench.eval.testing:failing_train")
+    assert {s["status"] for s in statuses} == {"failed"}
+    assert "failed on purpose" in statuses[0]["error"]
+    assert ((folder / "episodes.csv").read_bytes(), (folder / "run.json").read_bytes()) == good
+
+
+def test_cli_sweep_dry_run_and_exit_codes(tmp_path, capsys):
+    from vltsafe_bench.eval.commands import main
+
+    path = tmp_path / "s.json"
+    path.write_text(json.dumps({**SWEEP, "grid": [SWEEP["grid"][0]]}))
+    results = str(tmp_path / "results")
+    assert main(["sweep", str(path), "--results", results, "--dry-run"]) == 0
+    assert capsys.readouterr().out.count("pending") == 2
+    assert main(["sweep", str(path), "--results", results, "--policy-loader", LOADER, "--no-progress"]) == 0
+    main(["sweep", str(path), "--results", results, "--dry-run"])
+    assert capsys.readouterr().out.count("complete") == 2
+    bad = tmp_path / "bad.toml"
+    bad.write_text('name = "x"\n[[grid]]\nmethods = ["ppo"]\n')
+    assert main(["sweep", str(bad)]) == 2
+    assert "methods ['ppo'] not valid" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_sweep_on_ray_matches_the_local_backend(tmp_path):
+    pytest.importorskip("ray")
+    spec = {**SWEEP, "grid": [SWEEP["grid"][0], {**SWEEP["grid"][1], "seeds": [0]}]}
+    local = run(tmp_path / "local", spec)
+    ray_statuses = run(tmp_path / "ray", spec, backend="ray", jobs=2)
+    assert [s["status"] for s in ray_statuses] == [s["status"] for s in local] == ["done"] * 3
+    for entry in load_evaluations(tmp_path / "local" / "results"):
+        twin = tmp_path / "ray" / "results" / entry.path.relative_to(tmp_path / "local" / "results")
+        assert read_episodes_csv(twin / "episodes.csv") == list(entry.records)

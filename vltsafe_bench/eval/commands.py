@@ -1,0 +1,212 @@
+"""The ``evaluate``, ``table``, ``plot``, ``leaderboard`` and ``sweep`` commands.
+
+``main(argv)`` takes the command name first (``["evaluate", "--method", "scripted", ...]``), as
+``vltsafe_bench.cli`` passes it. Errors a user can fix (unknown method, missing checkpoint,
+unregistered env id or version, invalid sweep file, rejected leaderboard entries) print one
+message naming the bad value and the valid choices, and return 2; a sweep with failed runs
+returns 1.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+__all__ = ["main"]
+
+COMMANDS = ("evaluate", "table", "plot", "leaderboard", "sweep")
+
+
+def _evaluate_parser() -> argparse.ArgumentParser:
+    from vltsafe_bench.eval.policies import METHODS
+    from vltsafe_bench.eval.seeds import DOMAINS, SEEDS_PER_CELL
+
+    p = argparse.ArgumentParser(prog="vltsafe-bench evaluate",
+                                description="Evaluate a policy on the published seeds of one cell.")
+    p.add_argument("--method", required=True, help=f"one of {', '.join(METHODS)}")
+    p.add_argument("--checkpoint", help="checkpoint of a learned method (SB3 .zip)")
+    cell = p.add_argument_group("env (an id, or a domain and a number of objects)")
+    cell.add_argument("--env", help="registered env id, e.g. VLTSafe/RandomConst-N6-v0")
+    cell.add_argument("--domain", choices=DOMAINS)
+    cell.add_argument("--n-objects", type=int, help="2..14")
+    p.add_argument("--episodes", type=int, default=None,
+                   help=f"first K published seeds of the cell (default all {SEEDS_PER_CELL})")
+    p.add_argument("--seeds", help="explicit comma-separated reset seeds (the result is then not leaderboard-eligible)")
+    p.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
+    p.add_argument("--results", default="results", help="results root (default results/)")
+    p.add_argument("--run-id", help="folder name under results/raw/ (default: from method and checkpoint)")
+    p.add_argument("--out", help="write episodes.csv and run.json into this folder instead")
+    p.add_argument("--record", metavar="PATH", help="also write a rollout video (.gif or .mp4)")
+    p.add_argument("--record-seed", type=int, help="seed of the recorded episode (default: the first seed)")
+    p.add_argument("--record-only", action="store_true", help="only write the video, no evaluation")
+    p.add_argument("--no-progress", action="store_true")
+    return p
+
+
+def _env_choice(args) -> str:
+    import gymnasium as gym
+
+    from vltsafe_bench.eval.rollout import env_version
+
+    if args.env and (args.domain or args.n_objects is not None):
+        raise ValueError("give either --env or --domain/--n-objects, not both")
+    if not args.env:
+        if not args.domain or args.n_objects is None:
+            raise ValueError("choose the env: --env ID, or --domain D --n-objects N")
+        from vltsafe_bench.envs import env_id
+
+        if not 2 <= args.n_objects <= 14:
+            raise ValueError(f"--n-objects {args.n_objects} is out of range; valid values are 2..14")
+        return env_id(args.domain, args.n_objects)
+    import vltsafe_bench  # noqa: F401 - registers the ids
+
+    name = args.env.rpartition(":")[2]
+    if ":" not in args.env and name not in gym.registry:
+        from vltsafe_bench import envs
+
+        same = [i for i in gym.registry if i.startswith("VLTSafe/") and i.rsplit("-v", 1)[0] == name.rsplit("-v", 1)[0]]
+        hint = (f"registered version: {', '.join(same)} (env version {envs.ENV_VERSION})" if same
+                else f"registered ids look like {envs.env_id('RandomConst', 6)}")
+        raise ValueError(f"env id {args.env!r} is not registered; {hint}")
+    env_version(args.env)
+    return args.env
+
+
+def _cmd_evaluate(argv: list[str]) -> int:
+    from vltsafe_bench.eval.policies import PolicySpec
+    from vltsafe_bench.eval.results import evaluation_dir
+    from vltsafe_bench.eval.rollout import evaluate, resolve_env
+    from vltsafe_bench.eval.sweep import checkpoint_run_id
+
+    args = _evaluate_parser().parse_args(argv)
+    spec = PolicySpec(method=args.method, checkpoint=args.checkpoint)
+    if args.checkpoint is not None:
+        spec.describe()  # fails early, with the path, if the checkpoint is missing
+    elif args.method != "scripted":
+        raise ValueError(f"method {args.method!r} needs --checkpoint PATH")
+    env = resolve_env(_env_choice(args))
+    seeds = [int(s) for s in args.seeds.split(",")] if args.seeds else None
+    if args.record:
+        from vltsafe_bench.eval.seeds import eval_seeds
+        from vltsafe_bench.eval.video import record_rollout
+
+        seed = args.record_seed if args.record_seed is not None else \
+            (seeds[0] if seeds else eval_seeds(env.domain, env.n_objects)[0])
+        path, record = record_rollout(spec, env, seed, args.record)
+        print(f"wrote {path}: seed {seed}, {record.outcome} after {record.length} steps")
+        if args.record_only:
+            return 0
+    evaluation = evaluate(spec, env, seeds, episodes=args.episodes, workers=args.workers,
+                          progress=not args.no_progress,
+                          config={"command": "evaluate", "argv": argv})
+    run_id = args.run_id or checkpoint_run_id(args.method, args.checkpoint)
+    evaluation.run["run_id"] = run_id
+    folder = Path(args.out) if args.out else evaluation_dir(args.results, run_id, env.domain, env.n_objects)
+    evaluation.save(folder)
+    from vltsafe_bench.eval.metrics import outcome_rates
+
+    rates = outcome_rates(evaluation.records)
+    summary = "  ".join(f"{m} {r.format()}" for m, r in rates.items())
+    print(f"{env.cell} {args.method}: {len(evaluation.records)} episodes in {evaluation.run['wall_s']:.1f} s")
+    print(summary)
+    print(f"wrote {folder}/episodes.csv and run.json")
+    return 0
+
+
+def _cmd_table(argv: list[str]) -> int:
+    from vltsafe_bench.eval.tables import write_table1
+
+    p = argparse.ArgumentParser(prog="vltsafe-bench table", description="Regenerate Table 1 from results/.")
+    p.add_argument("--results", default="results")
+    p.add_argument("--out", help="output folder (default results/tables)")
+    args = p.parse_args(argv)
+    for path in write_table1(args.results, args.out):
+        print(f"wrote {path}")
+    return 0
+
+
+def _cmd_plot(argv: list[str]) -> int:
+    from vltsafe_bench.eval.figures import write_figures
+
+    p = argparse.ArgumentParser(prog="vltsafe-bench plot", description="Regenerate Fig. 3 and Fig. 4 from results/.")
+    p.add_argument("--results", default="results")
+    p.add_argument("--out", help="output folder (default results/figures)")
+    p.add_argument("--which", nargs="+", choices=("fig3", "fig4"), default=["fig3", "fig4"])
+    args = p.parse_args(argv)
+    for path in write_figures(args.results, args.out, tuple(args.which)):
+        print(f"wrote {path}")
+    return 0
+
+
+def _cmd_leaderboard(argv: list[str]) -> int:
+    from vltsafe_bench.eval.leaderboard import write_leaderboard
+
+    p = argparse.ArgumentParser(prog="vltsafe-bench leaderboard",
+                                description="Regenerate leaderboards/ from results/ (validated entries only).")
+    p.add_argument("--results", default="results")
+    p.add_argument("--out", default="leaderboards")
+    p.add_argument("--skip-invalid", action="store_true", help="leave rejected entries out instead of failing")
+    args = p.parse_args(argv)
+    for path in write_leaderboard(args.results, args.out, skip_invalid=args.skip_invalid):
+        print(f"wrote {path}")
+    return 0
+
+
+def _cmd_sweep(argv: list[str]) -> int:
+    from vltsafe_bench.eval.sweep import describe_runs, load_sweep, run_sweep
+
+    p = argparse.ArgumentParser(prog="vltsafe-bench sweep", description="Expand a sweep file and run it.")
+    p.add_argument("file", help="sweep file (.toml or .json)")
+    p.add_argument("--backend", choices=("local", "ray"), default="local")
+    p.add_argument("--address", help="Ray cluster address (default: start a local Ray instance)")
+    p.add_argument("--jobs", type=int, default=2,
+                   help="parallel runs: local pool size, or CPUs of a Ray instance started here (default 2)")
+    p.add_argument("--results", help="results root (default: the sweep file's, else results/)")
+    p.add_argument("--checkpoints", help="checkpoint root (default: the sweep file's, else runs/checkpoints)")
+    p.add_argument("--train-fn", help="module:function used to train (default vltsafe_bench.train.train_run)")
+    p.add_argument("--policy-loader", help="module:function used to load policies (default: by method)")
+    p.add_argument("--force", action="store_true", help="re-run complete evaluations (replaced only on success)")
+    p.add_argument("--dry-run", action="store_true", help="list the runs and their state, run nothing")
+    p.add_argument("--no-progress", action="store_true")
+    args = p.parse_args(argv)
+    sweep = load_sweep(args.file)
+    if args.dry_run:
+        print(describe_runs(sweep, args.results), end="")
+        return 0
+    statuses = run_sweep(sweep, backend=args.backend, jobs=args.jobs, address=args.address,
+                         train_fn=args.train_fn, policy_loader=args.policy_loader,
+                         force=args.force, progress=not args.no_progress, results=args.results,
+                         checkpoints=args.checkpoints)
+    failed = [s for s in statuses if s["status"] == "failed"]
+    for status in statuses:
+        cells = ", ".join(f"{c}: {v}" for c, v in status["cells"].items())
+        print(f"{status['run_id']}: {status['status']}" + (f" ({cells})" if cells else ""))
+    for status in failed:
+        print(f"\n--- {status['run_id']} failed ---\n{status['error']}", file=sys.stderr)
+    print(f"sweep {sweep.name}: {len(statuses) - len(failed)} ok, {len(failed)} failed")
+    return 1 if failed else 0
+
+
+_HANDLERS = {"evaluate": _cmd_evaluate, "table": _cmd_table, "plot": _cmd_plot,
+             "leaderboard": _cmd_leaderboard, "sweep": _cmd_sweep}
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] not in _HANDLERS:
+        got = argv[0] if argv else None
+        print(f"vltsafe-bench: unknown command {got!r}; this module serves {', '.join(COMMANDS)}", file=sys.stderr)
+        return 2
+    name, rest = argv[0], argv[1:]
+    from vltsafe_bench.eval.leaderboard import LeaderboardError
+    from vltsafe_bench.eval.sweep import SweepError
+
+    try:
+        return int(_HANDLERS[name](rest) or 0)
+    except (LeaderboardError, SweepError, ValueError, FileNotFoundError, ImportError) as error:
+        print(f"vltsafe-bench {name}: error: {error}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
