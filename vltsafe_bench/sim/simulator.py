@@ -28,9 +28,6 @@ FINGER_HOME_QPOS = np.array([0.020833, -0.020833])
 FINGERS_CLOSED = np.array([-1.0, 1.0])  # clamps to the closed end of each finger's range
 HAND_RESET_STEPS = 50
 
-_WARNINGS_UNSTABLE = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS,
-                      mujoco.mjtWarning.mjWARN_BADQVEL)
-
 
 @dataclass(frozen=True)
 class SceneState:
@@ -97,8 +94,8 @@ class Simulator:
         self._one_geom_each = all(len(g) == 1 for g in groups)
         self._aabb_local_centre = m.geom_aabb[self._aabb_geoms, :3].copy()
         self._aabb_local_half = m.geom_aabb[self._aabb_geoms, 3:].copy()
+        self._clock = 0.0  # simulated time before the latest control step (s)
         self._home = self._settle_home()
-        self._warnings = np.zeros(len(_WARNINGS_UNSTABLE), dtype=int)
         self.renderer = None
 
     # --- reset -----------------------------------------------------------------------------
@@ -143,7 +140,6 @@ class Simulator:
         d.qvel[self._qvel_index + 3] = 0.0
         d.time = 0.0
         mujoco.mj_forward(self.model, d)
-        self._warnings[:] = [d.warning[w].number for w in _WARNINGS_UNSTABLE]
 
     def suction_position(self) -> np.ndarray:
         return self.data.site_xpos[self._suction_site].copy()
@@ -182,15 +178,18 @@ class Simulator:
         d = self.data
         # Gravity and Coriolis compensation, held for the whole control step (as the reference).
         d.ctrl[self._arm_actuators] = d.qfrc_bias[self._arm_dofs]
+        self._clock = d.time
         mujoco.mj_step(self.model, d, SUBSTEPS)
 
     def stable(self) -> bool:
-        """False once the physics blew up: non-finite state or a MuJoCo bad-state warning."""
+        """False once the physics blew up: a non-finite state, or MuJoCo's automatic reset.
+
+        On a bad acceleration MuJoCo warns and resets the data, which sends the clock back;
+        checking the clock is far cheaper than reading the warning counters every step.
+        """
         d = self.data
-        numbers = [d.warning[w].number for w in _WARNINGS_UNSTABLE]
-        if numbers != list(self._warnings):
-            return False
-        return bool(np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all())
+        expected = self._clock + SUBSTEPS * self.model.opt.timestep
+        return bool(d.time > expected - 1e-9 and np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all())
 
     # --- read-out --------------------------------------------------------------------------
 
@@ -201,8 +200,8 @@ class Simulator:
     def read(self) -> SceneState:
         d = self.data
         rotation = d.geom_xmat[self._aabb_geoms].reshape(-1, 3, 3)
-        centre = d.geom_xpos[self._aabb_geoms] + np.einsum("nij,nj->ni", rotation, self._aabb_local_centre)
-        half = np.einsum("nij,nj->ni", np.abs(rotation), self._aabb_local_half)
+        centre = d.geom_xpos[self._aabb_geoms] + (rotation @ self._aabb_local_centre[:, :, None])[:, :, 0]
+        half = (np.abs(rotation) @ self._aabb_local_half[:, :, None])[:, :, 0]
         if not self._one_geom_each:
             low = np.minimum.reduceat(centre - half, self._aabb_starts)
             high = np.maximum.reduceat(centre + half, self._aabb_starts)

@@ -1,0 +1,93 @@
+"""Env steps per second against the raw physics bound, on one core, and a 2-process vector env.
+
+    python scripts/bench_env.py [--steps 3000] [--objects 2 6 10 14]
+
+The raw bound steps the same compiled model (5 substeps per env step, the gravity
+compensation write included) with no task code around it; the ratio says how much the
+Python layer (read-out, margins, tokens, info) costs. Episodes are reset when they end, and
+reset time is excluded from both figures so they measure the same thing.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+
+import vltsafe_bench  # noqa: F401  (registers the ids)
+
+
+def _actions(n: int, seed: int = 0) -> np.ndarray:
+    # Small random actions keep episodes long (a full-speed random walk fails the stack fast).
+    return np.random.default_rng(seed).uniform(-0.05, 0.05, size=(n, 3)).astype(np.float32)
+
+
+def env_rate(n_objects: int, steps: int) -> float:
+    env = gym.make("VLTSafe/PullFromStack-v0", n_objects=n_objects, domain="RandomConst")
+    env.reset(seed=0)
+    actions = _actions(steps)
+    elapsed = 0.0
+    for action in actions:
+        start = time.perf_counter()
+        _, _, terminated, truncated, _ = env.step(action)
+        elapsed += time.perf_counter() - start
+        if terminated or truncated:
+            env.reset()
+    env.close()
+    return steps / elapsed
+
+
+def raw_rate(n_objects: int, steps: int) -> float:
+    env = gym.make("VLTSafe/PullFromStack-v0", n_objects=n_objects)
+    env.reset(seed=0)
+    sim = env.unwrapped.sim
+    model, data = sim.model, sim.data
+    arm_act, arm_dofs = sim._arm_actuators, sim._arm_dofs
+    start = time.perf_counter()
+    for _ in range(steps):
+        data.ctrl[arm_act] = data.qfrc_bias[arm_dofs]
+        mujoco.mj_step(model, data, 5)
+    rate = steps / (time.perf_counter() - start)
+    env.close()
+    return rate
+
+
+def _vector_rate(n_envs: int, steps: int, n_objects: int) -> float:
+    envs = gym.vector.AsyncVectorEnv(
+        [lambda: gym.make("VLTSafe/PullFromStack-v0", n_objects=n_objects) for _ in range(n_envs)],
+        autoreset_mode=gym.vector.AutoresetMode.NEXT_STEP,
+    )
+    envs.reset(seed=0)
+    actions = np.repeat(_actions(steps)[:, None], n_envs, axis=1)
+    start = time.perf_counter()
+    for action in actions:
+        envs.step(action)
+    rate = steps * n_envs / (time.perf_counter() - start)
+    envs.close()
+    return rate
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--steps", type=int, default=3000)
+    parser.add_argument("--objects", type=int, nargs="+", default=[2, 6, 10, 14])
+    args = parser.parse_args()
+    print(f"MuJoCo {mujoco.__version__}, {args.steps} steps per figure, one core")
+    print("| n_objects | env steps/s | raw bound steps/s | env / raw |")
+    print("|---|---|---|---|")
+    for n in args.objects:
+        env, raw = env_rate(n, args.steps), raw_rate(n, args.steps)
+        print(f"| {n} | {env:,.0f} | {raw:,.0f} | {env / raw:.2f} |")
+    # Vector envs include resets (autoreset), so compare them with each other only.
+    one, two = _vector_rate(1, args.steps, 6), _vector_rate(2, args.steps, 6)
+    print(f"\nAsyncVectorEnv, n_objects=6, resets included: 1 process {one:,.0f} steps/s, "
+          f"2 processes {two:,.0f} steps/s, speed-up {two / one:.2f}x")
+
+
+if __name__ == "__main__":
+    main()
