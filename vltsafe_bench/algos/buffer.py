@@ -1,0 +1,79 @@
+"""Replay buffer that also stores the reach-avoid margins of each transition.
+
+SB3's ``DictReplayBuffer`` with two more fields, filled from ``info["l_x"]`` and ``info["g_x"]``
+of each step. Those describe s', the state the step returned (for a finished episode SB3 stores
+``info["terminal_observation"]`` as s', and the step's info describes that same state), which is
+what the post-decision backup of :mod:`vltsafe_bench.algos.backup` needs. Margins are stored in
+the env's units (metres); scaling is the algorithm's business.
+"""
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import numpy as np
+import torch as th
+from stable_baselines3.common.buffers import DictReplayBuffer
+from stable_baselines3.common.vec_env import VecNormalize
+
+MARGIN_KEYS = ("l_x", "g_x")
+
+
+class ReachAvoidReplayBufferSamples(NamedTuple):
+    observations: dict[str, th.Tensor]
+    actions: th.Tensor
+    next_observations: dict[str, th.Tensor]
+    dones: th.Tensor  # 1.0 where s' terminated the episode (time-limit truncations are 0.0)
+    rewards: th.Tensor
+    l_next: th.Tensor  # target margin of s', (B, 1)
+    g_next: th.Tensor  # safety margin of s', (B, 1)
+
+
+def margins_from_infos(infos: list[dict[str, Any]]) -> np.ndarray:
+    """(n_envs, 2) float32 array of ``(l_x, g_x)`` read from a VecEnv step's infos.
+
+    Raises ``ValueError`` when a key is missing or a margin is NaN (+-inf is allowed).
+    """
+    out = np.empty((len(infos), 2), dtype=np.float32)
+    for i, info in enumerate(infos):
+        for j, key in enumerate(MARGIN_KEYS):
+            if key not in info:
+                raise ValueError(
+                    f"env {i}: info has no {key!r} (keys: {sorted(info)}); ReachAvoidDDPG needs "
+                    f"the margins {MARGIN_KEYS} in every step's info"
+                )
+            out[i, j] = info[key]
+    if np.isnan(out).any():
+        raise ValueError(f"NaN margin in step infos: {out.tolist()} (columns {MARGIN_KEYS})")
+    return out
+
+
+class ReachAvoidReplayBuffer(DictReplayBuffer):
+    """``DictReplayBuffer`` plus ``l_next``/``g_next`` (margins of s', metres) per transition."""
+
+    def __init__(self, buffer_size: int, observation_space, action_space, *args, **kwargs):
+        super().__init__(buffer_size, observation_space, action_space, *args, **kwargs)
+        self.margins = np.zeros((self.buffer_size, self.n_envs, 2), dtype=np.float32)
+
+    def add(self, obs, next_obs, action, reward, done, infos) -> None:  # type: ignore[override]
+        self.margins[self.pos] = margins_from_infos(infos)  # before super() moves pos on
+        super().add(obs, next_obs, action, reward, done, infos)
+
+    def _get_samples(  # type: ignore[override]
+        self, batch_inds: np.ndarray, env: VecNormalize | None = None
+    ) -> ReachAvoidReplayBufferSamples:
+        if env is not None:
+            raise ValueError("ReachAvoidReplayBuffer does not support VecNormalize: margins are not rewards")
+        env_indices = np.random.randint(0, high=self.n_envs, size=(len(batch_inds),))
+        margins = self.margins[batch_inds, env_indices]
+        terminated = self.dones[batch_inds, env_indices] * (1 - self.timeouts[batch_inds, env_indices])
+        return ReachAvoidReplayBufferSamples(
+            observations={k: self.to_torch(v[batch_inds, env_indices]) for k, v in self.observations.items()},
+            actions=self.to_torch(self.actions[batch_inds, env_indices]),
+            next_observations={
+                k: self.to_torch(v[batch_inds, env_indices]) for k, v in self.next_observations.items()
+            },
+            dones=self.to_torch(terminated).reshape(-1, 1),
+            rewards=self.to_torch(self.rewards[batch_inds, env_indices]).reshape(-1, 1),
+            l_next=self.to_torch(margins[:, 0]).reshape(-1, 1),
+            g_next=self.to_torch(margins[:, 1]).reshape(-1, 1),
+        )
