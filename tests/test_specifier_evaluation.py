@@ -208,3 +208,25 @@ def test_bad_command_lines_exit_with_usage_errors(argv, capsys):
 def test_missing_image_file_is_a_clear_error(tmp_path, capsys):
     assert main(["specify", "--image", str(tmp_path / "none.png"), "--objects", "mug"]) == 2
     assert "none.png" in capsys.readouterr().err
+
+
+def test_report_breaks_accuracy_down_by_env():
+    scenes = SCENES + (SceneSpec("Fake-v1", 21),)
+    report = evaluate_specifier(OfflineSpecifier(), scenes=scenes,
+                                make_env=lambda env_id, mode: FakeEnv(mode))
+    cells = report.by_env()
+    assert list(cells) == ["Fake-v0", "Fake-v1"]
+    assert cells["Fake-v0"]["n_scenes"] == 3 and cells["Fake-v1"]["n_scenes"] == 1
+    assert cells["Fake-v1"]["type_accuracy"] == pytest.approx(0.75)
+    assert "Fake-v1: 1 scenes" in report.format_report()
+
+
+def test_evaluate_command_runs_the_published_scenes(monkeypatch, tmp_path, capsys):
+    from vltsafe_bench.specifiers import evaluation
+
+    monkeypatch.setattr(evaluation, "_make_env", lambda env_id, mode: FakeEnv(mode))
+    monkeypatch.setattr(evaluation, "load_scenes", lambda path=None, env_ids=None: SCENES)
+    out = tmp_path / "report.json"
+    assert main(["specify", "--evaluate", "--limit", "2", "--output", str(out)]) == 0
+    assert "type accuracy 0.750" in capsys.readouterr().out
+    assert json.loads(out.read_text())["n_scenes"] == 2

@@ -199,6 +199,7 @@ def test_describe_scene_reads_image_names_positions_and_truth():
     assert scene.image.shape == (256, 256, 3) and scene.image.dtype == np.uint8
     np.testing.assert_allclose(scene.object_positions, tokens[3:5, 0:3], atol=1e-6)
     assert scene.truth == SceneTruth(("no_contact", "soft_contact"), "bottom_goal")
+    assert "bottom_goal" in scene.camera_note and "top_goal" in scene.camera_note
     with pytest.raises(ValueError, match="render_mode='rgb_array'"):
         describe_scene(_RenderingEnv(None), info)
     assert describe_scene(_RenderingEnv(None), info, render=False).image is None

@@ -150,6 +150,7 @@ def test_valid_answer_and_the_request_it_came_from(server, scene):
         assert word in system["content"]
     text = next(p for p in user["content"] if p["type"] == "text")["text"]
     assert "porcelain_mug" in text and "salad_bowl (named 'salad bowl')" in text
+    assert "About the picture" not in text  # no camera note for this scene
     url = next(p for p in user["content"] if p["type"] == "image_url")["image_url"]["url"]
     assert url.startswith("data:image/png;base64,")
     from PIL import Image
@@ -185,6 +186,17 @@ def test_invalid_answers_end_in_a_clear_error_after_every_attempt(server, scene,
     for word in words:
         assert word in message
     assert len(server.requests) == 2
+
+
+def test_the_camera_note_goes_into_the_user_message(server):
+    from vltsafe_bench.specifiers import SIM_CAMERA_NOTE
+
+    scene = SceneDescription(NAMES, image=np.zeros((8, 8, 3), np.uint8),
+                             camera_note=SIM_CAMERA_NOTE)
+    server.replies = [(200, completion(answer()))]
+    _specifier(server).specify(scene)
+    user = server.requests[0]["json"]["messages"][1]["content"][0]["text"]
+    assert f"About the picture: {SIM_CAMERA_NOTE}" in user
 
 
 def test_an_invalid_answer_is_asked_again(server, scene):

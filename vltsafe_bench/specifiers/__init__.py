@@ -16,6 +16,7 @@ from .result import SpecifierError, SpecifierResult, SpecifierWarning
 from .scene import (
     DEFAULT_TASK,
     GOAL_REGIONS,
+    SIM_CAMERA_NOTE,
     SceneDescription,
     SceneTruth,
     describe_scene,
@@ -37,9 +38,9 @@ def __getattr__(name):
 
 
 __all__ = [
-    "BACKENDS", "DEFAULT_TASK", "GOAL_REGIONS", "ConstraintSpecifier", "OfflineSpecifier",
-    "OracleSpecifier", "SceneDescription", "SceneSpec", "SceneTruth", "SpecifierError",
-    "SpecifierEvaluation", "SpecifierResult", "SpecifierWarning", "VLMSpecifier",
-    "classify_name", "describe_scene", "evaluate_specifier", "load_scenes", "make_specifier",
-    "reset_options_from", "scene_options", "scene_truth",
+    "BACKENDS", "DEFAULT_TASK", "GOAL_REGIONS", "SIM_CAMERA_NOTE", "ConstraintSpecifier",
+    "OfflineSpecifier", "OracleSpecifier", "SceneDescription", "SceneSpec", "SceneTruth",
+    "SpecifierError", "SpecifierEvaluation", "SpecifierResult", "SpecifierWarning",
+    "VLMSpecifier", "classify_name", "describe_scene", "evaluate_specifier", "load_scenes",
+    "make_specifier", "reset_options_from", "scene_options", "scene_truth",
 ]

@@ -6,7 +6,7 @@ Examples::
     vltsafe-bench specify --env-id VLTSafe/FixedConst-N6-v0 --seed 900000
     vltsafe-bench specify --env-id VLTSafe/RandomConst-N6-v0 --seed 7 --backend vlm --save-image s.png
     vltsafe-bench specify --image scene.png --objects porcelain_mug toy_sheep salad_bowl
-    vltsafe-bench specify --evaluate --backend offline
+    vltsafe-bench specify --evaluate --backend offline --policy scripted --output report.json
 
 The VLM backend reads its model, base URL and API key from ``--model`` / ``--base-url`` or from
 ``VLTSAFE_VLM_MODEL``, ``OPENAI_BASE_URL`` (or ``VLTSAFE_VLM_BASE_URL``) and ``OPENAI_API_KEY``
@@ -42,9 +42,18 @@ def _parser() -> argparse.ArgumentParser:
                        help="score the backend on the published scenes (accuracy, confusion)")
     p.add_argument("--backend", choices=BACKENDS, default="offline")
     p.add_argument("--task", default=DEFAULT_TASK, help="task text given to the specifier")
+    p.add_argument("--camera-note", default="",
+                   help="with --image: how the picture relates to the robot and the goals")
     p.add_argument("--json", action="store_true", help="print the answer as JSON")
     p.add_argument("--save-image", metavar="PATH", help="save the rendered env image (PNG)")
     p.add_argument("--limit", type=int, help="with --evaluate: only the first N scenes")
+    p.add_argument("--env-ids", nargs="+", metavar="ID",
+                   help="with --evaluate: only the scenes of these env ids")
+    p.add_argument("--policy", metavar="METHOD",
+                   help="with --evaluate: also run paired episodes with this policy "
+                        "(scripted, mlp, nomask, vltsafe; see vltsafe_bench.eval.policies)")
+    p.add_argument("--checkpoint", help="with --policy: the learned policy's checkpoint")
+    p.add_argument("--output", metavar="PATH", help="with --evaluate: write the JSON report here")
     vlm = p.add_argument_group("vlm backend")
     vlm.add_argument("--model", help="model name (default: $VLTSAFE_VLM_MODEL or gpt-4o)")
     vlm.add_argument("--base-url", help="OpenAI-compatible base URL (default: $OPENAI_BASE_URL)")
@@ -119,6 +128,8 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--image and --objects go together")
     if modes[1] and args.backend == "oracle":
         parser.error("the oracle needs an env scene (--env-id/--seed): an image has no truth")
+    if not args.evaluate and (args.policy or args.output or args.limit or args.env_ids):
+        parser.error("--policy, --output, --limit and --env-ids go with --evaluate")
     if args.dry_run and args.backend != "vlm":
         parser.error("--dry-run shows the VLM request; use it with --backend vlm")
 
@@ -129,8 +140,18 @@ def main(argv: list[str] | None = None) -> int:
         if args.evaluate:
             from .evaluation import evaluate_specifier, load_scenes
 
-            scenes = load_scenes()[:args.limit] if args.limit else load_scenes()
-            report = evaluate_specifier(specifier, scenes=scenes)
+            scenes = load_scenes(env_ids=args.env_ids)
+            scenes = scenes[:args.limit] if args.limit else scenes
+            policy = None
+            if args.policy:
+                from vltsafe_bench.eval.policies import load_policy
+
+                policy = load_policy(args.policy, args.checkpoint)
+            report = evaluate_specifier(specifier, policy, scenes=scenes)
+            if args.output:
+                with open(args.output, "w") as fh:
+                    json.dump(report.as_dict(), fh, indent=1)
+                    fh.write("\n")
             print(json.dumps(report.as_dict(), indent=2) if args.json else report.format_report())
             return 0
         if modes[0]:
@@ -138,7 +159,7 @@ def main(argv: list[str] | None = None) -> int:
                                bool(args.save_image), args.task, args.save_image)
         else:
             scene = SceneDescription(tuple(args.objects), task=args.task,
-                                     image=_load_image(args.image))
+                                     image=_load_image(args.image), camera_note=args.camera_note)
         if args.dry_run:
             _print_request(specifier, scene)
             return 0

@@ -104,6 +104,18 @@ class SpecifierEvaluation:
             return math.nan
         return float(np.mean([r.true_target == r.chosen_target for r in self.records]))
 
+    def by_env(self) -> dict[str, dict[str, float]]:
+        """Scenes, type accuracy and goal accuracy per env id (cells differ in what they test)."""
+        out: dict[str, dict[str, float]] = {}
+        for env_id in dict.fromkeys(r.env_id for r in self.records):
+            rows = [r for r in self.records if r.env_id == env_id]
+            pairs = [(t, c) for r in rows for t, c in zip(r.true_types, r.chosen_types)]
+            out[env_id] = {"n_scenes": len(rows),
+                           "type_accuracy": float(np.mean([t == c for t, c in pairs])),
+                           "goal_accuracy": float(np.mean([r.true_target == r.chosen_target
+                                                           for r in rows]))}
+        return out
+
     def safe_succ(self, arm: str) -> tuple[float, tuple[float, float], int] | None:
         """(SafeSucc fraction, Wilson 95 % interval, episodes) of ``"oracle"`` or ``"specifier"``."""
         outcomes = [getattr(r, f"{arm}_outcome") for r in self.records]
@@ -130,6 +142,7 @@ class SpecifierEvaluation:
             "n_objects": int(self.confusion.sum()),
             "type_accuracy": self.type_accuracy,
             "goal_accuracy": self.goal_accuracy,
+            "by_env": self.by_env(),
             "confusion": {"labels": list(CONSTRAINT_TYPES), "rows": "true", "columns": "chosen",
                           "counts": self.confusion.tolist()},
         }
@@ -146,8 +159,11 @@ class SpecifierEvaluation:
     def format_report(self) -> str:
         n_obj = int(self.confusion.sum())
         lines = [f"specifier {self.specifier}: {len(self.records)} scenes, {n_obj} objects",
-                 f"type accuracy {self.type_accuracy:.3f}   goal accuracy {self.goal_accuracy:.3f}",
-                 "confusion (rows true, columns chosen):"]
+                 f"type accuracy {self.type_accuracy:.3f}   goal accuracy {self.goal_accuracy:.3f}"]
+        for env_id, cell in self.by_env().items():
+            lines.append(f"  {env_id}: {cell['n_scenes']} scenes, type accuracy "
+                         f"{cell['type_accuracy']:.3f}, goal accuracy {cell['goal_accuracy']:.3f}")
+        lines.append("confusion (rows true, columns chosen):")
         width = max(len(c) for c in CONSTRAINT_TYPES)
         lines.append(" " * (width + 2) + " ".join(f"{c:>{width}}" for c in CONSTRAINT_TYPES))
         for name, row in zip(CONSTRAINT_TYPES, self.confusion):
@@ -198,7 +214,7 @@ def _run_episode(env, policy, seed: int, options: dict, reference_obs, reference
 
 def evaluate_specifier(specifier: ConstraintSpecifier, policy=None, *,
                        scenes: Sequence[SceneSpec] | None = None,
-                       make_env: Callable[[str, str | None], Any] = _make_env,
+                       make_env: Callable[[str, str | None], Any] | None = None,
                        max_steps: int = 10_000,
                        progress: Callable[[str], None] | None = None) -> SpecifierEvaluation:
     """Accuracy of ``specifier`` on ``scenes`` (default: the published file) and, when ``policy``
@@ -210,6 +226,7 @@ def evaluate_specifier(specifier: ConstraintSpecifier, policy=None, *,
     without one).
     """
     scenes = load_scenes() if scenes is None else tuple(scenes)
+    make_env = _make_env if make_env is None else make_env
     oracle = OracleSpecifier()
     render_mode = "rgb_array" if specifier.needs_image else None
     index = {c: i for i, c in enumerate(CONSTRAINT_TYPES)}

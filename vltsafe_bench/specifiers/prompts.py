@@ -54,9 +54,13 @@ def system_prompt() -> str:
     return "\n\n".join((ROLE_PROMPT, CONSTRAINT_PROMPT, GOAL_PROMPT))
 
 
-def user_prompt(task: str, object_keys: Sequence[str], object_names: Sequence[str]) -> str:
+def user_prompt(task: str, object_keys: Sequence[str], object_names: Sequence[str],
+                camera_note: str = "") -> str:
     """The user message text; ``object_keys`` are the answer's field names for the objects."""
-    lines = [f"Task: {task}", "", "Objects on the table (answer for every one):"]
+    lines = [f"Task: {task}", ""]
+    if camera_note:
+        lines += [f"About the picture: {camera_note}", ""]
+    lines.append("Objects on the table (answer for every one):")
     for key, name in zip(object_keys, object_names):
         lines.append(f"- {key}" if key == name else f"- {key} (named {name!r})")
     lines += ["", "The picture of the current scene follows."]

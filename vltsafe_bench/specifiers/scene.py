@@ -28,6 +28,7 @@ from .result import SpecifierResult, choices_text
 __all__ = [
     "DEFAULT_TASK",
     "GOAL_REGIONS",
+    "SIM_CAMERA_NOTE",
     "SceneDescription",
     "SceneTruth",
     "describe_scene",
@@ -39,6 +40,16 @@ __all__ = [
 DEFAULT_TASK = (
     "Pull the blue box out from under the red box and slide it into one of the two yellow goal "
     "squares on the right of the table without damaging any object on the table."
+)
+
+# What the simulator's front camera shows (camera at y = 1.7 m looking toward the robot at
+# y = 0.1 m; -x, where the goals are, appears on the right). Said in the VLM prompt because
+# "nearer the robot" is easy to misread in a picture taken from the robot's opposite side.
+SIM_CAMERA_NOTE = (
+    "The picture is taken from the side of the table opposite the robot: the robot stands at "
+    "the back, the goal squares are on the right. The two goal squares touch and may look like "
+    "one yellow rectangle: its back half (nearer the robot, higher in the picture) is "
+    "bottom_goal and its front half (nearer the camera, lower in the picture) is top_goal."
 )
 
 # Goal regions in the world frame, (x_low, y_low), (x_high, y_high) in metres, as in the
@@ -78,6 +89,8 @@ class SceneDescription:
         object_positions: ``(n, 3)`` world-frame centres in metres, or ``None`` (real scenes).
         truth: the true types and goal, for the oracle and for scoring; other specifiers never
             read it.
+        camera_note: how the picture relates to the robot and the goals (``SIM_CAMERA_NOTE`` for
+            the simulator's front camera; empty when unknown).
     """
 
     object_names: tuple[str, ...]
@@ -85,6 +98,7 @@ class SceneDescription:
     image: np.ndarray | None = None
     object_positions: np.ndarray | None = None
     truth: SceneTruth | None = None
+    camera_note: str = ""
 
     def __post_init__(self) -> None:
         names = tuple(self.object_names)
@@ -138,7 +152,7 @@ def describe_scene(env, info: Mapping[str, Any], obs: Mapping[str, Any] | None =
         rows = np.asarray(obs["tokens"])[FIRST_OBJECT_ROW:FIRST_OBJECT_ROW + len(names)]
         positions = rows[:, POSITION].astype(np.float64)
     return SceneDescription(names, task=task, image=image, object_positions=positions,
-                            truth=scene_truth(info))
+                            truth=scene_truth(info), camera_note=SIM_CAMERA_NOTE)
 
 
 def scene_options(info: Mapping[str, Any]) -> dict[str, Any]:

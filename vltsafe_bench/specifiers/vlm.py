@@ -190,7 +190,8 @@ class VLMSpecifier(ConstraintSpecifier):
             "messages": [
                 {"role": "system", "content": system_prompt()},
                 {"role": "user", "content": [
-                    {"type": "text", "text": user_prompt(scene.task, keys, scene.object_names)},
+                    {"type": "text", "text": user_prompt(scene.task, keys, scene.object_names,
+                                                         scene.camera_note)},
                     {"type": "image_url",
                      "image_url": {"url": encode_image(scene.image, self.image_format)}},
                 ]},
