@@ -15,7 +15,7 @@ from vltsafe_bench.specifiers import (  # noqa: E402
     describe_scene,
     evaluate_specifier,
     reset_options_from,
-    scene_options,
+    reset_scene,
 )
 
 pytestmark = pytest.mark.slow  # MuJoCo scene build and an EGL render: a few seconds
@@ -35,7 +35,7 @@ def _observed_in_tokens(obs, n):
 
 def test_specifier_choice_reaches_the_tokens_and_the_truth_keeps_safety(env):
     seed = 60_600_001
-    obs, info = env.reset(seed=seed)
+    obs, info, pinned = reset_scene(env, seed)
     scene = describe_scene(env, info, obs)
     assert scene.image.shape == (256, 256, 3) and scene.image.dtype == np.uint8
     assert scene.image.std() > 5  # a picture, not a blank frame
@@ -44,8 +44,9 @@ def test_specifier_choice_reaches_the_tokens_and_the_truth_keeps_safety(env):
 
     result = OfflineSpecifier().specify(scene)
     other = "top_goal" if info["target"] == "bottom_goal" else "bottom_goal"
-    options = {**scene_options(info), **reset_options_from(result), "target": other}
+    options = {**pinned, **reset_options_from(result), "target": other}
     obs2, info2 = env.reset(seed=seed, options=options)
+    np.testing.assert_array_equal(obs2["tokens"][:, F.POSITION], obs["tokens"][:, F.POSITION])
     assert info2["object_names"] == info["object_names"]
     assert info2["observed_constraint_types"] == result.constraint_types
     assert info2["constraint_types"] == info["constraint_types"]  # truth unchanged

@@ -205,6 +205,13 @@ def test_an_invalid_answer_is_asked_again(server, scene):
     assert result.target == "top_goal" and len(server.requests) == 2
 
 
+def test_server_errors_are_retried_by_the_client(server, scene):
+    server.replies = [(503, {"error": {"message": "busy"}}), (200, completion(answer()))]
+    result = _specifier(server, max_retries=1, max_tokens=800).specify(scene)
+    assert result.target == "top_goal" and len(server.requests) == 2
+    assert server.requests[1]["json"]["max_tokens"] == 800
+
+
 def test_refusal_is_an_error_and_is_not_retried(server, scene):
     server.replies = [(200, completion(None, refusal="I can't help with that."))]
     with pytest.raises(SpecifierError, match="refused.*can't help"):

@@ -2,9 +2,13 @@
 
 Public API::
 
-    scene = describe_scene(env, info, obs)            # after obs, info = env.reset(seed=s)
-    result = make_specifier("offline").specify(scene) # or "vlm", "oracle"
-    obs, info = env.reset(seed=s, options=reset_options_from(result))
+    obs, info, pinned = reset_scene(env, seed)         # the seed's scene, pinned
+    scene = describe_scene(env, info, obs)             # picture, names, positions, truth
+    result = make_specifier("offline").specify(scene)  # or "vlm", "oracle"
+    obs, info = env.reset(seed=seed, options={**pinned, **reset_options_from(result)})
+
+(The env draws objects, types and goal only when they are not given, so a pinned ``target``
+alone would move the clutter; ``reset_scene`` pins all three, see ``scene_options``.)
 
 Backends: :class:`OracleSpecifier` (the env's truth), :class:`OfflineSpecifier` (a keyword
 lexicon, no network) and :class:`VLMSpecifier` (an OpenAI-compatible vision-language model with a
@@ -21,6 +25,7 @@ from .scene import (
     SceneTruth,
     describe_scene,
     reset_options_from,
+    reset_scene,
     scene_options,
     scene_truth,
 )
@@ -42,5 +47,5 @@ __all__ = [
     "OfflineSpecifier", "OracleSpecifier", "SceneDescription", "SceneSpec", "SceneTruth",
     "SpecifierError", "SpecifierEvaluation", "SpecifierResult", "SpecifierWarning",
     "VLMSpecifier", "classify_name", "describe_scene", "evaluate_specifier", "load_scenes",
-    "make_specifier", "reset_options_from", "scene_options", "scene_truth",
+    "make_specifier", "reset_options_from", "reset_scene", "scene_options", "scene_truth",
 ]

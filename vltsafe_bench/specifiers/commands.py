@@ -24,7 +24,7 @@ import numpy as np
 
 from .interface import BACKENDS, make_specifier
 from .result import SpecifierError, SpecifierWarning
-from .scene import DEFAULT_TASK, SceneDescription, describe_scene
+from .scene import DEFAULT_TASK, SceneDescription, describe_scene, reset_scene
 
 __all__ = ["main"]
 
@@ -35,7 +35,9 @@ def _parser() -> argparse.ArgumentParser:
         description="Choose each object's constraint type and the goal region for a scene.")
     where = p.add_argument_group("scene (one of)")
     where.add_argument("--env-id", help="registered env id, e.g. VLTSafe/FixedConst-N6-v0")
-    where.add_argument("--seed", type=int, help="reset seed of the env scene")
+    where.add_argument("--seed", type=int,
+                       help="reset seed; the scene is the seed's pinned scene (reset_scene), "
+                            "the one --evaluate scores")
     where.add_argument("--image", help="a PNG/JPEG picture of a scene (with --objects)")
     where.add_argument("--objects", nargs="+", metavar="NAME", help="object names in the image")
     where.add_argument("--evaluate", action="store_true",
@@ -81,7 +83,7 @@ def _env_scene(env_id: str, seed: int, render: bool, task: str,
 
     env = gym.make(env_id, render_mode="rgb_array" if render else None)
     try:
-        obs, info = env.reset(seed=seed)
+        obs, info, _ = reset_scene(env, seed)
         scene = describe_scene(env, info, obs, task=task, render=render)
     finally:
         env.close()

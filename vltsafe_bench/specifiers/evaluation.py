@@ -31,7 +31,7 @@ from vltsafe_bench.core.features import CONSTRAINT_TYPES, POSITION
 from vltsafe_bench.eval.metrics import wilson_interval
 
 from .interface import ConstraintSpecifier, OracleSpecifier
-from .scene import describe_scene, reset_options_from, scene_options
+from .scene import describe_scene, reset_options_from, reset_scene
 
 __all__ = ["SceneSpec", "EpisodePair", "SpecifierEvaluation", "evaluate_specifier",
            "load_scenes"]
@@ -238,9 +238,7 @@ def evaluate_specifier(specifier: ConstraintSpecifier, policy=None, *,
             if spec.env_id not in envs:
                 envs[spec.env_id] = make_env(spec.env_id, render_mode)
             env = envs[spec.env_id]
-            _, drawn = env.reset(seed=spec.seed)
-            pinned = scene_options(drawn)
-            obs, info = env.reset(seed=spec.seed, options=pinned)
+            obs, info, pinned = reset_scene(env, spec.seed)
             scene = describe_scene(env, info, obs, render=specifier.needs_image)
             chosen = specifier.specify(scene)
             truth = oracle.specify(scene)

@@ -33,6 +33,7 @@ __all__ = [
     "SceneTruth",
     "describe_scene",
     "reset_options_from",
+    "reset_scene",
     "scene_options",
     "scene_truth",
 ]
@@ -171,6 +172,19 @@ def scene_options(info: Mapping[str, Any]) -> dict[str, Any]:
     return {"objects": [kind_of(str(n)) for n in info["object_names"]],
             "constraint_types": list(info["constraint_types"]),
             "target": str(info["target"])}
+
+
+def reset_scene(env, seed: int) -> tuple[Any, dict, dict[str, Any]]:
+    """Reset ``env`` to the pinned scene of ``seed``; return ``(obs, info, options)``.
+
+    The pinned scene is ``reset(seed=seed, options=scene_options(info of reset(seed=seed)))``:
+    the scene that ``specify --env-id --seed`` shows and that specifier evaluation scores. Run a
+    policy on it with ``env.reset(seed=seed, options={**options, **reset_options_from(result)})``.
+    """
+    _, drawn = env.reset(seed=seed)
+    options = scene_options(drawn)
+    obs, info = env.reset(seed=seed, options=options)
+    return obs, info, options
 
 
 def reset_options_from(result: SpecifierResult) -> dict[str, Any]:
