@@ -107,13 +107,12 @@ def test_info_margins_equal_margins_recomputed_from_readout():
         obs, reward, terminated, truncated, info = env.step(rng.uniform(-1, 1, 3))
         state = sim.read()
         episode = env.unwrapped._episode
-        order = episode["order"]
         low, high = GOAL_REGIONS[info["target"]]
         l_x = target_margin(state.box_centre[0], low, high)
         g_stack = stack_margin(state.box_centre[1], episode["settled_top"])
         g_objects = object_margins(info["constraint_types"], state.box_centre[0], state.box_half[0],
-                                   state.box_velocity[0], state.object_centre[order],
-                                   state.object_half[order], state.object_velocity[order])
+                                   state.box_velocity[0], state.object_centre,
+                                   state.object_half, state.object_velocity)
         assert info["l_x"] == pytest.approx(l_x, abs=1e-12)
         assert info["g_stack"] == pytest.approx(g_stack, abs=1e-12)
         np.testing.assert_allclose(info["g_objects"][:6], g_objects.astype(np.float32))
@@ -212,3 +211,31 @@ def test_mujoco_handles_exposed():
     env.reset(seed=0)
     import mujoco
     assert isinstance(env.unwrapped.model, mujoco.MjModel) and isinstance(env.unwrapped.data, mujoco.MjData)
+
+
+def test_uncrowded_starts_keep_goal_and_slide_path_clear():
+    from vltsafe_bench.core.placement import _crowds_the_stack, _inside_goal
+
+    env = make("RandomConst", 8, uncrowded=True)
+    for seed in range(5):
+        obs, info = env.reset(seed=seed)
+        tokens = obs["tokens"]
+        bottom_xy, bottom_half = tokens[F.BOTTOM_ROW, :2], tokens[F.BOTTOM_ROW, F.HALF_EXTENTS]
+        for row in range(F.FIRST_OBJECT_ROW, F.FIRST_OBJECT_ROW + 8):
+            assert not _inside_goal(tokens[row, :2], info["target"])
+            # settled bodies may shift by millimetres, so test against a slightly shrunk region
+            assert not _crowds_the_stack(tokens[row, :2], tokens[row, F.HALF_EXTENTS] - 0.01,
+                                         bottom_xy, bottom_half)
+
+
+def test_physics_options_change_the_scene_and_are_validated():
+    from vltsafe_bench.envs import PullFromStackEnv
+
+    env = PullFromStackEnv(physics={"top_box_mass": 0.5})
+    import mujoco
+    top = mujoco.mj_name2id(env.model, mujoco.mjtObj.mjOBJ_BODY, "top_box")
+    assert env.model.body_mass[top] == pytest.approx(0.5)
+    with pytest.raises(ValueError, match="top_box_mass"):
+        PullFromStackEnv(physics={"top_box_mass": -1.0})
+    with pytest.raises(ValueError, match="top_mass.*bottom_box_mass"):
+        PullFromStackEnv(physics={"top_mass": 1.0})

@@ -52,6 +52,7 @@ __all__ = [
     "no_over_margin",
     "soft_contact_margin",
     "any_contact_margin",
+    "constraint_codes",
     "object_margins",
     "safety_margin",
 ]
@@ -233,8 +234,11 @@ _ANY_CONTACT = _TYPE_INDEX["any_contact"]
 _NO_OVER = _TYPE_INDEX["no_over"]
 
 
-def _constraint_type_indices(constraint_types: Sequence[str]) -> np.ndarray:
+def constraint_codes(constraint_types: Sequence[str]) -> np.ndarray:
     """Positions of ``constraint_types`` in ``features.CONSTRAINT_TYPES`` as an int array.
+
+    ``object_margins`` accepts these codes in place of the strings, so a caller that evaluates
+    the same objects every step (the env) converts once per episode.
 
     Raises:
         ValueError: for a string that is not a constraint type, naming it and the valid choices.
@@ -268,7 +272,8 @@ def object_margins(
     touching ``soft_contact`` object), ``+inf`` where unconstrained.
 
     Args:
-        constraint_types: ``N`` strings from ``features.CONSTRAINT_TYPES`` (the *true* types).
+        constraint_types: ``N`` strings from ``features.CONSTRAINT_TYPES`` (the *true* types),
+            or their integer codes from :func:`constraint_codes`.
         bottom_centre, bottom_half, bottom_velocity: ``(..., 3)`` bottom box centre (m),
             half-extents (m), linear velocity (m/s).
         object_centres, object_halves, object_velocities: ``(..., N, 3)`` the same per object.
@@ -279,7 +284,10 @@ def object_margins(
     Raises:
         ValueError: an unknown constraint type, or ``N`` not matching the object arrays.
     """
-    kinds = _constraint_type_indices(constraint_types)
+    if isinstance(constraint_types, np.ndarray) and constraint_types.dtype.kind in "iu":
+        kinds = constraint_types
+    else:
+        kinds = constraint_codes(constraint_types)
     b_c = np.asarray(bottom_centre, dtype=np.float64)[..., None, :]
     b_h = np.asarray(bottom_half, dtype=np.float64)[..., None, :]
     b_v = np.asarray(bottom_velocity, dtype=np.float64)[..., None, :]

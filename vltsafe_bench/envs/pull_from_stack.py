@@ -91,6 +91,7 @@ object_fail, out_of_bounds, sim_unstable), `violated` ("stack", an object name o
 """
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping
 
 import gymnasium as gym
@@ -99,7 +100,7 @@ from gymnasium import spaces
 
 from vltsafe_bench import domains
 from vltsafe_bench.core import features as F
-from vltsafe_bench.core.margins import GOAL_REGIONS, object_margins, safety_margin, stack_margin, target_margin
+from vltsafe_bench.core.margins import GOAL_REGIONS, constraint_codes, object_margins, stack_margin, target_margin
 from vltsafe_bench.core.outcomes import classify, inside_workspace
 from vltsafe_bench.core.placement import sample_placement
 from vltsafe_bench.core.tokens import build_tokens
@@ -114,6 +115,7 @@ GRASP_MAX_STEPS = 200
 GRASP_ALIGNED = 0.003  # m, x-y error below which the end-effector descends
 GRASP_HOVER = 0.05  # m above the suction point while lining up
 START_RESAMPLES = 10
+SIMULATOR_CACHE = 16  # compiled scenes kept per env, one per multiset of object kinds
 RESET_OPTION_KEYS = ("constraint_types", "observed_constraint_types", "target", "objects")
 
 
@@ -141,6 +143,14 @@ def _types_option(name: str, value, object_names: tuple[str, ...]) -> tuple[str,
     return types
 
 
+def _scene_options(values: Mapping) -> SceneOptions:
+    valid = [f.name for f in dataclasses.fields(SceneOptions)]
+    unknown = sorted(set(values) - set(valid))
+    if unknown:
+        raise ValueError(f"unknown physics option(s) {unknown}; valid options: {', '.join(valid)}")
+    return SceneOptions(**values)
+
+
 class PullFromStackEnv(gym.Env):
     __doc__ = __doc__
     metadata = {"render_modes": ["rgb_array"], "render_fps": int(round(1 / DT))}
@@ -158,15 +168,16 @@ class PullFromStackEnv(gym.Env):
         self.n_objects = int(n_objects)
         self.render_mode = render_mode
         self.uncrowded = bool(uncrowded)
-        self.physics = physics if isinstance(physics, SceneOptions) else SceneOptions(**dict(physics or {}))
+        self.physics = physics if isinstance(physics, SceneOptions) else _scene_options(physics or {})
         self.action_space = spaces.Box(-1.0, 1.0, (3,), np.float32)
         self.observation_space = spaces.Dict({
             "tokens": spaces.Box(-np.inf, np.inf, (F.N_TOKENS, F.N_FEATURES), np.float32),
             "token_mask": spaces.Box(0.0, 1.0, (F.N_TOKENS,), np.float32),
         })
         self._simulators: dict[tuple[str, ...], Simulator] = {}
-        self.sim = self._simulator(tuple(sorted(TRAINING_KINDS[: min(self.n_objects, 6)]
-                                                + TRAINING_KINDS[: max(self.n_objects - 6, 0)])))
+        # A model to show before the first reset: the training kinds, cycled.
+        first_kinds = [TRAINING_KINDS[i % len(TRAINING_KINDS)] for i in range(self.n_objects)]
+        self.sim = self._simulator(tuple(sorted(first_kinds)))
         self._episode = None
 
     # --- MuJoCo handles, as Gymnasium's MuJoCo envs expose them (valid until the next reset).
@@ -180,8 +191,8 @@ class PullFromStackEnv(gym.Env):
 
     def _simulator(self, sorted_kinds: tuple[str, ...]) -> Simulator:
         if sorted_kinds not in self._simulators:
-            if self.render_mode is None and len(self._simulators) >= 16:
-                self._simulators.pop(next(iter(self._simulators)))
+            if len(self._simulators) >= SIMULATOR_CACHE:
+                self._simulators.pop(next(iter(self._simulators))).close_renderer()
             self._simulators[sorted_kinds] = Simulator(sorted_kinds, self.physics)
         return self._simulators[sorted_kinds]
 
@@ -215,7 +226,7 @@ class PullFromStackEnv(gym.Env):
         if "objects" in options:
             slot_kinds = list(options["objects"])
         else:
-            slot_kinds = [slot_kinds for slot_kinds in self._default_kinds()]
+            slot_kinds = self._default_kinds()
         sorted_kinds = tuple(sorted(slot_kinds))
         sim = self._simulator(sorted_kinds)
         # Slot i shows simulator object order[i]; names come from the sorted instance list.
@@ -233,19 +244,17 @@ class PullFromStackEnv(gym.Env):
         observed = (_types_option("observed_constraint_types", options["observed_constraint_types"], names)
                     if "observed_constraint_types" in options else true_types)
         target = options["target"] if "target" in options else F.TARGETS[int(rng.integers(len(F.TARGETS)))]
-        return dict(sim=sim, order=order, names=names, types=true_types, observed=observed, target=target)
+        return dict(sim=sim, order=order, names=names, types=true_types, type_codes=constraint_codes(true_types),
+                    observed=observed, target=target)
 
     def _start(self, episode: dict) -> None:
         sim: Simulator = episode["sim"]
-        order = episode["order"]
+        sim.set_object_order(episode["order"])
         halves = sim.resting_half_extents()
         lifts = sim.resting_bottom_offset()
-        boxes, slot_positions = sample_placement(
-            self.np_random, halves[:2], halves[2:][order], lifts[2:][order], episode["types"],
-            episode["target"], self.uncrowded)
-        object_positions = np.zeros_like(slot_positions)
-        object_positions[order] = slot_positions
-        sim.reset(boxes, object_positions)
+        boxes, objects = sample_placement(self.np_random, halves[:2], halves[2:], lifts[2:],
+                                          episode["types"], episode["target"], self.uncrowded)
+        sim.reset(boxes, objects)
         for _ in range(SETTLE_STEPS):
             sim.step_physics()
         episode["settled_top"] = sim.read().box_centre[1].copy()
@@ -297,29 +306,28 @@ class PullFromStackEnv(gym.Env):
             info = dict(info, outcome="sim_unstable", violated="", is_success=False)
             return observation, 0.0, True, False, info
         ee = sim.ee_position
-        observation, info = self._observe((ee - previous) / DT, ee)
+        observation, info = self._observe((ee - previous) / DT)
         self._prev_ee = ee
         self._last = (observation, info)
         reward = min(info["l_x"], info["g_x"])
         return observation, reward, info["outcome"] != "running", False, info
 
-    def _observe(self, ee_velocity: np.ndarray, ee_position: np.ndarray | None = None):
+    def _observe(self, ee_velocity: np.ndarray):
         episode = self._episode
         state = self.sim.read()
-        order = episode["order"]
-        centres, halves, velocities = state.object_centre[order], state.object_half[order], state.object_velocity[order]
         low, high = GOAL_REGIONS[episode["target"]]
         bottom = state.box_centre[0]
         l_x = float(target_margin(bottom, low, high))
         g_stack = float(stack_margin(state.box_centre[1], episode["settled_top"]))
-        g_objects = object_margins(episode["types"], bottom, state.box_half[0], state.box_velocity[0],
-                                   centres, halves, velocities)
-        g_x = float(safety_margin(g_stack, g_objects))
-        ee = state.ee_position if ee_position is None else ee_position
-        in_workspace = inside_workspace(np.stack([ee, bottom, state.box_centre[1]]))
+        g_objects = object_margins(episode["type_codes"], bottom, state.box_half[0], state.box_velocity[0],
+                                   state.object_centre, state.object_half, state.object_velocity)
+        g_x = min(g_stack, float(g_objects.min()))  # = safety_margin(g_stack, g_objects)
+        ee = state.ee_position
+        in_workspace = inside_workspace(np.array([ee, bottom, state.box_centre[1]]))
         outcome, violated = classify(l_x, g_stack, g_objects, episode["names"], in_workspace, True)
         tokens, mask = build_tokens(ee, ee_velocity, state.box_centre, state.box_velocity, state.box_half,
-                                    centres, velocities, halves, episode["observed"], episode["target"])
+                                    state.object_centre, state.object_velocity, state.object_half,
+                                    episode["observed"], episode["target"])
         padded = np.full(F.MAX_OBJECTS, np.inf, dtype=np.float32)
         padded[: len(g_objects)] = g_objects
         info = {

@@ -69,11 +69,8 @@ class Simulator:
         m = self.model
         body = mujoco.mjtObj.mjOBJ_BODY
         self._ee_body = _ids(m, body, [scene.EE_BODY])[0]
-        self._free_bodies = _ids(m, body, [scene.BOTTOM_BOX, scene.TOP_BOX]
-                                 + [scene.object_body(n) for n in self.instances])
-        jnt = m.body_jntadr[self._free_bodies]
-        self._qpos_adr = m.jnt_qposadr[jnt]
-        self._qvel_index = m.jnt_dofadr[jnt][:, None] + np.arange(3)
+        self._box_bodies = _ids(m, body, [scene.BOTTOM_BOX, scene.TOP_BOX])
+        self._object_bodies = _ids(m, body, [scene.object_body(n) for n in self.instances])
         arm_joints = _ids(m, mujoco.mjtObj.mjOBJ_JOINT, scene.ARM_JOINTS)
         finger_joints = _ids(m, mujoco.mjtObj.mjOBJ_JOINT, scene.FINGER_JOINTS)
         self._arm_qpos = m.jnt_qposadr[arm_joints]
@@ -85,18 +82,34 @@ class Simulator:
         self._suction = _ids(m, mujoco.mjtObj.mjOBJ_EQUALITY, [scene.SUCTION_WELD])[0]
         self._suction_site = _ids(m, mujoco.mjtObj.mjOBJ_SITE, [scene.SUCTION_SITE])[0]
         self._gripper_geoms = _ids(m, mujoco.mjtObj.mjOBJ_GEOM, scene.GRIPPER_COLLISION_GEOMS)
-        self._bottom_geoms = np.flatnonzero(m.geom_bodyid == self._free_bodies[0])
+        self._is_gripper_geom = np.zeros(m.ngeom, dtype=bool)
+        self._is_gripper_geom[self._gripper_geoms] = True
+        self._is_bottom_geom = m.geom_bodyid == self._box_bodies[0]
+        self.set_object_order(np.arange(len(self.instances)))
+        self._clock = 0.0  # simulated time before the latest control step (s)
+        self._home = self._settle_home()
+        self.renderer = None
+
+    def set_object_order(self, order: np.ndarray) -> None:
+        """Serve the clutter objects in slot order: slot i is instance ``order[i]``.
+
+        Every per-object array this class takes or returns (placements, extents, read-outs)
+        is in this order from now on, so the env never re-indexes per step.
+        """
+        m = self.model
+        self._free_bodies = np.concatenate([self._box_bodies, self._object_bodies[np.asarray(order, int)]])
+        self._ee_and_free_bodies = np.concatenate([[self._ee_body], self._free_bodies])
+        jnt = m.body_jntadr[self._free_bodies]
+        self._qpos_adr = m.jnt_qposadr[jnt]
+        self._qvel_index = m.jnt_dofadr[jnt][:, None] + np.arange(3)
         # Collision geoms of every free body, grouped by body in token order, for the AABBs.
-        groups = [np.flatnonzero((m.geom_bodyid == b) & (m.geom_contype | m.geom_conaffinity > 0))
+        groups = [np.flatnonzero((m.geom_bodyid == b) & ((m.geom_contype | m.geom_conaffinity) > 0))
                   for b in self._free_bodies]
         self._aabb_geoms = np.concatenate(groups)
         self._aabb_starts = np.cumsum([0] + [len(g) for g in groups[:-1]])
         self._one_geom_each = all(len(g) == 1 for g in groups)
         self._aabb_local_centre = m.geom_aabb[self._aabb_geoms, :3].copy()
         self._aabb_local_half = m.geom_aabb[self._aabb_geoms, 3:].copy()
-        self._clock = 0.0  # simulated time before the latest control step (s)
-        self._home = self._settle_home()
-        self.renderer = None
 
     # --- reset -----------------------------------------------------------------------------
 
@@ -149,8 +162,8 @@ class Simulator:
         if d.ncon == 0:
             return False
         geom = d.contact.geom[: d.ncon]
-        gripper = np.isin(geom, self._gripper_geoms)
-        bottom = np.isin(geom, self._bottom_geoms)
+        gripper = self._is_gripper_geom[geom]
+        bottom = self._is_bottom_geom[geom]
         return bool(((gripper[:, 0] & bottom[:, 1]) | (gripper[:, 1] & bottom[:, 0])).any())
 
     def attach(self) -> None:
@@ -206,13 +219,12 @@ class Simulator:
             low = np.minimum.reduceat(centre - half, self._aabb_starts)
             high = np.maximum.reduceat(centre + half, self._aabb_starts)
             centre, half = (low + high) / 2, (high - low) / 2
-        position = d.xpos[self._free_bodies]
+        position = d.xpos[self._ee_and_free_bodies]
         velocity = d.qvel[self._qvel_index]
         return SceneState(
-            ee_position=d.xpos[self._ee_body].copy(),
-            box_position=position[:2], box_velocity=velocity[:2],
+            ee_position=position[0], box_position=position[1:3], box_velocity=velocity[:2],
             box_centre=centre[:2], box_half=half[:2],
-            object_position=position[2:], object_velocity=velocity[2:],
+            object_position=position[3:], object_velocity=velocity[2:],
             object_centre=centre[2:], object_half=half[2:],
         )
 
