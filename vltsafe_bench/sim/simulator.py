@@ -18,6 +18,13 @@ import numpy as np
 from vltsafe_bench.sim import scene
 from vltsafe_bench.sim.objects import instance_names
 
+import logging
+
+_log = logging.getLogger("vltsafe_bench.sim")
+# MuJoCo's default warning handler appends to MUJOCO_LOG.TXT in the working directory;
+# route its warnings to logging instead (instabilities end episodes as "sim_unstable").
+mujoco.set_mju_user_warning(lambda message: _log.warning("MuJoCo: %s", message))
+
 SUBSTEPS = 5  # mj_step calls per env step: dt = 0.01 s
 ACTION_SCALE = 0.02  # m of mocap motion per unit action per step
 MOCAP_LOW = np.array([-0.5, 0.3, 0.06])
