@@ -158,9 +158,17 @@ def test_cli_sweep_dry_run_and_exit_codes(tmp_path, capsys):
     assert "methods ['ppo'] not valid" in capsys.readouterr().err
 
 
+@pytest.fixture(scope="module")
+def ray_instance():
+    ray = pytest.importorskip("ray")
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, configure_logging=False,
+             object_store_memory=100 * 1024 * 1024)
+    yield ray
+    ray.shutdown()
+
+
 @pytest.mark.slow
-def test_sweep_on_ray_matches_the_local_backend(tmp_path):
-    pytest.importorskip("ray")
+def test_sweep_on_ray_matches_the_local_backend(tmp_path, ray_instance):
     spec = {**SWEEP, "grid": [SWEEP["grid"][0], {**SWEEP["grid"][1], "seeds": [0]}]}
     local = run(tmp_path / "local", spec)
     ray_statuses = run(tmp_path / "ray", spec, backend="ray", jobs=2)
@@ -168,3 +176,23 @@ def test_sweep_on_ray_matches_the_local_backend(tmp_path):
     for entry in load_evaluations(tmp_path / "local" / "results"):
         twin = tmp_path / "ray" / "results" / entry.path.relative_to(tmp_path / "local" / "results")
         assert read_episodes_csv(twin / "episodes.csv") == list(entry.records)
+
+
+@pytest.mark.slow
+def test_ci_tiny_sweep_on_ray_with_the_real_env(tmp_path, ray_instance):
+    """What CI runs: sweeps/ci-tiny.toml (scripted controller, real env) on Ray."""
+    pytest.importorskip("mujoco")
+    from pathlib import Path
+
+    from vltsafe_bench.eval.policies import PolicySpec
+
+    sweep = load_sweep(Path(__file__).resolve().parents[1] / "sweeps" / "ci-tiny.toml")
+    statuses = run_sweep(sweep, backend="ray", progress=False, results=str(tmp_path / "results"),
+                         checkpoints=str(tmp_path / "ckpt"))
+    assert [s["status"] for s in statuses] == ["done"], [s["error"] for s in statuses]
+    entries = load_evaluations(tmp_path / "results")
+    assert {(e.domain, e.n_objects) for e in entries} == {("AllFragileConst", 2), ("RandomConst", 2)}
+    for entry in entries:
+        direct = evaluate(PolicySpec("scripted"), f"VLTSafe/{entry.domain}-N{entry.n_objects}-v0",
+                          episodes=len(entry.records), workers=1)
+        assert list(entry.records) == direct.records

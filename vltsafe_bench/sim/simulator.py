@@ -10,6 +10,7 @@ and Coriolis compensation), fingers commanded closed.
 from __future__ import annotations
 
 import copy
+import logging
 from dataclasses import dataclass
 
 import mujoco
@@ -17,8 +18,6 @@ import numpy as np
 
 from vltsafe_bench.sim import scene
 from vltsafe_bench.sim.objects import instance_names
-
-import logging
 
 _log = logging.getLogger("vltsafe_bench.sim")
 # MuJoCo's default warning handler appends to MUJOCO_LOG.TXT in the working directory;
