@@ -71,3 +71,16 @@ def test_paired_evaluation_on_two_published_scenes(env):
     for record in report.records:
         if record.chosen_target == record.true_target:
             assert record.oracle_outcome == record.specifier_outcome
+
+
+def test_novel_object_scene_is_pinned_and_described(env):
+    from vltsafe_bench.specifiers import load_scenes
+
+    spec = next(s for s in load_scenes() if s.objects is not None and s.env_id.endswith("N6-v0"))
+    obs, info, pinned = reset_scene(env, spec.seed, spec.objects)
+    assert info["object_names"] == spec.objects and pinned["objects"] == list(spec.objects)
+    result = OfflineSpecifier().specify(describe_scene(env, info, obs, render=False))
+    # wine glass, salad bowl, open laptop and bread agree with the env's FixedConst table
+    agree = dict(zip(info["object_names"], np.equal(result.constraint_types,
+                                                    info["constraint_types"])))
+    assert all(agree[n] for n in ("wine_glass", "salad_bowl", "open_laptop", "bread_loaf"))

@@ -55,7 +55,7 @@ class FakeEnv(gym.Env):
         tokens[3:3 + len(NAMES), 0:3] = rng.uniform(-0.5, 0.5, (len(NAMES), 3))
         if "objects" in options:  # like the real env, a pinned scene skips draws
             assert list(options["objects"]) == list(NAMES)
-            assert list(options["constraint_types"]) == list(TRUE_TYPES)
+            assert list(options.get("constraint_types", TRUE_TYPES)) == list(TRUE_TYPES)
             tokens[3:3 + len(NAMES), 0:3] += 1.0
         if self.drift and "observed_constraint_types" in options:
             tokens[3, 0] += 0.01
@@ -140,12 +140,19 @@ def test_a_reset_that_changes_the_scene_is_refused():
 def test_published_scenes_are_fixed_and_outside_training_and_evaluation_seeds():
     from vltsafe_bench.eval.seeds import EVAL_SEED_MIN, TRAINING_SEED_LIMIT
 
+    from vltsafe_bench.sim.objects import OBJECT_POOL, TRAINING_KINDS
+
     scenes = load_scenes()
-    assert len(scenes) == 100 and len(set(scenes)) == 100
+    assert len(scenes) == 160 and len({s.seed for s in scenes}) == 160
     assert all(TRAINING_SEED_LIMIT <= s.seed < EVAL_SEED_MIN for s in scenes)
     assert {s.env_id for s in scenes} == {"VLTSafe/FixedConst-N6-v0", "VLTSafe/FixedConst-N14-v0",
-                                          "VLTSafe/RandomConst-N6-v0"}
+                                          "VLTSafe/RandomConst-N6-v0", "VLTSafe/FixedConst-N8-v0"}
     assert scenes[0] == SceneSpec("VLTSafe/FixedConst-N6-v0", 60_600_000)
+    novel = [s for s in scenes if s.objects is not None]
+    assert len(novel) == 60
+    for s in novel:
+        assert set(s.objects) <= set(OBJECT_POOL) and not set(s.objects) & set(TRAINING_KINDS)
+        assert f"N{len(s.objects)}-" in s.env_id
     assert len(load_scenes(env_ids=["VLTSafe/FixedConst-N14-v0"])) == 20
     with pytest.raises(ValueError, match="not in the scenes file"):
         load_scenes(env_ids=["VLTSafe/Nope-v0"])
@@ -210,14 +217,15 @@ def test_missing_image_file_is_a_clear_error(tmp_path, capsys):
     assert "none.png" in capsys.readouterr().err
 
 
-def test_report_breaks_accuracy_down_by_env():
-    scenes = SCENES + (SceneSpec("Fake-v1", 21),)
+def test_report_breaks_accuracy_down_by_cell():
+    scenes = SCENES + (SceneSpec("Fake-v1", 21), SceneSpec("Fake-v0", 22, NAMES))
     report = evaluate_specifier(OfflineSpecifier(), scenes=scenes,
                                 make_env=lambda env_id, mode: FakeEnv(mode))
-    cells = report.by_env()
-    assert list(cells) == ["Fake-v0", "Fake-v1"]
+    cells = report.by_cell()
+    pinned = f"Fake-v0 [{', '.join(NAMES)}]"
+    assert list(cells) == ["Fake-v0", "Fake-v1", pinned]
     assert cells["Fake-v0"]["n_scenes"] == 3 and cells["Fake-v1"]["n_scenes"] == 1
-    assert cells["Fake-v1"]["type_accuracy"] == pytest.approx(0.75)
+    assert cells[pinned]["type_accuracy"] == pytest.approx(0.75)
     assert "Fake-v1: 1 scenes" in report.format_report()
 
 

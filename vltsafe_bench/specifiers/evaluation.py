@@ -41,10 +41,12 @@ SCENES_FILE = "specifier_scenes.json"
 
 @dataclass(frozen=True)
 class SceneSpec:
-    """One published scene: a registered env id and a reset seed."""
+    """One published scene: a registered env id, a reset seed and, optionally, the objects
+    (pool kinds in slot order; default: the env's own draw of training kinds)."""
 
     env_id: str
     seed: int
+    objects: tuple[str, ...] | None = None
 
 
 def load_scenes(path: str | Path | None = None, env_ids: Sequence[str] | None = None
@@ -55,8 +57,10 @@ def load_scenes(path: str | Path | None = None, env_ids: Sequence[str] | None = 
     else:
         text = Path(path).read_text()
     data = json.loads(text)
-    scenes = tuple(SceneSpec(str(cell["env_id"]), int(seed))
-                   for cell in data["cells"] for seed in cell["seeds"])
+    scenes = tuple(
+        SceneSpec(str(cell["env_id"]), int(seed),
+                  tuple(cell["objects"]) if cell.get("objects") is not None else None)
+        for cell in data["cells"] for seed in cell["seeds"])
     if env_ids is not None:
         known = sorted({s.env_id for s in scenes})
         missing = [e for e in env_ids if e not in known]
@@ -73,6 +77,7 @@ class EpisodePair:
     env_id: str
     seed: int
     object_names: tuple[str, ...]
+    cell: str
     true_types: tuple[str, ...]
     chosen_types: tuple[str, ...]
     true_target: str
@@ -104,13 +109,14 @@ class SpecifierEvaluation:
             return math.nan
         return float(np.mean([r.true_target == r.chosen_target for r in self.records]))
 
-    def by_env(self) -> dict[str, dict[str, float]]:
-        """Scenes, type accuracy and goal accuracy per env id (cells differ in what they test)."""
+    def by_cell(self) -> dict[str, dict[str, float]]:
+        """Scenes, type accuracy and goal accuracy per cell (env id, and objects when pinned):
+        cells differ in what they test."""
         out: dict[str, dict[str, float]] = {}
-        for env_id in dict.fromkeys(r.env_id for r in self.records):
-            rows = [r for r in self.records if r.env_id == env_id]
+        for cell in dict.fromkeys(r.cell for r in self.records):
+            rows = [r for r in self.records if r.cell == cell]
             pairs = [(t, c) for r in rows for t, c in zip(r.true_types, r.chosen_types)]
-            out[env_id] = {"n_scenes": len(rows),
+            out[cell] = {"n_scenes": len(rows),
                            "type_accuracy": float(np.mean([t == c for t, c in pairs])),
                            "goal_accuracy": float(np.mean([r.true_target == r.chosen_target
                                                            for r in rows]))}
@@ -142,7 +148,7 @@ class SpecifierEvaluation:
             "n_objects": int(self.confusion.sum()),
             "type_accuracy": self.type_accuracy,
             "goal_accuracy": self.goal_accuracy,
-            "by_env": self.by_env(),
+            "by_cell": self.by_cell(),
             "confusion": {"labels": list(CONSTRAINT_TYPES), "rows": "true", "columns": "chosen",
                           "counts": self.confusion.tolist()},
         }
@@ -160,8 +166,8 @@ class SpecifierEvaluation:
         n_obj = int(self.confusion.sum())
         lines = [f"specifier {self.specifier}: {len(self.records)} scenes, {n_obj} objects",
                  f"type accuracy {self.type_accuracy:.3f}   goal accuracy {self.goal_accuracy:.3f}"]
-        for env_id, cell in self.by_env().items():
-            lines.append(f"  {env_id}: {cell['n_scenes']} scenes, type accuracy "
+        for name, cell in self.by_cell().items():
+            lines.append(f"  {name}: {cell['n_scenes']} scenes, type accuracy "
                          f"{cell['type_accuracy']:.3f}, goal accuracy {cell['goal_accuracy']:.3f}")
         lines.append("confusion (rows true, columns chosen):")
         width = max(len(c) for c in CONSTRAINT_TYPES)
@@ -178,6 +184,10 @@ class SpecifierEvaluation:
         if paired is not None:
             lines.append("paired: " + ", ".join(f"{k} {v}" for k, v in paired.items()))
         return "\n".join(lines)
+
+
+def _cell_name(spec: SceneSpec) -> str:
+    return spec.env_id if spec.objects is None else f"{spec.env_id} [{', '.join(spec.objects)}]"
 
 
 def _make_env(env_id: str, render_mode: str | None):
@@ -238,7 +248,7 @@ def evaluate_specifier(specifier: ConstraintSpecifier, policy=None, *,
             if spec.env_id not in envs:
                 envs[spec.env_id] = make_env(spec.env_id, render_mode)
             env = envs[spec.env_id]
-            obs, info, pinned = reset_scene(env, spec.seed)
+            obs, info, pinned = reset_scene(env, spec.seed, spec.objects)
             scene = describe_scene(env, info, obs, render=specifier.needs_image)
             chosen = specifier.specify(scene)
             truth = oracle.specify(scene)
@@ -252,6 +262,7 @@ def evaluate_specifier(specifier: ConstraintSpecifier, policy=None, *,
                                                  max_steps)
             records.append(EpisodePair(
                 env_id=spec.env_id, seed=spec.seed, object_names=scene.object_names,
+                cell=_cell_name(spec),
                 true_types=truth.constraint_types, chosen_types=chosen.constraint_types,
                 true_target=truth.target, chosen_target=chosen.target,
                 oracle_outcome=outcomes["oracle"], specifier_outcome=outcomes["specifier"]))

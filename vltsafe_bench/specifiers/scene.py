@@ -12,7 +12,7 @@ the true constraint types keep deciding the safety margins.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
@@ -174,14 +174,17 @@ def scene_options(info: Mapping[str, Any]) -> dict[str, Any]:
             "target": str(info["target"])}
 
 
-def reset_scene(env, seed: int) -> tuple[Any, dict, dict[str, Any]]:
+def reset_scene(env, seed: int, objects: Sequence[str] | None = None
+                ) -> tuple[Any, dict, dict[str, Any]]:
     """Reset ``env`` to the pinned scene of ``seed``; return ``(obs, info, options)``.
 
-    The pinned scene is ``reset(seed=seed, options=scene_options(info of reset(seed=seed)))``:
-    the scene that ``specify --env-id --seed`` shows and that specifier evaluation scores. Run a
-    policy on it with ``env.reset(seed=seed, options={**options, **reset_options_from(result)})``.
+    The pinned scene is ``reset(seed=seed, options=scene_options(info))`` where ``info`` comes
+    from ``reset(seed=seed)`` (or, with ``objects``, a list of pool kinds in slot order, from
+    ``reset(seed=seed, options={"objects": objects})``): the scene that
+    ``specify --env-id --seed`` shows and that specifier evaluation scores. Run a policy on it
+    with ``env.reset(seed=seed, options={**options, **reset_options_from(result)})``.
     """
-    _, drawn = env.reset(seed=seed)
+    _, drawn = env.reset(seed=seed, options=None if objects is None else {"objects": list(objects)})
     options = scene_options(drawn)
     obs, info = env.reset(seed=seed, options=options)
     return obs, info, options
