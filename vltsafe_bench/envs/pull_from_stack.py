@@ -110,7 +110,7 @@ from vltsafe_bench.sim.simulator import ACTION_SCALE, SUBSTEPS, Simulator
 
 DT = 0.002 * SUBSTEPS  # s per env step
 SETTLE_STEPS = 20
-GRASP_GAIN = 0.1  # fraction of the remaining distance the target moves per approach step
+GRASP_GAIN = 0.25  # fraction of the remaining distance the target moves per approach step
 GRASP_MAX_STEPS = 200
 GRASP_ALIGNED = 0.003  # m, x-y error below which the end-effector descends
 GRASP_HOVER = 0.05  # m above the suction point while lining up
