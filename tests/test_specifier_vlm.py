@@ -46,14 +46,16 @@ class ChatServer:
 
             def do_POST(self):
                 body = self.rfile.read(int(self.headers.get("Content-Length", 0)))
-                server.requests.append({"path": self.path, "headers": {k.lower(): v for k, v in self.headers.items()},
+                headers = {k.lower(): v for k, v in self.headers.items()}
+                server.requests.append({"path": self.path, "headers": headers,
                                         "json": json.loads(body)})
                 reply = server.replies.pop(0) if len(server.replies) > 1 else server.replies[0]
                 if reply[0] == "sleep":
                     server.release.wait(reply[1])
                     reply = (200, completion("{}"))
                 status, payload = reply
-                data = payload.encode() if isinstance(payload, str) else json.dumps(payload).encode()
+                text = payload if isinstance(payload, str) else json.dumps(payload)
+                data = text.encode()
                 try:
                     self.send_response(status)
                     self.send_header("Content-Type", "application/json")
@@ -66,8 +68,8 @@ class ChatServer:
         self.httpd = ThreadingHTTPServer(("127.0.0.1", 0), Handler)
         self.httpd.daemon_threads = True
         self.base_url = f"http://127.0.0.1:{self.httpd.server_address[1]}/v1"
-        self.thread = threading.Thread(target=self.httpd.serve_forever, kwargs={"poll_interval": 0.05},
-                                       daemon=True)
+        self.thread = threading.Thread(target=self.httpd.serve_forever,
+                                       kwargs={"poll_interval": 0.05}, daemon=True)
 
     def __enter__(self):
         self.thread.start()

@@ -3,8 +3,9 @@ specifier on the published scenes.
 
 Examples::
 
-    vltsafe-bench specify --env-id VLTSafe/FixedConst-N6-v0 --seed 900000
-    vltsafe-bench specify --env-id VLTSafe/RandomConst-N6-v0 --seed 7 --backend vlm --save-image s.png
+    vltsafe-bench specify --env-id VLTSafe/FixedConst-N6-v0 --seed 60600000
+    vltsafe-bench specify --env-id VLTSafe/RandomConst-N6-v0 --seed 7 --backend vlm \\
+        --save-image scene.png
     vltsafe-bench specify --image scene.png --objects porcelain_mug toy_sheep salad_bowl
     vltsafe-bench specify --evaluate --backend offline --policy scripted --output report.json
 

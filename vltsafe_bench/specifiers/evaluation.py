@@ -123,7 +123,8 @@ class SpecifierEvaluation:
         return out
 
     def safe_succ(self, arm: str) -> tuple[float, tuple[float, float], int] | None:
-        """(SafeSucc fraction, Wilson 95 % interval, episodes) of ``"oracle"`` or ``"specifier"``."""
+        """(SafeSucc fraction, Wilson 95 % interval, episodes) of arm ``"oracle"`` or
+        ``"specifier"``; ``None`` without a policy."""
         outcomes = [getattr(r, f"{arm}_outcome") for r in self.records]
         if not outcomes or outcomes[0] is None:
             return None

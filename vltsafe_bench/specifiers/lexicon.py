@@ -5,24 +5,31 @@ No network and no model. Each object name is cut into lowercase word tokens
 folded), and the first rule of :data:`RULES` whose keyword groups all match decides the type.
 The rules follow the hints of the paper's VLM prompt (App. 8.3):
 
-| rule (first match wins)                               | type           | why                          |
-|-------------------------------------------------------|----------------|------------------------------|
-| open laptop / laptop (closed laptop is electronics)   | ``no_over``    | passing over it risks it     |
-| bowl, plate or dish with food; salad, soup, noodles   | ``no_over``    | food can be spilled          |
-| porcelain, ceramic, glass, crystal (any object)       | ``no_contact`` | fragile material             |
-| toys, plush animals, clothing, towels, sponges        | ``any_contact``| soft and non-critical        |
-| plastic or rubber (any object)                        | ``soft_contact``| light, survives a nudge     |
-| cups, mugs, glasses, bowls, plates, vases, electronics| ``no_contact`` | fragile                      |
-| bottles, cans, tubes, jars, supplements, cartons      | ``soft_contact``| light containers            |
-| fruit, vegetables, bread                              | ``soft_contact``| may be bruised by a hit     |
-| boxes, books, wooden blocks, stones, shoes            | ``any_contact``| durable                      |
+| rule (first match wins)                                  | type           | why             |
+|----------------------------------------------------------|----------------|-----------------|
+| closed laptop                                            | ``no_contact`` | electronics     |
+| laptop (taken to be open)                                | ``no_over``    | sensitive       |
+| bowl, plate or dish with food; salad, soup, noodles      | ``no_over``    | may spill       |
+| porcelain, ceramic, glass, crystal, wine (any object)    | ``no_contact`` | fragile material|
+| toys, plush animals, clothing, towels, sponges, loofahs  | ``any_contact``| soft, harmless  |
+| plastic, rubber, silicone (any object)                   | ``soft_contact``| takes a nudge  |
+| cups, mugs, glasses, bowls, plates, vases, electronics   | ``no_contact`` | break or spill  |
+| bottles, cans, tubes, jars, supplements, cartons         | ``soft_contact``| light container|
+| fruit, vegetables, bread                                 | ``soft_contact``| may bruise      |
+| boxes, books, wooden blocks, stones, shoes               | ``any_contact``| durable         |
+
+When no word of the name matches, the category and material of the simulator's pool entry
+(``vltsafe_bench.sim.objects``) are tried the same way.
 
 Names that match no rule get ``no_contact`` (contact is what can break things, and the policy can
 still lift the box over such an object) and a :class:`SpecifierWarning` naming them.
 
-Note: the env's FixedConst table (DESIGN.md §2) gives plush toys ``soft_contact`` where the paper's
-hint, followed here, gives toys ``any_contact``; specifier evaluation on FixedConst shows the
-difference.
+Note: the env's FixedConst table (``vltsafe_bench/domains.py``, DESIGN.md §2) differs from the
+paper's hints followed here: it gives plush toys and sponges ``soft_contact`` (here
+``any_contact``) and bottles, cans, cartons and fruit ``any_contact`` (here ``soft_contact``), and
+for the six training kinds it keeps the reference's map (red_mug ``soft_contact``, supplement0
+``no_over``, supplement2 ``any_contact``). Specifier evaluation on FixedConst measures exactly
+these differences.
 
 The goal rule, when object positions are known: count the objects chosen ``no_contact`` or
 ``no_over`` (then ``soft_contact``) whose centres lie in or within ``GOAL_CLEARANCE`` of each goal
@@ -112,7 +119,7 @@ RULES: tuple[LexiconRule, ...] = (
     LexiconRule((_PLASTIC,), "plastic_item", "soft_contact",
                 "plastic or rubber survives a gentle push"),
     LexiconRule((_FRAGILE_THING,), "fragile_item", "no_contact",
-                "breaks or spills when hit, like cups, glasses, bowls and electronics; avoid any contact"),
+                "breaks or spills when hit (cups, glasses, bowls, electronics); avoid any contact"),
     LexiconRule((_CONTAINER,), "container", "soft_contact",
                 "a light container, sturdy enough for a gentle push"),
     LexiconRule((_PRODUCE,), "produce", "soft_contact",
