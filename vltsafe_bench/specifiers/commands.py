@@ -136,10 +136,15 @@ def main(argv: list[str] | None = None) -> int:
     if args.dry_run and args.backend != "vlm":
         parser.error("--dry-run shows the VLM request; use it with --backend vlm")
 
-    specifier = _specifier(args)
-    # Warnings are part of the answer here: print them once, plainly, on stderr.
-    warnings.simplefilter("ignore", SpecifierWarning)
+    # Warnings are part of the printed answer here (its "warning:" lines), so do not repeat them.
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", SpecifierWarning)
+        return _run(args, modes)
+
+
+def _run(args, modes) -> int:
     try:
+        specifier = _specifier(args)
         if args.evaluate:
             from .evaluation import evaluate_specifier, load_scenes
 
