@@ -209,9 +209,10 @@ def test_an_invalid_answer_is_asked_again(server, scene):
 
 def test_server_errors_are_retried_by_the_client(server, scene):
     server.replies = [(503, {"error": {"message": "busy"}}), (200, completion(answer()))]
-    result = _specifier(server, max_retries=1, max_tokens=800).specify(scene)
+    result = _specifier(server, max_retries=1, max_tokens=800, seed=5).specify(scene)
     assert result.target == "top_goal" and len(server.requests) == 2
     assert server.requests[1]["json"]["max_tokens"] == 800
+    assert server.requests[1]["json"]["seed"] == 5
 
 
 def test_refusal_is_an_error_and_is_not_retried(server, scene):

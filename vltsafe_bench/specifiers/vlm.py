@@ -143,6 +143,7 @@ class VLMSpecifier(ConstraintSpecifier):
         temperature: sampling temperature; ``None`` leaves it out of the request (some reasoning
             models accept no temperature).
         image_format: ``"png"`` (lossless, default) or ``"jpeg"``.
+        seed: sampling seed sent with the request (OpenAI honours it on a best-effort basis).
         max_tokens: cap on the answer's length; ``None`` leaves it to the server (set it for
             servers whose default is short: a 14-object answer needs about 1,000 tokens).
         client: an ``openai.OpenAI`` instance to use instead of building one.
@@ -155,7 +156,7 @@ class VLMSpecifier(ConstraintSpecifier):
                  api_key: str | None = None, *, timeout: float = 60.0, max_retries: int = 2,
                  answer_attempts: int = 2, fallback: bool = False,
                  temperature: float | None = 0.0, image_format: str = "png",
-                 max_tokens: int | None = None, client: Any = None):
+                 seed: int | None = None, max_tokens: int | None = None, client: Any = None):
         self.model = model or os.environ.get("VLTSAFE_VLM_MODEL") or DEFAULT_MODEL
         self.base_url = (base_url or os.environ.get("VLTSAFE_VLM_BASE_URL")
                          or os.environ.get("OPENAI_BASE_URL") or None)
@@ -172,6 +173,7 @@ class VLMSpecifier(ConstraintSpecifier):
         self.fallback = bool(fallback)
         self.temperature = temperature
         self.image_format = image_format
+        self.seed = seed
         self.max_tokens = max_tokens
         self._client = client
 
@@ -207,6 +209,8 @@ class VLMSpecifier(ConstraintSpecifier):
         }
         if self.temperature is not None:
             request["temperature"] = self.temperature
+        if self.seed is not None:
+            request["seed"] = int(self.seed)
         if self.max_tokens is not None:
             request["max_tokens"] = int(self.max_tokens)
         return request
