@@ -167,6 +167,7 @@ def test_make_specifier_names_the_valid_backends():
     (dict(object_names=("mug",), object_positions=np.zeros((2, 3))), r"\(1, 3\)"),
     (dict(object_names=("mug",), truth=SceneTruth(("no_contact", "no_over"), "top_goal")),
      "2 constraint types for 1"),
+    (dict(object_names=("mug",), object_hints=("a", "b")), "one string per object"),
 ])
 def test_scene_description_checks_its_fields(kwargs, match):
     with pytest.raises(ValueError, match=match):
@@ -200,9 +201,21 @@ def test_describe_scene_reads_image_names_positions_and_truth():
     np.testing.assert_allclose(scene.object_positions, tokens[3:5, 0:3], atol=1e-6)
     assert scene.truth == SceneTruth(("no_contact", "soft_contact"), "bottom_goal")
     assert "bottom_goal" in scene.camera_note and "top_goal" in scene.camera_note
+    assert len(scene.object_hints) == 2 and "white cylinder" in scene.object_hints[0]
     with pytest.raises(ValueError, match="render_mode='rgb_array'"):
         describe_scene(_RenderingEnv(None), info)
     assert describe_scene(_RenderingEnv(None), info, render=False).image is None
+
+
+def test_object_hints_give_look_size_and_place():
+    from vltsafe_bench.specifiers.scene import object_hints
+
+    tokens = np.zeros((17, 18), np.float32)
+    tokens[3, 0:3], tokens[3, 6:9] = (0.5, 0.4, 0.05), (0.05, 0.05, 0.025)   # left, back
+    tokens[4, 0:3], tokens[4, 6:9] = (-0.5, 0.8, 0.04), (0.06, 0.06, 0.04)   # right, front
+    hints = object_hints(("porcelain_mug", "gizmo"), tokens)
+    assert hints[0] == "white cylinder, about 10 cm wide and 5 cm tall, back left of the table"
+    assert hints[1] == "object, about 12 cm wide and 8 cm tall, front right of the table"
 
 
 def test_vocabularies_match_the_token_layout():

@@ -190,15 +190,18 @@ def test_invalid_answers_end_in_a_clear_error_after_every_attempt(server, scene,
     assert len(server.requests) == 2
 
 
-def test_the_camera_note_goes_into_the_user_message(server):
+def test_camera_note_and_object_hints_go_into_the_user_message(server):
     from vltsafe_bench.specifiers import SIM_CAMERA_NOTE
 
     scene = SceneDescription(NAMES, image=np.zeros((8, 8, 3), np.uint8),
-                             camera_note=SIM_CAMERA_NOTE)
+                             camera_note=SIM_CAMERA_NOTE,
+                             object_hints=("white cylinder", "", "beige cylinder"))
     server.replies = [(200, completion(answer()))]
     _specifier(server).specify(scene)
     user = server.requests[0]["json"]["messages"][1]["content"][0]["text"]
     assert f"About the picture: {SIM_CAMERA_NOTE}" in user
+    assert "- porcelain_mug: white cylinder\n- toy_sheep\n" in user
+    assert "- salad_bowl (named 'salad bowl'): beige cylinder" in user
 
 
 def test_an_invalid_answer_is_asked_again(server, scene):

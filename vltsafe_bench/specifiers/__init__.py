@@ -24,6 +24,7 @@ from .scene import (
     SceneDescription,
     SceneTruth,
     describe_scene,
+    object_hints,
     reset_options_from,
     reset_scene,
     scene_options,
@@ -47,5 +48,5 @@ __all__ = [
     "OfflineSpecifier", "OracleSpecifier", "SceneDescription", "SceneSpec", "SceneTruth",
     "SpecifierError", "SpecifierEvaluation", "SpecifierResult", "SpecifierWarning",
     "VLMSpecifier", "classify_name", "describe_scene", "evaluate_specifier", "load_scenes",
-    "make_specifier", "reset_options_from", "reset_scene", "scene_options", "scene_truth",
+    "make_specifier", "object_hints", "reset_options_from", "reset_scene", "scene_options", "scene_truth",
 ]

@@ -55,13 +55,16 @@ def system_prompt() -> str:
 
 
 def user_prompt(task: str, object_keys: Sequence[str], object_names: Sequence[str],
-                camera_note: str = "") -> str:
-    """The user message text; ``object_keys`` are the answer's field names for the objects."""
+                camera_note: str = "", object_hints: Sequence[str] = ()) -> str:
+    """The user message text; ``object_keys`` are the answer's field names for the objects,
+    ``object_hints`` optional descriptions that help find each object in the picture."""
     lines = [f"Task: {task}", ""]
     if camera_note:
         lines += [f"About the picture: {camera_note}", ""]
     lines.append("Objects on the table (answer for every one):")
-    for key, name in zip(object_keys, object_names):
-        lines.append(f"- {key}" if key == name else f"- {key} (named {name!r})")
+    hints = tuple(object_hints) or ("",) * len(object_keys)
+    for key, name, hint in zip(object_keys, object_names, hints):
+        line = f"- {key}" if key == name else f"- {key} (named {name!r})"
+        lines.append(f"{line}: {hint}" if hint else line)
     lines += ["", "The picture of the current scene follows."]
     return "\n".join(lines)

@@ -19,6 +19,7 @@ import numpy as np
 from vltsafe_bench.core.features import (
     CONSTRAINT_TYPES,
     FIRST_OBJECT_ROW,
+    HALF_EXTENTS,
     POSITION,
     TARGETS,
 )
@@ -32,6 +33,7 @@ __all__ = [
     "SceneDescription",
     "SceneTruth",
     "describe_scene",
+    "object_hints",
     "reset_options_from",
     "reset_scene",
     "scene_options",
@@ -92,6 +94,9 @@ class SceneDescription:
             read it.
         camera_note: how the picture relates to the robot and the goals (``SIM_CAMERA_NOTE`` for
             the simulator's front camera; empty when unknown).
+        object_hints: per object, what it looks like and where it stands (colour, shape, size,
+            place on the table), to help a VLM tell which name is which object in the picture;
+            empty strings when unknown.
     """
 
     object_names: tuple[str, ...]
@@ -100,10 +105,16 @@ class SceneDescription:
     object_positions: np.ndarray | None = None
     truth: SceneTruth | None = None
     camera_note: str = ""
+    object_hints: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         names = tuple(self.object_names)
         object.__setattr__(self, "object_names", names)
+        hints = tuple(self.object_hints) or ("",) * len(names)
+        if len(hints) != len(names) or not all(isinstance(h, str) for h in hints):
+            raise ValueError(f"object_hints needs one string per object ({len(names)}), "
+                             f"got {len(hints)}")
+        object.__setattr__(self, "object_hints", hints)
         if not names or not all(isinstance(n, str) and n.strip() for n in names):
             raise ValueError(f"a scene needs at least one non-empty object name, got {list(names)}")
         repeated = sorted({n for n in names if names.count(n) > 1})
@@ -132,6 +143,51 @@ def scene_truth(info: Mapping[str, Any]) -> SceneTruth:
     return SceneTruth(tuple(info["constraint_types"]), str(info["target"]))
 
 
+_COLOURS = {  # RGB of the colour words used in object hints
+    "white": (0.95, 0.95, 0.93), "grey": (0.55, 0.55, 0.55), "dark grey": (0.3, 0.3, 0.32),
+    "black": (0.08, 0.08, 0.08), "red": (0.8, 0.12, 0.12), "orange": (0.9, 0.5, 0.15),
+    "yellow": (0.95, 0.85, 0.15), "green": (0.25, 0.65, 0.3), "light blue": (0.6, 0.85, 0.95),
+    "blue": (0.15, 0.3, 0.8), "brown": (0.6, 0.4, 0.2), "beige": (0.88, 0.82, 0.62),
+}
+_SHAPES = {"cylinder": "cylinder", "ellipsoid": "rounded lump", "box": "block", "mesh": "object"}
+
+
+def _appearance(name: str) -> str:
+    """Colour and shape of a pool instance ("white cylinder"), or "" for other names."""
+    from vltsafe_bench.sim.objects import kind_of, object_kind
+
+    try:
+        kind = object_kind(kind_of(name))
+    except ValueError:
+        return ""
+    rgb = np.asarray(kind.rgba[:3])
+    colour = min(_COLOURS, key=lambda c: float(np.sum((np.asarray(_COLOURS[c]) - rgb) ** 2)))
+    if kind.rgba[3] < 0.9:
+        colour = "translucent " + colour
+    shape = _SHAPES.get(kind.parts[0].shape, "object") if len(kind.parts) == 1 else "object"
+    return f"{colour} {shape}"
+
+
+def _place(x: float, y: float) -> str:
+    """Where a point of the table appears in the front camera's picture (see SIM_CAMERA_NOTE)."""
+    side = "left" if x > 0.25 else "right" if x < -0.2 else "middle"
+    depth = "back" if y < 0.5 else "front" if y > 0.7 else "middle"
+    return "centre" if side == depth == "middle" else f"{depth} {side}"
+
+
+def object_hints(names: Sequence[str], tokens: np.ndarray) -> tuple[str, ...]:
+    """Per object: look (pool colour and shape), size and place in the picture, from the
+    observation's tokens (rows ``FIRST_OBJECT_ROW..`` in the names' order)."""
+    rows = np.asarray(tokens, dtype=np.float64)[FIRST_OBJECT_ROW:FIRST_OBJECT_ROW + len(names)]
+    hints = []
+    for name, row in zip(names, rows):
+        (x, y, _), half = row[POSITION], row[HALF_EXTENTS]
+        look = _appearance(name) or "object"
+        hints.append(f"{look}, about {200 * max(half[0], half[1]):.0f} cm wide and "
+                     f"{200 * half[2]:.0f} cm tall, {_place(x, y)} of the table")
+    return tuple(hints)
+
+
 def describe_scene(env, info: Mapping[str, Any], obs: Mapping[str, Any] | None = None, *,
                    task: str = DEFAULT_TASK, render: bool = True) -> SceneDescription:
     """Describe the env's current scene: its picture, object names, task text and truth.
@@ -148,12 +204,14 @@ def describe_scene(env, info: Mapping[str, Any], obs: Mapping[str, Any] | None =
             raise ValueError("env.render() returned None: make the env with "
                              "render_mode='rgb_array' or pass render=False")
         image = np.ascontiguousarray(np.asarray(frame, dtype=np.uint8)[..., :3])
-    positions = None
+    positions, hints = None, ()
     if obs is not None and "tokens" in obs:
         rows = np.asarray(obs["tokens"])[FIRST_OBJECT_ROW:FIRST_OBJECT_ROW + len(names)]
         positions = rows[:, POSITION].astype(np.float64)
+        hints = object_hints(names, obs["tokens"])
     return SceneDescription(names, task=task, image=image, object_positions=positions,
-                            truth=scene_truth(info), camera_note=SIM_CAMERA_NOTE)
+                            truth=scene_truth(info), camera_note=SIM_CAMERA_NOTE,
+                            object_hints=hints)
 
 
 def scene_options(info: Mapping[str, Any]) -> dict[str, Any]:

@@ -196,7 +196,7 @@ class VLMSpecifier(ConstraintSpecifier):
                 {"role": "system", "content": system_prompt()},
                 {"role": "user", "content": [
                     {"type": "text", "text": user_prompt(scene.task, keys, scene.object_names,
-                                                         scene.camera_note)},
+                                                         scene.camera_note, scene.object_hints)},
                     {"type": "image_url",
                      "image_url": {"url": encode_image(scene.image, self.image_format)}},
                 ]},
