@@ -48,5 +48,6 @@ __all__ = [
     "OfflineSpecifier", "OracleSpecifier", "SceneDescription", "SceneSpec", "SceneTruth",
     "SpecifierError", "SpecifierEvaluation", "SpecifierResult", "SpecifierWarning",
     "VLMSpecifier", "classify_name", "describe_scene", "evaluate_specifier", "load_scenes",
-    "make_specifier", "object_hints", "reset_options_from", "reset_scene", "scene_options", "scene_truth",
+    "make_specifier", "object_hints", "reset_options_from", "reset_scene", "scene_options",
+    "scene_truth",
 ]
