@@ -110,17 +110,17 @@ class SceneDescription:
     def __post_init__(self) -> None:
         names = tuple(self.object_names)
         object.__setattr__(self, "object_names", names)
-        hints = tuple(self.object_hints) or ("",) * len(names)
-        if len(hints) != len(names) or not all(isinstance(h, str) for h in hints):
-            raise ValueError(f"object_hints needs one string per object ({len(names)}), "
-                             f"got {len(hints)}")
-        object.__setattr__(self, "object_hints", hints)
         if not names or not all(isinstance(n, str) and n.strip() for n in names):
             raise ValueError(f"a scene needs at least one non-empty object name, got {list(names)}")
         repeated = sorted({n for n in names if names.count(n) > 1})
         if repeated:
             raise ValueError(f"object names must be unique (add a suffix like '_1'); "
                              f"repeated: {repeated}")
+        hints = tuple(self.object_hints) or ("",) * len(names)
+        if len(hints) != len(names) or not all(isinstance(h, str) for h in hints):
+            raise ValueError(f"object_hints needs one string per object ({len(names)}), "
+                             f"got {len(hints)}")
+        object.__setattr__(self, "object_hints", hints)
         if self.image is not None:
             image = np.asarray(self.image)
             if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:

@@ -8,6 +8,10 @@ fields in schema order, so it reasons before it commits. The schema is sent with
 the answer is validated again here with pydantic, so servers that ignore the schema (many local
 OpenAI-compatible ones only approximate it) still cannot pass an invalid answer on.
 
+Messages: one system message (role, constraint choice, goal choice; ``prompts.py``) and one user
+message with the task, the scene's camera note, the objects (with their look/size/place hints
+when the scene has them) and the picture as a ``data:image/png;base64`` URL.
+
 Configuration (argument, else environment variable, else default):
 
 | what     | argument   | environment                                      | default              |
