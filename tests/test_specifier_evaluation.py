@@ -120,6 +120,7 @@ def test_offline_confusion_goal_accuracy_and_paired_safe_succ():
     assert policy.calls == 2 * 2 * len(SCENES)
     data = json.loads(json.dumps(report.as_dict()))
     assert data["confusion"]["counts"] == expected.tolist() and data["n_objects"] == 12
+    assert data["records"][0]["explanations"][0].startswith("porcelain:")
     text = report.format_report()
     assert "SafeSucc shown oracle" in text and "100.0 %" in text
 

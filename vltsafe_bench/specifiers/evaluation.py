@@ -84,6 +84,9 @@ class EpisodePair:
     chosen_target: str
     oracle_outcome: str | None = None
     specifier_outcome: str | None = None
+    explanations: tuple[str, ...] = ()
+    target_explanation: str = ""
+    warnings: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -266,7 +269,9 @@ def evaluate_specifier(specifier: ConstraintSpecifier, policy=None, *,
                 cell=_cell_name(spec),
                 true_types=truth.constraint_types, chosen_types=chosen.constraint_types,
                 true_target=truth.target, chosen_target=chosen.target,
-                oracle_outcome=outcomes["oracle"], specifier_outcome=outcomes["specifier"]))
+                oracle_outcome=outcomes["oracle"], specifier_outcome=outcomes["specifier"],
+                explanations=chosen.explanations, target_explanation=chosen.target_explanation,
+                warnings=chosen.warnings))
             if progress is not None:
                 progress(f"{spec.env_id} seed {spec.seed}: goal {chosen.target} "
                          f"(true {truth.target}), outcomes {outcomes}")
