@@ -163,10 +163,11 @@ def test_published_scenes_are_fixed_and_outside_training_and_evaluation_seeds():
 
 @pytest.fixture
 def fake_env_id():
-    env_id = "VLTSafeSpecifierTest/Fake-v0"
-    if env_id not in gym.registry:
-        gym.register(env_id, entry_point=FakeEnv, max_episode_steps=10)
-    return env_id
+    # A namespace unlike "VLTSafe", so tests that list the benchmark's ids never see it.
+    env_id = "SpecifierTestFake/Scene-v0"
+    gym.register(env_id, entry_point=FakeEnv, max_episode_steps=10)
+    yield env_id
+    del gym.registry[env_id]
 
 
 def test_specify_an_image_with_object_names(tmp_path, capsys):
