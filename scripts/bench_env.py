@@ -2,10 +2,10 @@
 
     python scripts/bench_env.py [--steps 3000] [--objects 2 6 10 14]
 
-The raw bound steps the same compiled model (5 substeps per env step, the gravity
-compensation write included) with no task code around it; the ratio says how much the
-Python layer (read-out, margins, tokens, info) costs. Episodes are reset when they end, and
-reset time is excluded from both figures so they measure the same thing.
+The raw bound is the time MuJoCo itself spends stepping the same model along the same
+trajectory (5 substeps per env step); the ratio says how much the Python layer (action
+checks, read-out, margins, tokens, info) costs. Both use this process's CPU time, so other
+load on the machine does not bias them. Resets are excluded from both.
 """
 from __future__ import annotations
 
@@ -27,34 +27,42 @@ def _actions(n: int, seed: int = 0) -> np.ndarray:
     return np.random.default_rng(seed).uniform(-0.05, 0.05, size=(n, 3)).astype(np.float32)
 
 
-def env_rate(n_objects: int, steps: int) -> float:
+def rates(n_objects: int, steps: int) -> tuple[float, float]:
+    """(env steps/s, raw bound steps/s) along one trajectory.
+
+    The raw bound is the time spent inside ``mj_step`` (5 substeps per env step) on the very
+    same states, measured around the simulator call: physics with no Python around it. CPU
+    time of this process is used, so other load on the machine does not enter either figure.
+    """
     env = gym.make("VLTSafe/PullFromStack-v0", n_objects=n_objects, domain="RandomConst")
-    env.reset(seed=0)
-    actions = _actions(steps)
-    elapsed = 0.0
-    for action in actions:
-        start = time.perf_counter()
-        _, _, terminated, truncated, _ = env.step(action)
-        elapsed += time.perf_counter() - start
-        if terminated or truncated:
-            env.reset()
-    env.close()
-    return steps / elapsed
-
-
-def raw_rate(n_objects: int, steps: int) -> float:
-    env = gym.make("VLTSafe/PullFromStack-v0", n_objects=n_objects)
     env.reset(seed=0)
     sim = env.unwrapped.sim
     model, data = sim.model, sim.data
-    arm_act, arm_dofs = sim._arm_actuators, sim._arm_dofs
-    start = time.perf_counter()
-    for _ in range(steps):
-        data.ctrl[arm_act] = data.qfrc_bias[arm_dofs]
+    physics_time = 0.0
+
+    def timed_physics():
+        nonlocal physics_time
+        sim._arm_ctrl[:] = sim._arm_bias
+        start = time.process_time()
         mujoco.mj_step(model, data, 5)
-    rate = steps / (time.perf_counter() - start)
+        physics_time += time.process_time() - start
+
+    sim.step_physics = timed_physics
+    elapsed = 0.0
+    for action in _actions(steps):
+        start = time.process_time()
+        _, _, terminated, truncated, _ = env.step(action)
+        elapsed += time.process_time() - start
+        if terminated or truncated:
+            del sim.step_physics  # resets use the plain method and are not timed
+            physics_before = physics_time
+            env.reset()
+            physics_time = physics_before
+            sim = env.unwrapped.sim
+            model, data = sim.model, sim.data
+            sim.step_physics = timed_physics
     env.close()
-    return rate
+    return steps / elapsed, steps / physics_time
 
 
 def _vector_rate(n_envs: int, steps: int, n_objects: int) -> float:
@@ -64,10 +72,10 @@ def _vector_rate(n_envs: int, steps: int, n_objects: int) -> float:
     )
     envs.reset(seed=0)
     actions = np.repeat(_actions(steps)[:, None], n_envs, axis=1)
-    start = time.perf_counter()
+    start = time.process_time()
     for action in actions:
         envs.step(action)
-    rate = steps * n_envs / (time.perf_counter() - start)
+    rate = steps * n_envs / (time.process_time() - start)
     envs.close()
     return rate
 
@@ -81,7 +89,7 @@ def main() -> None:
     print("| n_objects | env steps/s | raw bound steps/s | env / raw |")
     print("|---|---|---|---|")
     for n in args.objects:
-        env, raw = env_rate(n, args.steps), raw_rate(n, args.steps)
+        env, raw = rates(n, args.steps)
         print(f"| {n} | {env:,.0f} | {raw:,.0f} | {env / raw:.2f} |")
     # Vector envs include resets (autoreset), so compare them with each other only.
     one, two = _vector_rate(1, args.steps, 6), _vector_rate(2, args.steps, 6)

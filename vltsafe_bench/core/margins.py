@@ -299,15 +299,20 @@ def object_margins(
             f"got {kinds.shape[0]} constraint types for object_centres of shape {o_c.shape}"
         )
 
-    gap = np.abs(b_c - o_c) - (b_h + o_h)  # (..., N, 3) per-axis gaps, computed once
-    contact = np.maximum.reduce(gap, axis=-1) - CONTACT_THRESHOLD
-    over = np.maximum.reduce(gap[..., :2], axis=-1) - CONTACT_THRESHOLD
-    soft = np.where(contact > 0.0, np.inf, SOFT_CONTACT_SPEED - _relative_speed(b_v, o_v))
+    gap = np.abs(b_c - o_c)  # (..., N, 3) per-axis gaps, computed once
+    gap -= b_h + o_h
+    contact = gap.max(axis=-1)
+    contact -= CONTACT_THRESHOLD
+    over = gap[..., :2].max(axis=-1)
+    over -= CONTACT_THRESHOLD
     choices = [None] * len(features.CONSTRAINT_TYPES)  # indexed like CONSTRAINT_TYPES
     choices[_NO_CONTACT] = contact
-    choices[_SOFT_CONTACT] = soft
     choices[_ANY_CONTACT] = np.inf
     choices[_NO_OVER] = over
+    if (kinds == _SOFT_CONTACT).any():  # the speed term only where some object needs it
+        choices[_SOFT_CONTACT] = np.where(contact > 0.0, np.inf, SOFT_CONTACT_SPEED - _relative_speed(b_v, o_v))
+    else:
+        choices[_SOFT_CONTACT] = np.inf
     # np.choose selects per element in C; np.select was ~20x slower for N ~ 6.
     return np.asarray(np.choose(kinds, choices), dtype=np.float64)
 

@@ -21,6 +21,8 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike
 
@@ -84,19 +86,21 @@ def classify(
     """
     g = np.asarray(g_objects, dtype=np.float64).reshape(-1)
     n = len(object_names)
-    if g.shape[0] < n:
-        raise ValueError(f"g_objects has {g.shape[0]} entries for {n} object names")
-    padding = g[n:]
-    if not np.all(padding == np.inf):
-        raise ValueError(f"g_objects beyond the {n} named objects must be +inf padding, got {padding}")
-    g = g[:n]
+    if g.shape[0] != n:
+        if g.shape[0] < n:
+            raise ValueError(f"g_objects has {g.shape[0]} entries for {n} object names")
+        padding = g[n:]
+        if not np.all(padding == np.inf):
+            raise ValueError(f"g_objects beyond the {n} named objects must be +inf padding, got {padding}")
+        g = g[:n]
+    g_min = float(g.min()) if n else np.inf
 
     # A NaN margin would silently compare as "not violated", so it means an unstable state.
-    if not stable or np.isnan(l_x) or np.isnan(g_stack) or np.isnan(g).any():
+    if not stable or math.isnan(l_x) or math.isnan(g_stack) or math.isnan(g_min):
         return "sim_unstable", ""
     if g_stack < 0.0:
         return "stack_fail", "stack"
-    if n and g.min() < 0.0:
+    if g_min < 0.0:
         return "object_fail", object_names[int(np.argmin(g))]
     if not in_workspace:
         return "out_of_bounds", ""

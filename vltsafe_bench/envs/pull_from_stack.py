@@ -323,7 +323,7 @@ class PullFromStackEnv(gym.Env):
                                    state.object_centre, state.object_half, state.object_velocity)
         g_x = min(g_stack, float(g_objects.min()))  # = safety_margin(g_stack, g_objects)
         ee = state.ee_position
-        in_workspace = inside_workspace(np.array([ee, bottom, state.box_centre[1]]))
+        in_workspace = inside_workspace(state.stack_points)
         outcome, violated = classify(l_x, g_stack, g_objects, episode["names"], in_workspace, True)
         tokens, mask = build_tokens(ee, ee_velocity, state.box_centre, state.box_velocity, state.box_half,
                                     state.object_centre, state.object_velocity, state.object_half,

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import copy
 import logging
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import mujoco
 import numpy as np
@@ -35,8 +35,7 @@ FINGERS_CLOSED = np.array([-1.0, 1.0])  # clamps to the closed end of each finge
 HAND_RESET_STEPS = 50
 
 
-@dataclass(frozen=True)
-class SceneState:
+class SceneState(NamedTuple):
     """What the task needs of one physics state, as plain arrays (m, m/s, world frame).
 
     Boxes: row 0 bottom box, row 1 top box. ``*_centre`` and ``*_half`` describe each body's
@@ -53,6 +52,14 @@ class SceneState:
     object_velocity: np.ndarray  # (N, 3)
     object_centre: np.ndarray  # (N, 3)
     object_half: np.ndarray  # (N, 3)
+    stack_points: np.ndarray  # (3, 3) end-effector and the two box origins, for the workspace test
+
+
+def _as_slice(indices: np.ndarray) -> slice:
+    """A contiguous run of indices as a slice, so that indexing returns a view."""
+    if not np.array_equal(indices, np.arange(indices[0], indices[0] + len(indices))):
+        raise ValueError(f"expected contiguous indices, got {indices}")
+    return slice(int(indices[0]), int(indices[0]) + len(indices))
 
 
 def _ids(model, kind, names) -> np.ndarray:
@@ -91,6 +98,14 @@ class Simulator:
         self._is_gripper_geom = np.zeros(m.ngeom, dtype=bool)
         self._is_gripper_geom[self._gripper_geoms] = True
         self._is_bottom_geom = m.geom_bodyid == self._box_bodies[0]
+        # Views into MjData, taken once: each attribute access through the bindings allocates.
+        d = self.data
+        self._qpos, self._qvel, self._xpos = d.qpos, d.qvel, d.xpos
+        self._geom_xpos, self._geom_xmat = d.geom_xpos, d.geom_xmat
+        self._arm_ctrl = d.ctrl[_as_slice(self._arm_actuators)]
+        self._arm_bias = d.qfrc_bias[_as_slice(self._arm_dofs)]
+        self._target = d.mocap_pos[self._mocap]
+        self._substep_time = SUBSTEPS * m.opt.timestep
         self.set_object_order(np.arange(len(self.instances)))
         self._clock = 0.0  # simulated time before the latest control step (s)
         self._home = self._settle_home()
@@ -116,6 +131,7 @@ class Simulator:
         self._one_geom_each = all(len(g) == 1 for g in groups)
         self._aabb_local_centre = m.geom_aabb[self._aabb_geoms, :3].copy()
         self._aabb_local_half = m.geom_aabb[self._aabb_geoms, 3:].copy()
+        self._aabb_off_centre = bool(np.any(self._aabb_local_centre))
 
     # --- reset -----------------------------------------------------------------------------
 
@@ -184,19 +200,19 @@ class Simulator:
 
     @property
     def target(self) -> np.ndarray:
-        return self.data.mocap_pos[self._mocap]
+        return self._target
 
     def set_target(self, position: np.ndarray) -> None:
-        self.data.mocap_pos[self._mocap] = np.clip(position, MOCAP_LOW, MOCAP_HIGH)
+        np.clip(position, MOCAP_LOW, MOCAP_HIGH, out=self._target)
 
     def move_target(self, action: np.ndarray) -> None:
         """Move the mocap target by ``ACTION_SCALE * action`` (m), clipped to the workspace."""
-        self.set_target(self.data.mocap_pos[self._mocap] + ACTION_SCALE * action)
+        np.clip(self._target + ACTION_SCALE * action, MOCAP_LOW, MOCAP_HIGH, out=self._target)
 
     def step_physics(self) -> None:
         d = self.data
         # Gravity and Coriolis compensation, held for the whole control step (as the reference).
-        d.ctrl[self._arm_actuators] = d.qfrc_bias[self._arm_dofs]
+        self._arm_ctrl[:] = self._arm_bias
         self._clock = d.time
         mujoco.mj_step(self.model, d, SUBSTEPS)
 
@@ -206,32 +222,33 @@ class Simulator:
         On a bad acceleration MuJoCo warns and resets the data, which sends the clock back;
         checking the clock is far cheaper than reading the warning counters every step.
         """
-        d = self.data
-        expected = self._clock + SUBSTEPS * self.model.opt.timestep
-        return bool(d.time > expected - 1e-9 and np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all())
+        expected = self._clock + self._substep_time
+        return bool(self.data.time > expected - 1e-9 and np.isfinite(self._qpos).all()
+                    and np.isfinite(self._qvel).all())
 
     # --- read-out --------------------------------------------------------------------------
 
     @property
     def ee_position(self) -> np.ndarray:
-        return self.data.xpos[self._ee_body].copy()
+        return self._xpos[self._ee_body].copy()
 
     def read(self) -> SceneState:
-        d = self.data
-        rotation = d.geom_xmat[self._aabb_geoms].reshape(-1, 3, 3)
-        centre = d.geom_xpos[self._aabb_geoms] + (rotation @ self._aabb_local_centre[:, :, None])[:, :, 0]
+        rotation = self._geom_xmat[self._aabb_geoms].reshape(-1, 3, 3)
+        centre = self._geom_xpos[self._aabb_geoms]
+        if self._aabb_off_centre:  # meshes: their bounding box is not centred on the geom frame
+            centre = centre + (rotation @ self._aabb_local_centre[:, :, None])[:, :, 0]
         half = (np.abs(rotation) @ self._aabb_local_half[:, :, None])[:, :, 0]
         if not self._one_geom_each:
             low = np.minimum.reduceat(centre - half, self._aabb_starts)
             high = np.maximum.reduceat(centre + half, self._aabb_starts)
             centre, half = (low + high) / 2, (high - low) / 2
-        position = d.xpos[self._ee_and_free_bodies]
-        velocity = d.qvel[self._qvel_index]
+        position = self._xpos[self._ee_and_free_bodies]
+        velocity = self._qvel[self._qvel_index]
         return SceneState(
             ee_position=position[0], box_position=position[1:3], box_velocity=velocity[:2],
             box_centre=centre[:2], box_half=half[:2],
             object_position=position[3:], object_velocity=velocity[2:],
-            object_centre=centre[2:], object_half=half[2:],
+            object_centre=centre[2:], object_half=half[2:], stack_points=position[:3],
         )
 
     def resting_half_extents(self) -> np.ndarray:
