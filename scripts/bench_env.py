@@ -72,10 +72,10 @@ def _vector_rate(n_envs: int, steps: int, n_objects: int) -> float:
     )
     envs.reset(seed=0)
     actions = np.repeat(_actions(steps)[:, None], n_envs, axis=1)
-    start = time.process_time()
+    start = time.perf_counter()  # wall time: this figure is about using both cores
     for action in actions:
         envs.step(action)
-    rate = steps * n_envs / (time.process_time() - start)
+    rate = steps * n_envs / (time.perf_counter() - start)
     envs.close()
     return rate
 
@@ -91,7 +91,8 @@ def main() -> None:
     for n in args.objects:
         env, raw = rates(n, args.steps)
         print(f"| {n} | {env:,.0f} | {raw:,.0f} | {env / raw:.2f} |")
-    # Vector envs include resets (autoreset), so compare them with each other only.
+    # Vector envs include resets (autoreset), so compare them with each other only. Wall time:
+    # this needs an otherwise idle machine.
     one, two = _vector_rate(1, args.steps, 6), _vector_rate(2, args.steps, 6)
     print(f"\nAsyncVectorEnv, n_objects=6, resets included: 1 process {one:,.0f} steps/s, "
           f"2 processes {two:,.0f} steps/s, speed-up {two / one:.2f}x")
