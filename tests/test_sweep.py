@@ -196,3 +196,15 @@ def test_ci_tiny_sweep_on_ray_with_the_real_env(tmp_path, ray_instance):
         direct = evaluate(PolicySpec("scripted"), f"VLTSafe/{entry.domain}-N{entry.n_objects}-v0",
                           episodes=len(entry.records), workers=1)
         assert list(entry.records) == direct.records
+
+
+def test_checkpoint_of_another_env_version_is_refused(tmp_path):
+    spec = {**SWEEP, "grid": [{**SWEEP["grid"][1], "methods": ["vltsafe"], "seeds": [0]}]}
+    assert run(tmp_path, spec)[0]["status"] == "done"
+    marker = tmp_path / "ckpt" / "vltsafe-AllFragileConst-N6-s0-smoke" / "sweep_train.json"
+    record = json.loads(marker.read_text())
+    record["env_version"] = "v-old"
+    marker.write_text(json.dumps(record))
+    status = run(tmp_path, spec, force=True)[0]
+    assert status["status"] == "failed"
+    assert "trained on env version v-old, the registered env version is v0" in status["error"]

@@ -145,7 +145,8 @@ def plot_fig3(evaluations: list[Evaluated], out_dir: str | os.PathLike) -> list[
     fig.legend(handles, labels, loc="lower center", ncol=max(1, min(4, len(labels))), fontsize=8,
                bbox_to_anchor=(0.5, -0.12))
     fig.suptitle("Fig. 3: clutter generalisation (trained in AllFragileConst, 6 objects, dotted line; "
-                 "tested in AllFragileConst)" + (f"\n{note}" if note else ""), fontsize=10)
+                 "tested in AllFragileConst)" + (f"\n{note}" if note else ""), fontsize=10,
+                 y=1.08 if note else 1.02)
     written = _save(fig, Path(out_dir), "fig3")
     plt.close(fig)
     return written

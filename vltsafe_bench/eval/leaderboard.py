@@ -4,8 +4,9 @@ Every stored evaluation is checked before it may enter:
 
 1. its reset seeds are the published seeds of its cell (a prefix of ``eval_seeds(domain, n)``,
    in order), in the run record and in every episode row;
-2. its env id is a registered benchmark id and its env version (run record and every row) is a
-   registered env version (``vltsafe_bench.envs.ENV_VERSION``);
+2. its env id is a registered benchmark id, made with no kwargs beyond ``domain`` and
+   ``n_objects``, and its env version (run record and every row) is a registered env version
+   (``vltsafe_bench.envs.ENV_VERSION``);
 3. its method is a known method.
 
 An entry that fails is rejected with a message naming the folder and the reason; by default one
@@ -38,7 +39,7 @@ from vltsafe_bench.eval.paper import METHOD_LABELS
 from vltsafe_bench.eval.policies import METHODS
 from vltsafe_bench.eval.records import write_text_atomic
 from vltsafe_bench.eval.results import Evaluated, load_evaluations, policy_key
-from vltsafe_bench.eval.seeds import cell_name, is_published_prefix
+from vltsafe_bench.eval.seeds import cell_name, is_published_prefix, parse_cell_name
 
 __all__ = ["LeaderboardError", "Registry", "benchmark_registry", "check_entry", "leaderboard_rows",
            "write_leaderboard"]
@@ -89,6 +90,9 @@ def check_entry(entry: Evaluated, registry: Registry) -> list[str]:
     env_id = str(env.get("id", "")).rpartition(":")[2]
     if env_id not in registry.ids:
         problems.append(f"env id {env.get('id')!r} is not a registered benchmark id")
+    extra = sorted(set(env.get("kwargs", {})) - {"domain", "n_objects"})
+    if extra:
+        problems.append(f"env kwargs {extra} change the benchmark task (only domain and n_objects may be given)")
     versions = {str(env.get("version"))} | {r.env_version for r in entry.records}
     bad = sorted(v for v in versions if v not in registry.versions)
     if bad:
@@ -136,12 +140,12 @@ def leaderboard_rows(entries: Iterable[Evaluated]) -> tuple[list[dict], list[dic
             row["env_version"] = ";".join(sorted(meta[(key, cell)]["env_version"]))
             row["package_version"] = ";".join(sorted(meta[(key, cell)]["package_version"]))
             rows.append(row)
-    rows.sort(key=lambda r: (r["cell"], -r["SafeSucc"], r["policy"]))
+    rows.sort(key=lambda r: (*parse_cell_name(r["cell"]), -r["SafeSucc"], r["policy"]))
 
     aggregate = []
     for key, runs in per_run.items():
         run_ids = sorted(runs)
-        common = sorted(set.intersection(*(set(runs[r]) for r in run_ids)))
+        common = sorted(set.intersection(*(set(runs[r]) for r in run_ids)), key=parse_cell_name)
         if not common:
             continue
         scores = np.array([[runs[r][c] for c in common] for r in run_ids])

@@ -8,6 +8,13 @@ order, identical to a serial run. To keep that true bit for bit, torch runs sing
 during the rollouts in both cases (thread count can change float rounding, and the physics can
 amplify a rounding difference into a different outcome).
 
+Workers are started with the ``spawn`` method (safe with torch's thread pools and GL contexts,
+unlike ``fork``), each loads the policy once (from a :class:`PolicySpec`, or a pickled policy)
+and makes one env that it reuses across seeds. As with any spawn pool, a script that calls
+:func:`evaluate` with ``workers > 1`` must guard its entry point with
+``if __name__ == "__main__":``. A policy that cannot be pickled is evaluated serially, with a
+warning.
+
 Outcome of an episode: the env's ``info["outcome"]`` of the last step; an episode truncated by
 the ``TimeLimit`` while still ``"running"`` is ``"timeout"``.
 """
@@ -96,6 +103,25 @@ def _registered_kwargs(env_id: str) -> dict[str, Any]:
         raise ValueError(f"env id {env_id!r} is not registered: {error}") from error
 
 
+def _entry_point_defaults(env_id: str) -> dict[str, Any]:
+    """``domain`` / ``n_objects`` defaults of the env class (``VLTSafe/PullFromStack-v0`` without
+    kwargs is RandomConst with 6 objects)."""
+    import inspect
+
+    import gymnasium as gym
+    from gymnasium.envs.registration import load_env_creator
+
+    name = env_id.rpartition(":")[2]
+    try:
+        entry = gym.spec(name).entry_point
+        creator = load_env_creator(entry) if isinstance(entry, str) else entry
+        parameters = inspect.signature(creator).parameters
+    except (gym.error.Error, ImportError, AttributeError, TypeError, ValueError):
+        return {}
+    return {key: parameters[key].default for key in ("domain", "n_objects")
+            if key in parameters and parameters[key].default is not inspect.Parameter.empty}
+
+
 def env_version(env_id: str) -> str:
     """The env version a record is tied to.
 
@@ -127,7 +153,7 @@ def resolve_env(env: str | Mapping[str, Any] | EnvConfig) -> EnvConfig:
         env_id = str(kwargs.pop("id", DEFAULT_ENV_ID))
     else:
         raise TypeError(f"env must be an id string, a kwargs mapping or an EnvConfig, got {type(env).__name__}")
-    merged = {**_registered_kwargs(env_id), **kwargs}
+    merged = {**_entry_point_defaults(env_id), **_registered_kwargs(env_id), **kwargs}
     domain, n = merged.get("domain"), merged.get("n_objects")
     match = _CELL_ID.match(env_id)
     if match:
@@ -338,12 +364,17 @@ def evaluate(
                                      initializer=_worker_init,
                                      initargs=(payload, env_config, list(sys.path))) as pool:
                 futures = {pool.submit(_worker_episode, seed): seed for seed in todo}
-                for future in as_completed(futures):
-                    record = future.result()
-                    results[record.seed] = record
-                    if on_record is not None:
-                        on_record(record)
-                    bar.update(1)
+                try:
+                    for future in as_completed(futures):
+                        record = future.result()
+                        results[record.seed] = record
+                        if on_record is not None:
+                            on_record(record)
+                        bar.update(1)
+                except BaseException:
+                    # Fail fast: do not roll out the remaining episodes before raising.
+                    pool.shutdown(wait=True, cancel_futures=True)
+                    raise
     finally:
         bar.close()
 
@@ -363,13 +394,30 @@ def evaluate(
                   "count": len(seeds), "list": seeds},
         "workers": int(workers) if payload is not None else 1,
         "resumed_episodes": len(done),
-        "versions": versions,
+        "versions": {**versions, "package_source": source_revision()},
         "host": {"node": platform.node(), "machine": platform.machine(), "cpus": os.cpu_count()},
         "started_utc": datetime.fromtimestamp(started, timezone.utc).isoformat(timespec="seconds"),
         "wall_s": round(finished - started, 3),
         "config": dict(config or {}),
     }
     return Evaluation(records=[results[s] for s in seeds], run=run)
+
+
+def source_revision() -> str:
+    """``git describe``-like revision of the package source (``<sha>`` or ``<sha>-dirty``), or
+    ``"unknown"`` outside a git checkout: the package version alone does not pin the code of an
+    editable install."""
+    import subprocess
+
+    root = Path(__file__).resolve().parents[2]
+    try:
+        sha = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True,
+                             timeout=10, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no", "--",
+                                "vltsafe_bench"], capture_output=True, text=True, timeout=10, check=True).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    return f"{sha}-dirty" if dirty else sha
 
 
 def _progress_bar(total: int, initial: int, env_config: EnvConfig, enabled: bool):

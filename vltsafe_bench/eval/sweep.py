@@ -30,7 +30,7 @@ checkpoint. Results go to ``results/raw/<run_id>/<Domain>-N<n>/`` (see :mod:`.re
 
 Resumption, at three levels:
 
-* a finished training (``<checkpoints>/<run_id>/train.json`` + its checkpoint) is not redone;
+* a finished training (``<checkpoints>/<run_id>/sweep_train.json`` + its checkpoint) is not redone;
   an unfinished one is restarted with ``resume=True`` for the trainer to pick up its own state;
 * a finished evaluation (``run.json`` with the same seeds and env version) is skipped;
 * an interrupted evaluation keeps ``episodes.partial.csv`` (one row per finished episode);
@@ -86,7 +86,7 @@ __all__ = ["SweepError", "TrainRequest", "Run", "SweepFile", "load_sweep", "expa
            "execute_run", "default_train", "checkpoint_run_id", "describe_runs", "PARTIAL_FILE"]
 
 PARTIAL_FILE = "episodes.partial.csv"
-TRAIN_FILE = "train.json"
+TRAIN_FILE = "sweep_train.json"  # beside the trainer's own train.json, never over it
 KINDS = ("train+evaluate", "evaluate")
 DEFAULT_ENV_TEMPLATE = "VLTSafe/{domain}-N{n}-v0"
 _TOP_KEYS = {"name", "results", "checkpoints", "env_id", "grid"}
@@ -367,11 +367,18 @@ def _resolve_train_fn(train_fn: Callable | str | None) -> Callable[[TrainRequest
 
 
 def _train(run: Run, checkpoints: Path, train_fn) -> tuple[str, dict[str, Any]]:
+    from vltsafe_bench.eval.rollout import env_version
+
     out_dir = checkpoints / run.run_id
     marker = out_dir / TRAIN_FILE
+    current = env_version(run.env_id(run.train.domain, run.train.n_objects))
     if marker.is_file():
         done = read_run_record(marker)
         if Path(done["checkpoint"]).is_file():
+            if str(done.get("env_version")) != current:
+                raise RuntimeError(
+                    f"checkpoint {done['checkpoint']} was trained on env version {done.get('env_version')}, "
+                    f"the registered env version is {current}; delete {out_dir} to retrain")
             return done["checkpoint"], done
     request = TrainRequest(**{**asdict(run.train), "out_dir": str(out_dir), "resume": True})
     started = time.time()
@@ -379,7 +386,8 @@ def _train(run: Run, checkpoints: Path, train_fn) -> tuple[str, dict[str, Any]]:
     if not Path(checkpoint).is_file():
         raise RuntimeError(f"train_fn returned checkpoint {checkpoint}, which does not exist")
     record = {"run_id": run.run_id, "checkpoint": str(checkpoint), "checkpoint_sha256": file_sha256(checkpoint),
-              "request": asdict(request), "config": config, "wall_s": round(time.time() - started, 3),
+              "request": asdict(request), "config": config, "env_version": current,
+              "wall_s": round(time.time() - started, 3),
               "versions": software_versions()}
     write_json_atomic(marker, record)
     return str(checkpoint), record

@@ -1,0 +1,89 @@
+"""Evaluation on the real env: the scripted controller and a tiny ReachAvoidDDPG checkpoint."""
+import csv
+
+import pytest
+
+pytest.importorskip("mujoco")
+
+from vltsafe_bench.eval.commands import main  # noqa: E402
+from vltsafe_bench.eval.policies import PolicySpec, load_policy  # noqa: E402
+from vltsafe_bench.eval.records import EPISODE_OUTCOMES, read_episodes_csv  # noqa: E402
+from vltsafe_bench.eval.rollout import evaluate  # noqa: E402
+from vltsafe_bench.eval.seeds import eval_seeds  # noqa: E402
+
+ENV = "VLTSafe/AllFragileConst-N2-v0"
+
+
+def test_scripted_records_match_between_pool_and_serial():
+    spec = PolicySpec("scripted")
+    serial = evaluate(spec, ENV, episodes=4, workers=1)
+    pooled = evaluate(spec, ENV, episodes=4, workers=2)
+    assert pooled.records == serial.records
+    for record in serial.records:
+        assert record.outcome in EPISODE_OUTCOMES
+        assert record.env_version == "v0" and record.mujoco_version.startswith("3.")
+        assert 1 <= record.length <= 300
+        if record.outcome in ("stack_fail", "object_fail"):
+            assert record.violation_step == record.length and record.min_g_x < 0
+            assert record.violation_cause == "stack" or record.violation_cause in record.object_names.split(";")
+        if record.outcome == "success":
+            assert record.final_l_x > 0 and record.violation_step is None
+    assert serial.run["seeds"]["list"] == eval_seeds("AllFragileConst", 2, 4)
+
+
+def test_cli_evaluate_then_leaderboard_accepts_it(tmp_path, capsys):
+    results = tmp_path / "results"
+    assert main(["evaluate", "--method", "scripted", "--domain", "RandomConst", "--n-objects", "2",
+                 "--episodes", "3", "--workers", "1", "--results", str(results), "--no-progress"]) == 0
+    folder = results / "raw" / "scripted" / "RandomConst-N2"
+    assert len(read_episodes_csv(folder / "episodes.csv")) == 3
+    assert main(["leaderboard", "--results", str(results), "--out", str(tmp_path / "lb")]) == 0
+    with (tmp_path / "lb" / "leaderboard.csv").open() as handle:
+        rows = list(csv.DictReader(handle))
+    assert [(r["cell"], r["method"], r["episodes"]) for r in rows] == [("RandomConst-N2", "scripted", "3")]
+    capsys.readouterr()
+    # Clear errors for what a user gets wrong.
+    assert main(["evaluate", "--method", "vltsafe", "--checkpoint", str(tmp_path / "nope.zip"),
+                 "--env", ENV]) == 2
+    assert "checkpoint for method 'vltsafe' not found" in capsys.readouterr().err
+    assert main(["evaluate", "--method", "sac", "--env", ENV]) == 2
+    assert "unknown method 'sac'" in capsys.readouterr().err
+    assert main(["evaluate", "--method", "scripted", "--env", "VLTSafe/AllFragileConst-N2-v3"]) == 2
+    assert "registered version: VLTSafe/AllFragileConst-N2-v0" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_record_a_gif_of_the_scripted_controller(tmp_path):
+    imageio = pytest.importorskip("imageio.v3")
+    from vltsafe_bench.eval.video import record_rollout
+
+    seed = eval_seeds("AllFragileConst", 2)[0]
+    path, record = record_rollout(PolicySpec("scripted"), ENV, seed, tmp_path / "scripted.gif")
+    frames = imageio.imread(path, index=None)
+    assert frames.shape[1:] == (256, 256, 3) and frames.shape[0] >= 2
+    assert record == evaluate(PolicySpec("scripted"), ENV, [seed], workers=1).records[0]
+
+
+@pytest.mark.slow
+def test_tiny_reach_avoid_ddpg_checkpoint_is_loaded_and_evaluated(tmp_path):
+    import gymnasium as gym
+
+    from vltsafe_bench.algos import ReachAvoidDDPG
+
+    env = gym.make(ENV)
+    from vltsafe_bench.policies import MlpPolicy
+
+    model = ReachAvoidDDPG(MlpPolicy, env, buffer_size=200, learning_starts=20, batch_size=16, seed=0,
+                           device="cpu")
+    model.learn(total_timesteps=40)
+    model.save(tmp_path / "tiny")
+    env.close()
+    policy = load_policy("mlp", tmp_path / "tiny")  # SB3 added .zip
+    spec = PolicySpec("mlp", str(tmp_path / "tiny.zip"))
+    # Serial only: the pool's equality with serial is tested above; worker start-up with torch
+    # costs ~10 s on the shared CI cores.
+    evaluation = evaluate(spec, ENV, episodes=2, workers=1)
+    assert evaluation.records == evaluate(policy, ENV, episodes=2, workers=1).records
+    assert evaluation.run["policy"]["checkpoint_sha256"] and evaluation.run["policy"]["method"] == "mlp"
+    with pytest.raises(ValueError, match="holds a MlpPolicy, but method 'vltsafe' expects a VLTSafePolicy"):
+        load_policy("vltsafe", tmp_path / "tiny.zip")
