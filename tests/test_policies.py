@@ -155,6 +155,22 @@ def test_padding_content_never_changes_the_output(cls):
     torch.testing.assert_close(q1, q2, rtol=0, atol=1e-6)
 
 
+@pytest.mark.parametrize("attention", ["knn", "full"])
+def test_trailing_padding_slots_are_skipped_exactly(attention):
+    torch.manual_seed(0)
+    model = ObjectTransformer(TransformerConfig(attention=attention), action_dim=3)
+    a, b = _random_scene(6, 4), _random_scene(7, 6)
+    tokens, token_mask = torch.cat([a[0], b[0]]), torch.cat([a[1], b[1]])
+    action = torch.randn(2, 3)
+    used = FIRST_OBJECT_ROW + 6
+    with torch.no_grad():
+        full = model(tokens, token_mask, action)
+        cut = model(tokens[:, :used], token_mask[:, :used], action)
+        alone = model(tokens[:1], token_mask[:1], action[:1])  # its own batch: 7 rows used
+    torch.testing.assert_close(full, cut, rtol=0, atol=1e-6)
+    torch.testing.assert_close(full[:1], alone, rtol=0, atol=1e-6)
+
+
 def test_mask_changes_the_output_relative_to_full_attention():
     # Same weights, different masks: the masked variant must really be masked.
     torch.manual_seed(0)

@@ -33,7 +33,7 @@ from torch.nn import functional as F
 
 from vltsafe_bench.algos.backup import reach_avoid_target
 from vltsafe_bench.algos.buffer import ReachAvoidReplayBuffer
-from vltsafe_bench.policies import MlpPolicy, NoMaskPolicy, VLTSafePolicy
+from vltsafe_bench.policies import NoMaskPolicy, VLTSafePolicy
 
 
 class ReachAvoidDDPG(DDPG):
@@ -50,9 +50,10 @@ class ReachAvoidDDPG(DDPG):
         (SB3's behaviour).
     """
 
+    # The MLP baseline is passed as the class ``MlpPolicy``: SB3 refuses the string "MlpPolicy"
+    # for Dict observations (it means its own flat-observation policy there).
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {
         **DDPG.policy_aliases,
-        "MlpPolicy": MlpPolicy,
         "VLTSafePolicy": VLTSafePolicy,
         "NoMaskPolicy": NoMaskPolicy,
     }

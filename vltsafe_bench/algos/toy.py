@@ -9,7 +9,8 @@ subset of the free space and a critic that only learned ``g`` would get it wrong
 Margins follow the benchmark's convention (metres-like units, positive is good):
 ``l = R_TARGET - |p - C_TARGET|``; ``g = min(|p - C_OBSTACLE| - R_OBSTACLE, 1 - |y|, 1 - x)``.
 The env reports them in ``info["l_x"]``/``info["g_x"]`` for the state it returns, like the
-benchmark env, and terminates on ``l > 0`` (success) or ``g < 0`` (failure).
+benchmark env, with ``info["outcome"]`` (running, success, object_fail for the obstacle,
+out_of_bounds), and terminates on ``l > 0`` (success) or ``g < 0`` (failure).
 
 :func:`reach_avoid_value_iteration` solves the undiscounted (gamma = 1) or discounted
 reach-avoid Bellman equation on a grid with bilinear interpolation and a fine action grid; its
@@ -56,7 +57,13 @@ class PointReachAvoidEnv(gym.Env):
 
     def _obs_info(self):
         l, g = float(target_margin(self._p)), float(safety_margin(self._p))
-        return {"state": self._p.astype(np.float32)}, {"l_x": l, "g_x": g}
+        outcome = "running"
+        if g < 0:
+            outside = np.abs(self._p[1]) > 1.0 or self._p[0] > 1.0
+            outcome = "out_of_bounds" if outside else "object_fail"
+        elif l > 0:
+            outcome = "success"
+        return {"state": self._p.astype(np.float32)}, {"l_x": l, "g_x": g, "outcome": outcome}
 
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)

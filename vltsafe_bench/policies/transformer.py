@@ -25,7 +25,8 @@ Attention masks (computed here from the tokens, so every method sees the same ob
   real observation token may attend to it.
 
 In both, padding is never attended; a padding row attends to itself only (so that its softmax is
-defined) and its output is discarded.
+defined) and its output is discarded. Trailing slots that are padding in the whole batch are
+skipped altogether (exact, and it saves the work of the empty slots).
 """
 from __future__ import annotations
 
@@ -213,6 +214,11 @@ class ObjectTransformer(nn.Module):
         return mask
 
     def forward(self, tokens: torch.Tensor, token_mask: torch.Tensor, action: torch.Tensor | None = None) -> torch.Tensor:
+        # Slots that are padding in every row of the batch cannot change any output: drop the
+        # trailing ones (N6 scenes use 9 of 17 rows, so this nearly halves the work).
+        used = int(torch.nonzero(token_mask.amax(dim=0) > 0.5).max()) + 1 if token_mask.numel() else 1
+        used = max(used, N_STACK_TOKENS)
+        tokens, token_mask = tokens[:, :used], token_mask[:, :used]  # (B, T, F), (B, T)
         mask = self.attention_mask(tokens, token_mask)  # (B, T', T'), T' = T (+1 with an action)
         x = torch.cat(
             [self.ee_tokenizer(tokens[:, EE_ROW : EE_ROW + 1]), self.object_tokenizer(tokens[:, EE_ROW + 1 :])], dim=1

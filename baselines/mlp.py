@@ -1,0 +1,58 @@
+"""MLP: ReachAvoidDDPG with five-layer MLPs (width 256, ReLU) on the flattened observation.
+
+The padded tokens and the token mask are concatenated (17 x 18 + 17 = 323 inputs), so the MLP
+sees objects in slot order and cannot use more slots than it was built with. 281 k parameters
+in the actor and 281 k in the critic (562 k; the paper says 540 k, the reference code has 434 k
+because it was built for exactly 6 objects without padding).
+
+- ``paper``: REFERENCE §6 / App. Table 2 with the same hyperparameters as the transformers
+  (the paper's claim; the reference's own MLP config used lr 1e-3). On 2 CPU cores one update
+  costs 25-40 ms: 3 M updates take about a day.
+- ``cpu``: about two hours on 2 CPU cores: full width, batch 128, one update per 2 env steps,
+  200 k env steps.
+- ``smoke``: a few hundred steps.
+
+Run: ``vltsafe-bench train --method mlp --preset cpu --out runs/mlp-cpu-s0 --seed 0``.
+"""
+import sys
+
+from vltsafe_bench.train import TrainConfig, main
+
+METHOD = "mlp"
+POLICY = "MlpPolicy"
+
+PRESETS: dict[str, TrainConfig] = {
+    "paper": TrainConfig(policy=POLICY),
+    "cpu": TrainConfig(
+        policy=POLICY,
+        total_steps=200_000,
+        batch_size=128,
+        learning_rate=3e-4,
+        min_learning_rate=3e-5,
+        start_steps=5_000,
+        update_after=2_000,
+        update_every=50,
+        updates_per_round=25,
+        buffer_size=200_000,
+        eval_every=25_000,
+        eval_episodes=20,
+        checkpoint_every=25_000,
+        n_threads=2,
+    ),
+    "smoke": TrainConfig(
+        policy=POLICY,
+        total_steps=300,
+        batch_size=16,
+        start_steps=100,
+        update_after=100,
+        update_every=50,
+        updates_per_round=2,
+        buffer_size=1_000,
+        eval_every=300,
+        eval_episodes=1,
+        checkpoint_every=100,
+    ),
+}
+
+if __name__ == "__main__":
+    sys.exit(main(["--method", METHOD, *sys.argv[1:]]))

@@ -1,0 +1,59 @@
+"""VLTSafe-NoMask: ReachAvoidDDPG with the object-centric transformer and full attention.
+
+The same networks as ``baselines/vltsafe.py``; every real token attends to every real token
+(padding is never attended). The ablation of the paper's attention mask (Table 1, Fig. 3).
+
+Presets mirror ``baselines/vltsafe.py`` so that the two differ only in the mask:
+
+- ``paper``: REFERENCE §6 / App. Table 2; needs a GPU (about a week on 2 CPU cores).
+- ``cpu``: about two hours on 2 CPU cores (transformer 64 wide, batch 64, 200 k env steps).
+- ``smoke``: a few hundred steps.
+
+Run: ``vltsafe-bench train --method nomask --preset cpu --out runs/nomask-cpu-s0 --seed 0``.
+"""
+import sys
+
+from vltsafe_bench.policies import TransformerConfig
+from vltsafe_bench.train import TrainConfig, main
+
+METHOD = "nomask"
+POLICY = "NoMaskPolicy"
+FULL = TransformerConfig(attention="full")
+
+PRESETS: dict[str, TrainConfig] = {
+    "paper": TrainConfig(policy=POLICY, transformer=FULL),
+    "cpu": TrainConfig(
+        policy=POLICY,
+        transformer=TransformerConfig(attention="full", n_embd=64, ff_hidden=128),
+        total_steps=200_000,
+        batch_size=64,
+        learning_rate=3e-4,
+        min_learning_rate=3e-5,
+        start_steps=5_000,
+        update_after=2_000,
+        update_every=50,
+        updates_per_round=10,
+        buffer_size=200_000,
+        eval_every=25_000,
+        eval_episodes=20,
+        checkpoint_every=25_000,
+        n_threads=2,
+    ),
+    "smoke": TrainConfig(
+        policy=POLICY,
+        transformer=FULL,
+        total_steps=300,
+        batch_size=16,
+        start_steps=100,
+        update_after=100,
+        update_every=50,
+        updates_per_round=2,
+        buffer_size=1_000,
+        eval_every=300,
+        eval_episodes=1,
+        checkpoint_every=100,
+    ),
+}
+
+if __name__ == "__main__":
+    sys.exit(main(["--method", METHOD, *sys.argv[1:]]))

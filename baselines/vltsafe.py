@@ -1,0 +1,63 @@
+"""VLTSafe: ReachAvoidDDPG with the masked object-centric transformer (the paper's method).
+
+Actor and critic are independent transformers over one token per body (end-effector, both
+boxes, clutter). The stack attends to the k = 3 clutter objects nearest the end-effector, minus
+those observed as ``any_contact``; objects see only the stack and themselves (REFERENCE §7.3).
+Network: :mod:`vltsafe_bench.policies.transformer`; algorithm: :mod:`vltsafe_bench.algos.ddpg`.
+
+Presets (``TrainConfig`` defaults are the paper's recipe, so each preset states what it changes):
+
+- ``paper``: REFERENCE §6 / App. Table 2 (batch 200, AdamW 1e-4, 3 M steps, 50 updates every 50
+  steps). On this project's 2-core CPU one update costs 0.2-0.6 s, so 3 M updates take about a
+  week: run it on a GPU (``device="auto"`` picks one).
+- ``cpu``: about two hours on 2 CPU cores. The same algorithm with a transformer half as wide
+  (128 -> 64 embedding, feed-forward 128), batch 64, one update per 5 env steps, 200 k env steps.
+- ``smoke``: a few hundred steps, for tests and for checking an installation.
+
+Run: ``vltsafe-bench train --method vltsafe --preset cpu --out runs/vltsafe-cpu-s0 --seed 0``
+(or ``python baselines/vltsafe.py --preset cpu --out ...``; same arguments).
+"""
+import sys
+
+from vltsafe_bench.policies import TransformerConfig
+from vltsafe_bench.train import TrainConfig, main
+
+METHOD = "vltsafe"
+POLICY = "VLTSafePolicy"
+
+PRESETS: dict[str, TrainConfig] = {
+    "paper": TrainConfig(policy=POLICY),
+    "cpu": TrainConfig(
+        policy=POLICY,
+        transformer=TransformerConfig(n_embd=64, ff_hidden=128),
+        total_steps=200_000,
+        batch_size=64,
+        learning_rate=3e-4,
+        min_learning_rate=3e-5,
+        start_steps=5_000,
+        update_after=2_000,
+        update_every=50,
+        updates_per_round=10,
+        buffer_size=200_000,
+        eval_every=25_000,
+        eval_episodes=20,
+        checkpoint_every=25_000,
+        n_threads=2,
+    ),
+    "smoke": TrainConfig(
+        policy=POLICY,
+        total_steps=300,
+        batch_size=16,
+        start_steps=100,
+        update_after=100,
+        update_every=50,
+        updates_per_round=2,
+        buffer_size=1_000,
+        eval_every=300,
+        eval_episodes=1,
+        checkpoint_every=100,
+    ),
+}
+
+if __name__ == "__main__":
+    sys.exit(main(["--method", METHOD, *sys.argv[1:]]))

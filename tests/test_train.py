@@ -1,0 +1,115 @@
+"""`vltsafe-bench train`: presets, errors, checkpoints and --resume (on the fast toy env)."""
+import dataclasses
+import json
+
+import gymnasium as gym
+import pytest
+from stable_baselines3.common.callbacks import BaseCallback
+
+from vltsafe_bench import train as train_module
+from vltsafe_bench.train import METHODS, CosineSchedule, TrainConfig, get_preset, load_presets, main, train
+
+TOY_ID = "VLTSafeTest/Point-v0"
+if TOY_ID not in gym.registry:
+    gym.register(TOY_ID, entry_point="vltsafe_bench.algos.toy:PointReachAvoidEnv", max_episode_steps=20)
+
+TOY = TrainConfig(policy="MlpPolicy", env_id=TOY_ID, total_steps=400, batch_size=16, start_steps=50,
+                  update_after=50, update_every=50, updates_per_round=5, buffer_size=1000, eval_every=100,
+                  eval_episodes=2, checkpoint_every=100, mlp_hidden=(16, 16), device="cpu", n_threads=1)
+
+
+def test_every_method_has_the_named_presets_and_the_paper_recipe():
+    for method in METHODS:
+        presets = load_presets(method)
+        assert {"paper", "cpu", "smoke"} <= set(presets)
+        paper = presets["paper"]
+        assert (paper.batch_size, paper.learning_rate, paper.weight_decay, paper.adam_eps) == (200, 1e-4, 0.01, 1e-8)
+        assert (paper.max_grad_norm, paper.polyak, paper.action_noise, paper.gamma) == (5.0, 0.995, 0.1, 0.99)
+        assert (paper.total_steps, paper.start_steps, paper.update_after) == (3_000_000, 10_000, 1_000)
+        assert (paper.update_every, paper.updates_per_round, paper.buffer_size) == (50, 50, 1_000_000)
+        assert (paper.margin_scale, paper.q_loss_scale, paper.device) == (1000.0, 1000.0, "auto")
+        assert presets["cpu"].device == "auto"  # CPU presets run unchanged on a GPU
+    assert load_presets("vltsafe")["paper"].transformer.attention == "knn"
+    assert load_presets("nomask")["paper"].transformer.attention == "full"
+    assert load_presets("mlp")["paper"].policy == "MlpPolicy"
+
+
+def test_configs_are_frozen_and_checked():
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        TOY.batch_size = 3
+    with pytest.raises(ValueError, match="attention"):
+        TrainConfig(policy="NoMaskPolicy")  # default transformer is the masked one
+    with pytest.raises(ValueError, match="unknown policy 'Foo'.*VLTSafePolicy"):
+        TrainConfig(policy="Foo")
+    with pytest.raises(ValueError, match="polyak"):
+        TrainConfig(polyak=1.5)
+
+
+def test_unknown_method_or_preset_names_the_valid_choices(capsys):
+    with pytest.raises(ValueError, match=r"unknown method 'sac'.*'vltsafe', 'nomask', 'mlp'"):
+        load_presets("sac")
+    with pytest.raises(ValueError, match=r"unknown preset 'fast' for method 'mlp'.*'cpu'.*'paper'.*'smoke'"):
+        get_preset("mlp", "fast")
+    assert main(["--method", "mlp", "--preset", "fast", "--out", "unused"]) == 2
+    assert "unknown preset 'fast'" in capsys.readouterr().err
+
+
+def test_cosine_schedule_ends():
+    schedule = CosineSchedule(1e-4, 1e-5)
+    assert schedule(1.0) == pytest.approx(1e-4)
+    assert schedule(0.0) == pytest.approx(1e-5)
+    assert schedule(0.5) == pytest.approx(5.5e-5)
+
+
+class Interrupt(BaseCallback):
+    def __init__(self, at: int):
+        super().__init__()
+        self.at = at
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps >= self.at:
+            raise KeyboardInterrupt
+        return True
+
+
+def _state(path):
+    return json.loads((path / "checkpoint" / "state.json").read_text())
+
+
+def test_resume_continues_from_the_last_checkpoint_with_nothing_lost(tmp_path):
+    straight = tmp_path / "straight"
+    train(TOY, straight, progress_bar=False)
+    reference = json.loads((straight / "train.json").read_text())
+
+    broken = tmp_path / "broken"
+    with pytest.raises(KeyboardInterrupt):
+        train(TOY, broken, progress_bar=False, extra_callbacks=[Interrupt(at=260)])
+    state = _state(broken)
+    assert state["num_timesteps"] == 200 and state["buffer_transitions"] == 200  # steps 201-260 are redone
+    assert not (broken / "model.zip").exists()
+    with pytest.raises(FileExistsError, match="--resume"):
+        train(TOY, broken, progress_bar=False)
+
+    path = train(TOY, broken, resume=True, progress_bar=False)
+    record = json.loads((broken / "train.json").read_text())
+    assert record["resumed_from"] == 200
+    assert record["num_timesteps"] == reference["num_timesteps"] == 400
+    assert record["n_updates"] == reference["n_updates"]  # no gradient step lost or repeated
+    assert _state(broken)["buffer_transitions"] == 400  # every collected transition kept
+    steps = [e["step"] for e in json.loads((broken / "evaluations.json").read_text())]
+    assert steps == [100, 200, 300, 400]
+    assert (broken / "best.zip").is_file() and path == broken / "model.zip"
+    # a finished run is returned as it is
+    mtime = path.stat().st_mtime_ns
+    assert train(TOY, broken, resume=True, progress_bar=False) == path
+    assert path.stat().st_mtime_ns == mtime
+
+
+def test_evaluation_counts_outcomes_from_info(tmp_path):
+    from vltsafe_bench.algos.toy import PointReachAvoidEnv
+
+    model = train_module.make_model(TOY, PointReachAvoidEnv())
+    result = train_module.evaluate_outcomes(model, gym.make(TOY_ID), episodes=6)
+    assert result["episodes"] == 6
+    assert sum(result["rates"].values()) == pytest.approx(1.0)
+    assert set(result["rates"]) == {"success", "stack_fail", "object_fail", "out_of_bounds", "sim_unstable", "timeout"}

@@ -1,0 +1,493 @@
+"""``vltsafe-bench train``: train ReachAvoidDDPG with one method's named preset.
+
+The methods and their presets live in the repository's ``baselines/`` folder, one readable file
+per method (``baselines/vltsafe.py``, ``baselines/nomask.py``, ``baselines/mlp.py``); each file
+holds a ``PRESETS`` dict of :class:`TrainConfig` values. :class:`TrainConfig`'s defaults are the
+paper's recipe (REFERENCE §6), so a preset states only what it changes.
+
+A run writes into its output folder:
+
+- ``tb/``: TensorBoard logs (SB3's ``train/``, ``rollout/`` and this module's ``eval/`` keys);
+- ``evaluations.json``: every periodic evaluation (SafeSucc / StackFail / ObjFail and the rest,
+  from ``info["outcome"]``, on fixed training-range reset seeds, never the published bank);
+- ``checkpoint/``: the latest consistent state (model with optimizers, replay buffer, counters),
+  written at the start of a rollout so that no collected step or gradient update is lost;
+  ``--resume`` continues from it;
+- ``best.zip`` (highest SafeSucc so far), ``model.zip`` (final) and ``train.json`` (resolved
+  config, versions, timings) at the end. Every file is written atomically (temporary file and
+  ``os.replace``).
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import importlib.util
+import io
+import json
+import math
+import os
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import gymnasium as gym
+import numpy as np
+
+from vltsafe_bench.eval.records import software_versions, write_json_atomic
+from vltsafe_bench.policies.transformer import TransformerConfig
+
+METHODS = ("vltsafe", "nomask", "mlp")
+POLICIES = ("VLTSafePolicy", "NoMaskPolicy", "MlpPolicy")
+BASELINES_DIR = Path(__file__).resolve().parents[1] / "baselines"
+EVAL_SEED_BASE = 900_000
+"""Periodic evaluations reset with seeds EVAL_SEED_BASE + i: inside the training seed range
+(< 10**6) and far from the run seeds, so the published evaluation bank is never looked at."""
+CHECKPOINT_DIR = "checkpoint"
+TRAIN_FILE = "train.json"
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """One training run. Defaults are the paper's recipe (REFERENCE §6; App. Table 2)."""
+
+    policy: str = "VLTSafePolicy"
+    """SB3 policy alias of ReachAvoidDDPG: ``VLTSafePolicy``, ``NoMaskPolicy`` or ``MlpPolicy``."""
+    domain: str = "RandomConst"
+    """Training domain: AllFragileConst, FixedConst or RandomConst."""
+    n_objects: int = 6
+    """Clutter objects in the training scenes."""
+    env_id: str | None = None
+    """Overrides ``VLTSafe/<domain>-N<n_objects>-v0`` (e.g. a test env)."""
+    total_steps: int = 3_000_000
+    """Env steps (paper: 3 M; the reference code configures 4.8 M)."""
+    batch_size: int = 200
+    """Transitions per gradient step, drawn uniformly with replacement."""
+    learning_rate: float = 1e-4
+    """AdamW learning rate of the actor and the critic."""
+    min_learning_rate: float | None = 1e-5
+    """Cosine decay from ``learning_rate`` to this over the run; None keeps it constant. (The
+    reference's timm schedule also ramps down from 5e-4 over its first 10 epochs; not copied.)"""
+    weight_decay: float = 0.01
+    """AdamW weight decay (on every parameter, as in the reference)."""
+    adam_eps: float = 1e-8
+    """AdamW epsilon."""
+    max_grad_norm: float | None = 5.0
+    """Gradient-norm clip per network step."""
+    polyak: float = 0.995
+    """Target-network averaging: target <- polyak * target + (1 - polyak) * online."""
+    action_noise: float = 0.1
+    """Std of the Gaussian exploration noise added to the actor's action (no decay)."""
+    gamma: float = 0.99
+    """Discount of the reach-avoid backup."""
+    start_steps: int = 10_000
+    """Env steps with uniform random actions."""
+    update_after: int = 1_000
+    """Env steps before the first gradient step."""
+    update_every: int = 50
+    """Env steps between rounds of gradient steps."""
+    updates_per_round: int = 50
+    """Gradient steps per round (updates per env step = updates_per_round / update_every)."""
+    buffer_size: int = 1_000_000
+    """Replay capacity in transitions (the paper says 100 k, the reference code 1 M)."""
+    margin_scale: float = 1000.0
+    """Margins (metres) are multiplied by this in the backup: the critic works in millimetres."""
+    q_loss_scale: float = 1000.0
+    """Factor on the critic's squared error (the reference's ``scale_q_loss``)."""
+    transformer: TransformerConfig = field(default_factory=TransformerConfig)
+    """Transformer sizes and mask (transformer policies only; ``attention`` must match the policy)."""
+    mlp_hidden: tuple[int, ...] = (256, 256, 256, 256)
+    """Hidden widths of the MLP actor and critic (MlpPolicy only)."""
+    eval_every: int = 40_000
+    """Env steps between periodic evaluations (0: none)."""
+    eval_episodes: int = 80
+    """Deterministic episodes per periodic evaluation (the reference tests 80)."""
+    checkpoint_every: int = 50_000
+    """Env steps between checkpoints for ``--resume`` (0: only at the end)."""
+    seed: int = 0
+    """Run seed (< 10**6): seeds torch, numpy, the action space and the env's first reset."""
+    device: str = "auto"
+    """Torch device; "auto" takes a GPU when there is one."""
+    n_threads: int | None = None
+    """Torch CPU threads for gradient updates (None: torch's default). Acting (batch-1 forward
+    passes) always uses one thread on CPU: a second one only adds synchronization, and on a busy
+    machine it made ``predict`` 30x slower (5.7 ms vs 206 ms, measured)."""
+
+    def __post_init__(self):
+        if self.policy not in POLICIES:
+            raise ValueError(f"unknown policy {self.policy!r}; choose one of {list(POLICIES)}")
+        expected = {"VLTSafePolicy": "knn", "NoMaskPolicy": "full"}.get(self.policy)
+        if expected and self.transformer.attention != expected:
+            raise ValueError(f"policy {self.policy} needs transformer.attention={expected!r}, "
+                             f"got {self.transformer.attention!r}")
+        if not 0.0 < self.polyak <= 1.0:
+            raise ValueError(f"polyak must lie in (0, 1], got {self.polyak}")
+        for name in ("total_steps", "batch_size", "update_every", "buffer_size"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+
+    def resolved_env_id(self) -> str:
+        return self.env_id or f"VLTSafe/{self.domain}-N{self.n_objects}-v0"
+
+
+@dataclass(frozen=True)
+class CosineSchedule:
+    """SB3 learning-rate schedule: cosine from ``start`` (progress 1) to ``end`` (progress 0)."""
+
+    start: float
+    end: float
+
+    def __call__(self, progress_remaining: float) -> float:
+        return self.end + 0.5 * (self.start - self.end) * (1.0 + math.cos(math.pi * (1.0 - progress_remaining)))
+
+
+# --- presets ---------------------------------------------------------------------------------
+
+
+def load_presets(method: str) -> dict[str, TrainConfig]:
+    """The ``PRESETS`` of ``baselines/<method>.py`` (loaded from the repository checkout)."""
+    if method not in METHODS:
+        raise ValueError(f"unknown method {method!r}; choose one of {list(METHODS)}")
+    path = BASELINES_DIR / f"{method}.py"
+    if not path.is_file():
+        raise FileNotFoundError(f"{path} not found: training presets live in the repository's baselines/ folder")
+    spec = importlib.util.spec_from_file_location(f"vltsafe_baselines_{method}", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return dict(module.PRESETS)
+
+
+def get_preset(method: str, name: str, **overrides: Any) -> TrainConfig:
+    """Preset ``name`` of ``method`` with some fields replaced (e.g. ``seed=3``)."""
+    presets = load_presets(method)
+    if name not in presets:
+        raise ValueError(f"unknown preset {name!r} for method {method!r}; choose one of {sorted(presets)}")
+    return dataclasses.replace(presets[name], **overrides)
+
+
+# --- model -----------------------------------------------------------------------------------
+
+
+def make_env(config: TrainConfig) -> gym.Env:
+    import vltsafe_bench  # noqa: F401  (registers the ids)
+
+    return gym.make(config.resolved_env_id())
+
+
+def make_model(config: TrainConfig, env: gym.Env, tensorboard_log: str | None = None):
+    import torch
+    from stable_baselines3.common.noise import NormalActionNoise
+
+    from vltsafe_bench.algos import ReachAvoidDDPG
+
+    policy_kwargs: dict[str, Any] = dict(
+        optimizer_class=torch.optim.AdamW,
+        optimizer_kwargs=dict(eps=config.adam_eps, weight_decay=config.weight_decay),
+    )
+    if config.policy == "MlpPolicy":
+        policy_kwargs["net_arch"] = list(config.mlp_hidden)
+    else:
+        policy_kwargs["transformer"] = config.transformer
+    n_actions = env.action_space.shape[0]
+    lr = (config.learning_rate if config.min_learning_rate is None
+          else CosineSchedule(config.learning_rate, config.min_learning_rate))
+    from vltsafe_bench import policies
+
+    return ReachAvoidDDPG(
+        getattr(policies, config.policy), env,
+        learning_rate=lr,
+        buffer_size=config.buffer_size,
+        learning_starts=config.update_after,
+        start_steps=config.start_steps,
+        batch_size=config.batch_size,
+        tau=1.0 - config.polyak,
+        gamma=config.gamma,
+        train_freq=(config.update_every, "step"),
+        gradient_steps=config.updates_per_round,
+        action_noise=NormalActionNoise(np.zeros(n_actions), config.action_noise * np.ones(n_actions)),
+        margin_scale=config.margin_scale,
+        q_loss_scale=config.q_loss_scale,
+        max_grad_norm=config.max_grad_norm,
+        policy_kwargs=policy_kwargs,
+        tensorboard_log=tensorboard_log,
+        seed=config.seed,
+        device=config.device,
+    )
+
+
+# --- atomic files ----------------------------------------------------------------------------
+
+
+def _write_atomic(path: Path, write: Callable[[io.BufferedWriter], None]) -> None:
+    """Binary sibling of ``eval.records.write_text_atomic``, for SB3's zip and pickle writers."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            write(f)
+            f.flush()
+            os.fsync(f.fileno())
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; give what open() would
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def save_model(model, path: Path) -> None:
+    _write_atomic(path, lambda f: model.save(f))
+
+
+# --- callbacks -------------------------------------------------------------------------------
+
+from stable_baselines3.common.callbacks import BaseCallback  # noqa: E402
+
+OUTCOMES = ("success", "stack_fail", "object_fail", "out_of_bounds", "sim_unstable", "timeout")
+METRIC_NAMES = {"success": "safe_succ", "stack_fail": "stack_fail", "object_fail": "obj_fail"}
+
+
+def evaluate_outcomes(model, env: gym.Env, episodes: int, seed_base: int = EVAL_SEED_BASE) -> dict[str, Any]:
+    """Run ``episodes`` deterministic episodes; fraction of each outcome and the mean length."""
+    counts = dict.fromkeys(OUTCOMES, 0)
+    lengths = []
+    for i in range(episodes):
+        obs, info = env.reset(seed=seed_base + i)
+        for t in range(1, 10**6):
+            action, _ = model.predict(obs, deterministic=True)
+            obs, _, terminated, truncated, info = env.step(action)
+            if terminated or truncated:
+                break
+        outcome = info.get("outcome", "running") if terminated else "timeout"
+        counts[outcome if outcome in counts else "timeout"] += 1
+        lengths.append(t)
+    rates = {k: v / episodes for k, v in counts.items()}
+    return {"episodes": episodes, "rates": rates, "mean_length": float(np.mean(lengths))}
+
+
+class OutcomeEvalCallback(BaseCallback):
+    """Every ``every`` steps: evaluate, log ``eval/safe_succ``, ``eval/stack_fail``,
+    ``eval/obj_fail`` (and the other outcomes), append to ``evaluations.json``, keep ``best.zip``."""
+
+    def __init__(self, env: gym.Env, every: int, episodes: int, out_dir: Path):
+        super().__init__()
+        self.env, self.every, self.episodes, self.out_dir = env, every, episodes, out_dir
+        self.path = out_dir / "evaluations.json"
+        self.history: list[dict] = []
+        self.next_at = every
+
+    def _on_training_start(self) -> None:
+        # On resume, keep the evaluations up to the checkpoint; later ones are redone.
+        if self.path.is_file():
+            self.history = [h for h in json.loads(self.path.read_text()) if h["step"] <= self.num_timesteps]
+        self.next_at = (self.history[-1]["step"] if self.history else 0) + self.every
+
+    def _on_step(self) -> bool:
+        if self.every and self.num_timesteps >= self.next_at:
+            self.next_at += self.every
+            start = time.perf_counter()
+            result = evaluate_outcomes(self.model, self.env, self.episodes)
+            result.update(step=self.num_timesteps, seconds=time.perf_counter() - start)
+            for outcome, rate in result["rates"].items():
+                self.logger.record(f"eval/{METRIC_NAMES.get(outcome, outcome)}", rate)
+            self.logger.record("eval/mean_length", result["mean_length"])
+            best = max((h["rates"]["success"] for h in self.history), default=-1.0)
+            self.history.append(result)
+            write_json_atomic(self.path, self.history)
+            if result["rates"]["success"] > best:
+                save_model(self.model, self.out_dir / "best.zip")
+        return True
+
+
+class CheckpointCallback(BaseCallback):
+    """Every ``every`` steps, at the start of a rollout (when the buffer, the counters and the
+    optimizers agree: the previous rollout's updates are done), save everything ``--resume``
+    needs into ``checkpoint/`` atomically: model and buffer first, ``state.json`` last."""
+
+    def __init__(self, out_dir: Path, every: int):
+        super().__init__()
+        self.dir, self.every = out_dir / CHECKPOINT_DIR, every
+        self.last = None
+
+    def _on_training_start(self) -> None:
+        self.last = self.num_timesteps
+
+    def _on_rollout_start(self) -> None:
+        if self.every and self.num_timesteps - self.last >= self.every:
+            save_checkpoint(self.model, self.dir)
+            self.last = self.num_timesteps
+
+    def _on_step(self) -> bool:
+        return True
+
+
+class ThreadsCallback(BaseCallback):
+    """One torch thread while collecting (batch-1 forward passes), ``n_threads`` for updates."""
+
+    def __init__(self, n_threads: int):
+        super().__init__()
+        self.n_threads = n_threads
+
+    def _on_rollout_start(self) -> None:
+        import torch
+
+        torch.set_num_threads(1)
+
+    def _on_rollout_end(self) -> None:
+        import torch
+
+        torch.set_num_threads(self.n_threads)
+
+    def _on_step(self) -> bool:
+        return True
+
+
+class ProgressBarCallback(BaseCallback):
+    """tqdm bar over env steps (SB3's own bar needs ``rich``)."""
+
+    def __init__(self, total: int):
+        super().__init__()
+        self.total, self.bar = total, None
+
+    def _on_training_start(self) -> None:
+        from tqdm import tqdm
+
+        self.bar = tqdm(total=self.total, initial=self.num_timesteps, unit="step", dynamic_ncols=True,
+                        disable=not sys.stderr.isatty())
+
+    def _on_step(self) -> bool:
+        self.bar.update(self.num_timesteps - self.bar.n)
+        return True
+
+    def _on_training_end(self) -> None:
+        self.bar.close()
+
+
+def save_checkpoint(model, directory: Path) -> None:
+    save_model(model, directory / "model.zip")
+    _write_atomic(directory / "replay_buffer.pkl", lambda f: model.save_replay_buffer(f))
+    write_json_atomic(directory / "state.json", {"num_timesteps": int(model.num_timesteps),
+                                          "n_updates": int(model._n_updates),
+                                          "buffer_transitions": int(model.replay_buffer.size())})
+
+
+def load_checkpoint(directory: Path, env: gym.Env, config: TrainConfig, tensorboard_log: str | None):
+    """The model saved in ``directory`` with its replay buffer, or None if there is no checkpoint."""
+    from vltsafe_bench.algos import ReachAvoidDDPG
+
+    state_file = directory / "state.json"
+    if not state_file.is_file():
+        return None
+    state = json.loads(state_file.read_text())
+    model = ReachAvoidDDPG.load(directory / "model.zip", env=env, device=config.device,
+                                tensorboard_log=tensorboard_log)
+    model.load_replay_buffer(directory / "replay_buffer.pkl")
+    if (model.num_timesteps, model.replay_buffer.size()) != (state["num_timesteps"], state["buffer_transitions"]):
+        raise RuntimeError(f"checkpoint in {directory} is inconsistent: {state} vs model at "
+                           f"{model.num_timesteps} steps with {model.replay_buffer.size()} transitions")
+    # a fresh, reproducible stream of randomness for the continuation
+    model.set_random_seed(config.seed + model.num_timesteps)
+    return model
+
+
+# --- the run ---------------------------------------------------------------------------------
+
+
+def train(config: TrainConfig, out_dir: str | os.PathLike, resume: bool = False, method: str | None = None,
+          preset_name: str | None = None, progress_bar: bool = True, extra_callbacks: list | None = None) -> Path:
+    """Train one run into ``out_dir``; returns the path of the final ``model.zip``.
+
+    With ``resume`` a finished run is returned as is and an unfinished one continues from its
+    checkpoint (starting afresh if it has none). Without it, an existing run folder is an error.
+    """
+    import torch
+    from stable_baselines3.common.callbacks import CallbackList
+
+    from vltsafe_bench.eval.seeds import assert_not_training_seed
+
+    out = Path(out_dir)
+    final = out / "model.zip"
+    if resume and (out / TRAIN_FILE).is_file() and final.is_file():
+        return final
+    if not resume and (out / CHECKPOINT_DIR).exists():
+        raise FileExistsError(f"{out} already holds a run; pass --resume to continue it or choose another --out")
+    assert_not_training_seed(config.seed)
+    n_threads = config.n_threads or torch.get_num_threads()
+
+    env, eval_env = make_env(config), make_env(config)
+    tb = str(out / "tb")
+    model = load_checkpoint(out / CHECKPOINT_DIR, env, config, tb) if resume else None
+    resumed_from = None if model is None else int(model.num_timesteps)
+    if model is None:
+        model = make_model(config, env, tensorboard_log=tb)
+        model.set_random_seed(config.seed)
+    callbacks = [ThreadsCallback(n_threads) if model.device.type == "cpu" else None,
+                 CheckpointCallback(out, config.checkpoint_every),
+                 OutcomeEvalCallback(eval_env, config.eval_every, config.eval_episodes, out)]
+    if progress_bar:
+        callbacks.append(ProgressBarCallback(config.total_steps))
+    callbacks = [c for c in callbacks if c is not None] + (extra_callbacks or [])
+    start, steps_before = time.perf_counter(), int(model.num_timesteps)
+    model.learn(total_timesteps=config.total_steps - model.num_timesteps, callback=CallbackList(callbacks),
+                reset_num_timesteps=resumed_from is None, tb_log_name="run")
+    seconds = time.perf_counter() - start
+    save_checkpoint(model, out / CHECKPOINT_DIR)
+    save_model(model, final)
+    record = {
+        "method": method, "preset": preset_name, "config": dataclasses.asdict(config),
+        "env_id": config.resolved_env_id(), "num_timesteps": int(model.num_timesteps),
+        "n_updates": int(model._n_updates), "resumed_from": resumed_from, "device": str(model.device),
+        "torch_threads": n_threads, "seconds_this_session": seconds,
+        "steps_per_second_this_session": (model.num_timesteps - steps_before) / max(seconds, 1e-9),
+        "versions": software_versions(), "checkpoint": str(final),
+    }
+    write_json_atomic(out / TRAIN_FILE, record)
+    env.close()
+    eval_env.close()
+    return final
+
+
+def train_run(method: str, domain: str, n_objects: int, seed: int, preset: str, out_dir: str,
+              resume: bool = True) -> tuple[str, dict[str, Any]]:
+    """Entry for ``vltsafe_bench.eval.sweep``: (checkpoint path, resolved config)."""
+    config = get_preset(method, preset, domain=domain, n_objects=n_objects, seed=seed)
+    path = train(config, out_dir, resume=resume, method=method, preset_name=preset, progress_bar=False)
+    return str(path), {"method": method, "preset": preset, **dataclasses.asdict(config)}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="vltsafe-bench train", description=__doc__.split("\n\n")[0],
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--method", required=True, choices=METHODS, help="which baselines/<method>.py")
+    parser.add_argument("--preset", default="cpu", help="a preset of that file (paper, cpu, smoke, ...)")
+    parser.add_argument("--out", required=True, help="run folder (checkpoints, logs, final model)")
+    parser.add_argument("--seed", type=int, help="run seed (< 10**6); default: the preset's")
+    parser.add_argument("--domain", help="training domain; default: the preset's")
+    parser.add_argument("--n-objects", type=int, help="clutter objects; default: the preset's")
+    parser.add_argument("--steps", type=int, help="total env steps; default: the preset's")
+    parser.add_argument("--device", help="torch device; default: the preset's ('auto')")
+    parser.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
+    parser.add_argument("--list", action="store_true", help="print the method's presets and exit")
+    args = parser.parse_args(argv)
+    try:
+        if args.list:
+            for name, config in load_presets(args.method).items():
+                print(f"{name}: {config}")
+            return 0
+        overrides = {k: v for k, v in dict(seed=args.seed, domain=args.domain, n_objects=args.n_objects,
+                                           total_steps=args.steps, device=args.device).items() if v is not None}
+        config = get_preset(args.method, args.preset, **overrides)
+        path = train(config, args.out, resume=args.resume, method=args.method, preset_name=args.preset)
+    except (ValueError, FileExistsError, FileNotFoundError) as error:
+        print(f"vltsafe-bench train: {error}", file=sys.stderr)
+        return 2
+    print(f"saved {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
