@@ -58,10 +58,30 @@ def test_record_a_gif_of_the_scripted_controller(tmp_path):
     from vltsafe_bench.eval.video import record_rollout
 
     seed = eval_seeds("AllFragileConst", 2)[0]
-    path, record = record_rollout(PolicySpec("scripted"), ENV, seed, tmp_path / "scripted.gif")
+    # Five steps: CPU rendering costs ~0.5 s a frame here (the full-episode equality with
+    # evaluate() is tested on the fake env).
+    path, record = record_rollout(PolicySpec("scripted"), ENV, seed, tmp_path / "scripted.gif", max_steps=5)
     frames = imageio.imread(path, index=None)
-    assert frames.shape[1:] == (256, 256, 3) and frames.shape[0] >= 2
-    assert record == evaluate(PolicySpec("scripted"), ENV, [seed], workers=1).records[0]
+    assert frames.shape == (record.length + 1, 256, 256, 3) and record.length <= 5
+    assert len({frame.tobytes() for frame in frames}) > 1  # the scene moves
+
+
+@pytest.mark.slow
+def test_sweep_trains_a_smoke_checkpoint_with_vltsafe_bench_train_and_evaluates_it(tmp_path):
+    pytest.importorskip("vltsafe_bench.train")
+    from vltsafe_bench.eval.results import load_evaluations
+    from vltsafe_bench.eval.sweep import expand, run_sweep
+
+    spec = {"name": "smoke", "grid": [{"methods": ["mlp"], "domains": ["AllFragileConst"], "n_objects": [2],
+                                       "seeds": [0], "presets": ["smoke"], "episodes": 2}]}
+    statuses = run_sweep(expand(spec), jobs=1, progress=False, results=str(tmp_path / "results"),
+                         checkpoints=str(tmp_path / "ckpt"))
+    assert statuses[0]["status"] == "done", statuses[0]["error"]
+    (entry,) = load_evaluations(tmp_path / "results")
+    assert entry.train == {"domain": "AllFragileConst", "n_objects": 2, "seed": 0, "preset": "smoke"}
+    assert entry.run["policy"]["train_config"]["policy"] == "MlpPolicy"
+    checkpoint = entry.run["policy"]["checkpoint"]
+    assert list(entry.records) == evaluate(PolicySpec("mlp", checkpoint), ENV, episodes=2, workers=1).records
 
 
 @pytest.mark.slow

@@ -38,6 +38,7 @@ def _evaluate_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="write episodes.csv and run.json into this folder instead")
     p.add_argument("--record", metavar="PATH", help="also write a rollout video (.gif or .mp4)")
     p.add_argument("--record-seed", type=int, help="seed of the recorded episode (default: the first seed)")
+    p.add_argument("--record-steps", type=int, help="cut the recorded episode after this many steps")
     p.add_argument("--record-only", action="store_true", help="only write the video, no evaluation")
     p.add_argument("--no-progress", action="store_true")
     return p
@@ -92,7 +93,7 @@ def _cmd_evaluate(argv: list[str]) -> int:
 
         seed = args.record_seed if args.record_seed is not None else \
             (seeds[0] if seeds else eval_seeds(env.domain, env.n_objects)[0])
-        path, record = record_rollout(spec, env, seed, args.record)
+        path, record = record_rollout(spec, env, seed, args.record, max_steps=args.record_steps)
         print(f"wrote {path}: seed {seed}, {record.outcome} after {record.length} steps")
         if args.record_only:
             return 0

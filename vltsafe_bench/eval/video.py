@@ -48,8 +48,12 @@ class _RenderingEnv:
 
 
 def record_rollout(policy: Policy | PolicySpec, env: str | Mapping[str, Any] | EnvConfig, seed: int,
-                   path: str | os.PathLike, fps: float = 20.0) -> tuple[Path, EpisodeRecord]:
+                   path: str | os.PathLike, fps: float = 20.0,
+                   max_steps: int | None = None) -> tuple[Path, EpisodeRecord]:
     """Roll out ``policy`` from ``reset(seed=seed)`` and write the frames to ``path``.
+
+    ``max_steps`` cuts the episode short (for a quick look; the record then says ``timeout``
+    if the episode had not ended). Rendering costs far more than physics on a CPU.
 
     Returns:
         ``(path, record)``: the written file and the episode's record.
@@ -64,7 +68,7 @@ def record_rollout(policy: Policy | PolicySpec, env: str | Mapping[str, Any] | E
     policy = policy.load() if isinstance(policy, PolicySpec) else policy
     try:
         recorder = _RenderingEnv(live)
-        record = run_episode(recorder, policy, seed, env_id=config.id)
+        record = run_episode(recorder, policy, seed, max_steps=max_steps, env_id=config.id)
     finally:
         live.close()
     path.parent.mkdir(parents=True, exist_ok=True)
