@@ -239,3 +239,14 @@ def test_physics_options_change_the_scene_and_are_validated():
         PullFromStackEnv(physics={"top_box_mass": -1.0})
     with pytest.raises(ValueError, match="top_mass.*bottom_box_mass"):
         PullFromStackEnv(physics={"top_mass": 1.0})
+
+
+def test_pinning_one_part_keeps_the_rest_of_the_seeded_scene():
+    env = make("RandomConst", 6)
+    obs, info = env.reset(seed=21)
+    other = "top_goal" if info["target"] == "bottom_goal" else "bottom_goal"
+    pinned_obs, pinned = env.reset(seed=21, options={"target": other,
+                                                     "observed_constraint_types": ["no_contact"] * 6})
+    assert pinned["object_names"] == info["object_names"]
+    assert pinned["constraint_types"] == info["constraint_types"]
+    np.testing.assert_allclose(pinned_obs["tokens"][:, F.POSITION], obs["tokens"][:, F.POSITION], atol=1e-9)

@@ -222,28 +222,32 @@ class PullFromStackEnv(gym.Env):
         return options
 
     def _draw_episode(self, options: dict) -> dict:
+        """The episode's objects, slot order, types and target.
+
+        Every random draw is made whether or not an option pins its result, so pinning one
+        part of a scene (say the target) leaves the rest of the seeded scene as it was.
+        """
         rng = self.np_random
-        if "objects" in options:
-            slot_kinds = list(options["objects"])
-        else:
-            slot_kinds = self._default_kinds()
+        default_kinds = self._default_kinds()
+        permutation = rng.permutation(self.n_objects)
+        slot_kinds = list(options["objects"]) if "objects" in options else default_kinds
         sorted_kinds = tuple(sorted(slot_kinds))
         sim = self._simulator(sorted_kinds)
         # Slot i shows simulator object order[i]; names come from the sorted instance list.
-        remaining = {}
+        remaining: dict[str, list[int]] = {}
         for index, kind in enumerate(sorted_kinds):
             remaining.setdefault(kind, []).append(index)
         order = np.array([remaining[kind].pop(0) for kind in slot_kinds])
         if "objects" not in options:
-            order = order[rng.permutation(len(order))]
+            order = order[permutation]
         names = tuple(sim.instances[i] for i in order)
+        true_types = domains.sample_constraint_types(self.domain, names, rng)
         if "constraint_types" in options:
             true_types = _types_option("constraint_types", options["constraint_types"], names)
-        else:
-            true_types = domains.sample_constraint_types(self.domain, names, rng)
         observed = (_types_option("observed_constraint_types", options["observed_constraint_types"], names)
                     if "observed_constraint_types" in options else true_types)
-        target = options["target"] if "target" in options else F.TARGETS[int(rng.integers(len(F.TARGETS)))]
+        target = F.TARGETS[int(rng.integers(len(F.TARGETS)))]
+        target = options.get("target", target)
         return dict(sim=sim, order=order, names=names, types=true_types, type_codes=constraint_codes(true_types),
                     observed=observed, target=target)
 
