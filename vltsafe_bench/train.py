@@ -16,6 +16,12 @@ A run writes into its output folder:
 - ``best.zip`` (highest SafeSucc so far), ``model.zip`` (final) and ``train.json`` (resolved
   config, versions, timings) at the end. Every file is written atomically (temporary file and
   ``os.replace``).
+
+Budgets. The ``paper`` preset (3 M env steps, one update of batch 200 per env step) is meant for
+a GPU: on the project's 2-core CPU a transformer update costs 0.2-0.6 s (MEASURED.md), so 3 M
+updates would take about a week. The ``cpu`` presets cut the update cost (narrower transformer,
+smaller batch) and the update ratio to fit about two hours; both presets run unchanged on a GPU
+(``device="auto"``).
 """
 from __future__ import annotations
 

@@ -143,7 +143,3 @@ class ReachAvoidDDPG(DDPG):
         self.logger.record("train/target_mean", np.mean(targets))
         if actor_losses:
             self.logger.record("train/actor_loss", np.mean(actor_losses))
-
-    def learn(self, total_timesteps: int, callback=None, log_interval: int = 4, tb_log_name: str = "ReachAvoidDDPG",
-              reset_num_timesteps: bool = True, progress_bar: bool = False):
-        return super().learn(total_timesteps, callback, log_interval, tb_log_name, reset_num_timesteps, progress_bar)
