@@ -138,3 +138,24 @@ def test_save_and_load_keep_hyperparameters_and_predictions(tmp_path):
     np.testing.assert_array_equal(loaded.replay_buffer.margins, model.replay_buffer.margins)
     obs = {"state": np.array([[-0.5, 0.2]], np.float32)}
     np.testing.assert_allclose(loaded.predict(obs, deterministic=True)[0], model.predict(obs, deterministic=True)[0])
+
+
+@pytest.mark.parametrize("steps", [150, 2500])  # partly filled; full and wrapped around (capacity 2000)
+def test_buffer_pickles_its_filled_rows_and_restores_them(steps, tmp_path):
+    import pickle
+
+    model = make_model(learning_starts=10_000)
+    model.learn(steps)
+    buf = model.replay_buffer
+    data = pickle.dumps(buf)
+    copy = pickle.loads(data)
+    assert (copy.pos, copy.full, copy.buffer_size) == (buf.pos, buf.full, buf.buffer_size)
+    for key in ("actions", "rewards", "dones", "timeouts", "margins"):
+        np.testing.assert_array_equal(getattr(copy, key), getattr(buf, key))
+    for key in ("observations", "next_observations"):
+        for k in buf.observations:
+            np.testing.assert_array_equal(getattr(copy, key)[k], getattr(buf, key)[k])
+    if not buf.full:
+        assert len(data) < 0.2 * len(pickle.dumps(buf.__dict__))
+    copy.add({"state": np.zeros((1, 2), np.float32)}, {"state": np.ones((1, 2), np.float32)},
+             np.zeros((1, 1), np.float32), np.zeros(1), np.zeros(1), [{"l_x": -0.1, "g_x": 0.2}])

@@ -54,6 +54,33 @@ class ReachAvoidReplayBuffer(DictReplayBuffer):
         super().__init__(buffer_size, observation_space, action_space, *args, **kwargs)
         self.margins = np.zeros((self.buffer_size, self.n_envs, 2), dtype=np.float32)
 
+    _ARRAYS = ("actions", "rewards", "dones", "timeouts", "margins")
+    _DICTS = ("observations", "next_observations")
+
+    def __getstate__(self) -> dict:
+        # A buffer that is not full pickles only its filled rows (SB3 pickles the whole
+        # preallocated capacity: 2.6 GB for 1e6 token transitions, also for a nearly empty one).
+        state = self.__dict__.copy()
+        if not self.full:
+            for key in self._ARRAYS:
+                state[key] = state[key][: self.pos]
+            for key in self._DICTS:
+                state[key] = {k: v[: self.pos] for k, v in state[key].items()}
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        if not state["full"]:
+            def grow(a: np.ndarray) -> np.ndarray:
+                out = np.zeros((state["buffer_size"], *a.shape[1:]), dtype=a.dtype)
+                out[: len(a)] = a
+                return out
+
+            for key in self._ARRAYS:
+                state[key] = grow(state[key])
+            for key in self._DICTS:
+                state[key] = {k: grow(v) for k, v in state[key].items()}
+        self.__dict__.update(state)
+
     def add(self, obs, next_obs, action, reward, done, infos) -> None:  # type: ignore[override]
         self.margins[self.pos] = margins_from_infos(infos)  # before super() moves pos on
         super().add(obs, next_obs, action, reward, done, infos)
