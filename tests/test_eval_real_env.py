@@ -82,6 +82,11 @@ def test_sweep_trains_a_smoke_checkpoint_with_vltsafe_bench_train_and_evaluates_
     assert entry.run["policy"]["train_config"]["policy"] == "MlpPolicy"
     checkpoint = entry.run["policy"]["checkpoint"]
     assert list(entry.records) == evaluate(PolicySpec("mlp", checkpoint), ENV, episodes=2, workers=1).records
+    # The command reads the training record beside the checkpoint (train.json of vltsafe_bench.train).
+    assert main(["evaluate", "--method", "mlp", "--checkpoint", checkpoint, "--env", ENV, "--episodes", "2",
+                 "--workers", "1", "--results", str(tmp_path / "cli"), "--no-progress"]) == 0
+    (again,) = load_evaluations(tmp_path / "cli")
+    assert again.train == entry.train and list(again.records) == list(entry.records)
 
 
 @pytest.mark.slow

@@ -97,8 +97,11 @@ def _cmd_evaluate(argv: list[str]) -> int:
         print(f"wrote {path}: seed {seed}, {record.outcome} after {record.length} steps")
         if args.record_only:
             return 0
+    from vltsafe_bench.eval.policies import training_info
+
+    train = training_info(spec.checkpoint) if spec.checkpoint else None
     evaluation = evaluate(spec, env, seeds, episodes=args.episodes, workers=args.workers,
-                          progress=not args.no_progress,
+                          progress=not args.no_progress, policy_info={"train": train} if train else None,
                           config={"command": "evaluate", "argv": argv})
     run_id = args.run_id or checkpoint_run_id(args.method, args.checkpoint)
     evaluation.run["run_id"] = run_id

@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import Any, Protocol
 
 __all__ = ["METHODS", "LEARNED_METHODS", "Policy", "PolicySpec", "load_policy", "resolve_checkpoint",
-           "resolve_callable"]
+           "resolve_callable", "training_info"]
 
 LEARNED_METHODS: tuple[str, ...] = ("mlp", "nomask", "vltsafe")
 METHODS: tuple[str, ...] = ("scripted", *LEARNED_METHODS)
@@ -136,3 +136,22 @@ class PolicySpec:
             info["checkpoint"] = str(path)
             info["checkpoint_sha256"] = file_sha256(path)
         return info
+
+
+def training_info(checkpoint: str | os.PathLike) -> dict[str, Any] | None:
+    """What a checkpoint was trained on, from the ``train.json`` that ``vltsafe_bench.train``
+    writes beside ``model.zip``: ``{"domain", "n_objects", "seed", "preset"}``, or ``None`` when
+    there is no such record (the evaluation then counts as trained on an unknown setting and
+    stays out of Table 1 and the figures)."""
+    import json
+
+    record_path = Path(checkpoint).parent / "train.json"
+    if not record_path.is_file():
+        return None
+    try:
+        record = json.loads(record_path.read_text(encoding="utf-8"))
+        config = record["config"]
+        return {"domain": str(config["domain"]), "n_objects": int(config["n_objects"]),
+                "seed": int(config["seed"]), "preset": str(record.get("preset") or "unknown")}
+    except (ValueError, KeyError, TypeError):
+        return None

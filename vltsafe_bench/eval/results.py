@@ -73,10 +73,13 @@ class Evaluated:
 def policy_key(entry: Evaluated) -> tuple[str, str, int | None, str]:
     """What results are pooled over training seeds by: (method, train domain, train n, preset).
 
-    An untrained policy (the scripted controller) has train domain ``"—"`` and preset ``"—"``.
+    The untrained scripted controller has train domain ``"—"`` and preset ``"—"``; a learned
+    policy without a training record has ``"unknown"`` (and is kept out of Table 1 and figures).
     """
     train = entry.train
     if not train:
+        if entry.method != "scripted":  # a learned policy whose training is not recorded
+            return entry.method, "unknown", None, "unknown"
         return entry.method, "—", None, "—"
     return entry.method, str(train["domain"]), int(train["n_objects"]), str(train.get("preset", "—"))
 

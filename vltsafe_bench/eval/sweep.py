@@ -418,6 +418,12 @@ def execute_run(run: Run, results_root: str, checkpoints_root: str, *, train_fn:
             return status
         policy_info: dict[str, Any] = {}
         checkpoint = run.checkpoint
+        if checkpoint is not None:
+            from vltsafe_bench.eval.policies import training_info
+
+            train = training_info(checkpoint)
+            if train:
+                policy_info["train"] = train
         if run.train is not None:
             checkpoint, train_record = _train(run, Path(checkpoints_root), train_fn)
             policy_info["train"] = {"domain": run.train.domain, "n_objects": run.train.n_objects,

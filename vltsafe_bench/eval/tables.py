@@ -36,7 +36,9 @@ def _in_table1(entry: Evaluated, n_objects: int) -> bool:
     if entry.domain not in TABLE1_DOMAINS or entry.n_objects != n_objects:
         return False
     train = entry.train
-    return train is None or (train["domain"] == entry.domain and int(train["n_objects"]) == n_objects)
+    if train is None:
+        return entry.method == "scripted"
+    return train["domain"] == entry.domain and int(train["n_objects"]) == n_objects
 
 
 def table1_rows(evaluations: list[Evaluated]) -> list[dict]:
