@@ -81,6 +81,8 @@ def _cmd_evaluate(argv: list[str]) -> int:
 
     args = _evaluate_parser().parse_args(argv)
     spec = PolicySpec(method=args.method, checkpoint=args.checkpoint)
+    if args.method == "scripted" and args.checkpoint is not None:
+        raise ValueError("method 'scripted' takes no checkpoint")
     if args.checkpoint is not None:
         spec.describe()  # fails early, with the path, if the checkpoint is missing
     elif args.method != "scripted":

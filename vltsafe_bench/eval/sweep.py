@@ -5,7 +5,8 @@ Sweep file (TOML or JSON, same keys)::
     name = "table1-cpu"            # required; names the sweep in messages
     results = "results"            # optional: results root (default "results")
     checkpoints = "runs/checkpoints"  # optional: where trained checkpoints go (default)
-    env_id = "VLTSafe/{domain}-N{n}-v0"  # optional: env id template (tests use a fake env)
+    env_id = "..."                 # optional: env id template with {domain} and {n} (tests use
+                                   # a fake env); default: the registered benchmark ids
 
     [[grid]]
     kind = "train+evaluate"        # default; or "evaluate" (no training)
@@ -88,7 +89,7 @@ __all__ = ["SweepError", "TrainRequest", "Run", "SweepFile", "load_sweep", "expa
 PARTIAL_FILE = "episodes.partial.csv"
 TRAIN_FILE = "sweep_train.json"  # beside the trainer's own train.json, never over it
 KINDS = ("train+evaluate", "evaluate")
-DEFAULT_ENV_TEMPLATE = "VLTSafe/{domain}-N{n}-v0"
+DEFAULT_ENV_TEMPLATE = "VLTSafe/{domain}-N{n}"  # + the registered version, see Run.env_id
 _TOP_KEYS = {"name", "results", "checkpoints", "env_id", "grid"}
 _GRID_KEYS = {"kind", "methods", "domains", "n_objects", "seeds", "presets", "eval_domains",
               "eval_n_objects", "episodes", "checkpoint"}
@@ -126,6 +127,10 @@ class Run:
     checkpoint: str | None = None
 
     def env_id(self, domain: str, n_objects: int) -> str:
+        if self.env_template == DEFAULT_ENV_TEMPLATE:
+            from vltsafe_bench.envs import env_id  # the registered id, whatever the env version
+
+            return env_id(domain, n_objects)
         return self.env_template.format(domain=domain, n=n_objects)
 
 
