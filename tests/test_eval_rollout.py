@@ -115,3 +115,15 @@ def test_gif_of_a_rollout(tmp_path):
     assert record == evaluate(ConstantPolicy(), FAKE, [seed], workers=1).records[0]
     with pytest.raises(ValueError, match=".gif"):
         record_rollout(ConstantPolicy(), FAKE, seed, tmp_path / "out.avi")
+
+
+def test_missing_checkpoint_fails_before_any_worker_starts(tmp_path):
+    spec = PolicySpec("vltsafe", str(tmp_path / "gone.zip"))
+    with pytest.raises(FileNotFoundError, match="gone.zip"):
+        evaluate(spec, FAKE, episodes=2, workers=2)
+
+
+def test_a_worker_that_cannot_start_reports_why():
+    spec = PolicySpec("scripted", loader="vltsafe_bench.eval.testing:failing_train")  # wrong arity on purpose
+    with pytest.raises(RuntimeError, match="evaluation worker could not start: TypeError"):
+        evaluate(spec, FAKE, episodes=2, workers=2)

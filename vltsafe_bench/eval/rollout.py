@@ -243,15 +243,20 @@ def _worker_init(policy_blob: bytes, env_config: EnvConfig, sys_path: list[str])
     for entry in sys_path:  # the parent's import path (tests, editable installs)
         if entry not in sys.path:
             sys.path.append(entry)
-    payload = pickle.loads(policy_blob)
-    policy = payload.load() if isinstance(payload, PolicySpec) else payload
-    torch = sys.modules.get("torch")
-    if torch is not None:
-        torch.set_num_threads(1)
-    _WORKER.update(policy=policy, env=env_config.make(), env_id=env_config.id, versions=software_versions())
+    try:
+        payload = pickle.loads(policy_blob)
+        policy = payload.load() if isinstance(payload, PolicySpec) else payload
+        torch = sys.modules.get("torch")
+        if torch is not None:
+            torch.set_num_threads(1)
+        _WORKER.update(policy=policy, env=env_config.make(), env_id=env_config.id, versions=software_versions())
+    except Exception as error:  # noqa: BLE001 - reported by the first task, not as a broken pool
+        _WORKER["error"] = f"{type(error).__name__}: {error}"
 
 
 def _worker_episode(seed: int) -> EpisodeRecord:
+    if "error" in _WORKER:
+        raise RuntimeError(f"evaluation worker could not start: {_WORKER['error']}")
     torch = sys.modules.get("torch")
     if torch is not None and torch.get_num_threads() != 1:
         torch.set_num_threads(1)
@@ -334,6 +339,12 @@ def evaluate(
     if len(set(seeds)) != len(seeds):
         raise ValueError("seeds contain duplicates")
 
+    # Provenance first: a missing checkpoint fails here, with its path, not inside a worker.
+    info = dict(PolicySpec.describe(policy) if isinstance(policy, PolicySpec)
+                else {"method": getattr(policy, "method", type(policy).__name__), "checkpoint": None,
+                      "checkpoint_sha256": None})
+    info.update(policy_info or {})
+
     done = {r.seed: r for r in skip_records if r.seed in set(seeds)}
     todo = [s for s in seeds if s not in done]
     started = time.time()
@@ -379,10 +390,6 @@ def evaluate(
         bar.close()
 
     finished = time.time()
-    info = dict(PolicySpec.describe(policy) if isinstance(policy, PolicySpec)
-                else {"method": getattr(policy, "method", type(policy).__name__), "checkpoint": None,
-                      "checkpoint_sha256": None})
-    info.update(policy_info or {})
     published = (env_config.domain is not None and env_config.n_objects is not None
                  and is_published_prefix(env_config.domain, env_config.n_objects, seeds))
     run = {
