@@ -37,7 +37,7 @@ PRESETS: dict[str, TrainConfig] = {
         eval_every=25_000,
         eval_episodes=20,
         checkpoint_every=25_000,
-        n_threads=2,
+        n_threads=1,  # 2 threads on a busy 2-core machine: 3-10x slower updates (measured)
     ),
     "smoke": TrainConfig(
         policy=POLICY,

@@ -118,8 +118,9 @@ class TrainConfig:
     """Torch device; "auto" takes a GPU when there is one."""
     n_threads: int | None = None
     """Torch CPU threads for gradient updates (None: torch's default). Acting (batch-1 forward
-    passes) always uses one thread on CPU: a second one only adds synchronization, and on a busy
-    machine it made ``predict`` 30x slower (5.7 ms vs 206 ms, measured)."""
+    passes) always uses one thread on CPU. On a 2-core machine shared with other jobs, two
+    threads made ``predict`` 30x slower (5.7 vs 206 ms) and a cpu-preset update 3-10x slower
+    (0.2 vs 0.7-2.3 s) than one thread (measured): OpenMP threads wait on each other."""
 
     def __post_init__(self):
         if self.policy not in POLICIES:

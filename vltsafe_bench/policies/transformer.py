@@ -216,8 +216,8 @@ class ObjectTransformer(nn.Module):
     def forward(self, tokens: torch.Tensor, token_mask: torch.Tensor, action: torch.Tensor | None = None) -> torch.Tensor:
         # Slots that are padding in every row of the batch cannot change any output: drop the
         # trailing ones (N6 scenes use 9 of 17 rows, so this nearly halves the work).
-        used = int(torch.nonzero(token_mask.amax(dim=0) > 0.5).max()) + 1 if token_mask.numel() else 1
-        used = max(used, N_STACK_TOKENS)
+        real_slots = torch.nonzero(token_mask.amax(dim=0) > 0.5)
+        used = max(int(real_slots.max()) + 1 if len(real_slots) else 0, N_STACK_TOKENS)
         tokens, token_mask = tokens[:, :used], token_mask[:, :used]  # (B, T, F), (B, T)
         mask = self.attention_mask(tokens, token_mask)  # (B, T', T'), T' = T (+1 with an action)
         x = torch.cat(
@@ -232,7 +232,7 @@ class ObjectTransformer(nn.Module):
             x = block(x, mask)
         x = self.ln_f(x)
         weight = (weight > 0.5).to(x.dtype)[:, :, None]  # (B, T', 1)
-        return (x * weight).sum(dim=1) / weight.sum(dim=1)  # (B, n_embd)
+        return (x * weight).sum(dim=1) / weight.sum(dim=1).clamp(min=1.0)  # (B, n_embd)
 
 
 class ObjectTransformerQ(nn.Module):
