@@ -122,20 +122,23 @@ def main() -> None:
     parser.add_argument("--policies", nargs="+", default=list(POLICIES), choices=POLICIES)
     parser.add_argument("--threads", nargs="+", type=int, default=[1, 2])
     parser.add_argument("--batch-size", type=int, default=200)
-    parser.add_argument("--updates", type=int, default=None, help="timed updates (default: 10 transformer, 100 MLP)")
+    parser.add_argument("--updates", type=int, default=None, help="timed updates (default: 5 transformer, 50 MLP)")
     parser.add_argument("--real", type=int, default=6, help="real clutter objects per scene (of 14 slots)")
+    parser.add_argument("--repeats", type=int, default=3, help="alternating timings per setting; the best is kept")
     args = parser.parse_args()
 
     print(f"torch {torch.__version__}, batch {args.batch_size}, {args.real} real objects of 14 slots")
     print(f"{'policy':<14} {'threads':>7} {'sb3 upd/s':>10} {'bare upd/s':>11} {'ratio':>6}")
     for policy in args.policies:
         model = make_model(policy, args.batch_size, transitions=2000, real_objects=args.real)
-        updates = args.updates or (100 if policy == "MlpPolicy" else 10)
+        updates = args.updates or (50 if policy == "MlpPolicy" else 5)
         for threads in args.threads:
             torch.set_num_threads(threads)
-            # alternate to spread any load change of a shared machine over both
-            sb3 = time_sb3(model, updates)
-            bare = time_bare(model, updates)
+            # alternate, best of --repeats: other jobs on a shared machine only ever slow a run down
+            sb3 = bare = 0.0
+            for _ in range(args.repeats):
+                sb3 = max(sb3, time_sb3(model, updates))
+                bare = max(bare, time_bare(model, updates))
             print(f"{policy:<14} {threads:>7} {sb3:>10.2f} {bare:>11.2f} {sb3 / bare:>6.2f}", flush=True)
 
 
