@@ -1,4 +1,4 @@
-"""Evaluation on the real env: the scripted controller and a tiny ReachAvoidDDPG checkpoint."""
+"""Evaluation on the real env: the scripted controller and a smoke-trained ReachAvoidDDPG checkpoint."""
 import csv
 
 import pytest
@@ -87,28 +87,8 @@ def test_sweep_trains_a_smoke_checkpoint_with_vltsafe_bench_train_and_evaluates_
                  "--workers", "1", "--results", str(tmp_path / "cli"), "--no-progress"]) == 0
     (again,) = load_evaluations(tmp_path / "cli")
     assert again.train == entry.train and list(again.records) == list(entry.records)
-
-
-@pytest.mark.slow
-def test_tiny_reach_avoid_ddpg_checkpoint_is_loaded_and_evaluated(tmp_path):
-    import gymnasium as gym
-
-    from vltsafe_bench.algos import ReachAvoidDDPG
-
-    env = gym.make(ENV)
-    from vltsafe_bench.policies import MlpPolicy
-
-    model = ReachAvoidDDPG(MlpPolicy, env, buffer_size=200, learning_starts=20, batch_size=16, seed=0,
-                           device="cpu")
-    model.learn(total_timesteps=40)
-    model.save(tmp_path / "tiny")
-    env.close()
-    policy = load_policy("mlp", tmp_path / "tiny")  # SB3 added .zip
-    spec = PolicySpec("mlp", str(tmp_path / "tiny.zip"))
-    # Serial only: the pool's equality with serial is tested above; worker start-up with torch
-    # costs ~10 s on the shared CI cores.
-    evaluation = evaluate(spec, ENV, episodes=2, workers=1)
-    assert evaluation.records == evaluate(policy, ENV, episodes=2, workers=1).records
-    assert evaluation.run["policy"]["checkpoint_sha256"] and evaluation.run["policy"]["method"] == "mlp"
+    # The loader accepts SB3's name without .zip, and refuses a checkpoint of another method.
+    assert checkpoint.endswith(".zip")
+    assert type(load_policy("mlp", checkpoint[: -len(".zip")]).policy).__name__ == "MlpPolicy"
     with pytest.raises(ValueError, match="holds a MlpPolicy, but method 'vltsafe' expects a VLTSafePolicy"):
-        load_policy("vltsafe", tmp_path / "tiny.zip")
+        load_policy("vltsafe", checkpoint)

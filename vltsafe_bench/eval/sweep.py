@@ -270,10 +270,10 @@ def _merge(runs: dict[str, Run], run: Run, where: str) -> None:
             (run.kind, run.train, run.checkpoint, run.episodes, run.env_template):
         raise SweepError(f"{where}: run {run.run_id!r} is defined twice with different settings")
     cells = old.cells + tuple(c for c in run.cells if c not in old.cells)
-    runs[run.run_id] = Run(**{**asdict_shallow(old), "cells": cells})
+    runs[run.run_id] = Run(**{**_fields(old), "cells": cells})
 
 
-def asdict_shallow(run: Run) -> dict[str, Any]:
+def _fields(run: Run) -> dict[str, Any]:
     return {f: getattr(run, f) for f in run.__dataclass_fields__}
 
 
