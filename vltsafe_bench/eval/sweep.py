@@ -43,7 +43,9 @@ interrupted run never overwrites a good result (``--force`` re-runs, replacing o
 Backends: ``local`` (a process pool, ``jobs`` processes, default 2) and ``ray`` (one Ray task
 per run, ``num_cpus=1``; ``ray.init(address)`` joins a cluster, ``address=None`` starts a
 single-node Ray on this machine with ``jobs`` CPUs: the "local mode" CI uses, since Ray 2.40+
-removed the in-process ``local_mode``). Each Ray task evaluates its episodes serially.
+removed the in-process ``local_mode``). Each Ray task evaluates its episodes serially. On a
+cluster every node needs this package installed (the driver's import path is passed only to a
+Ray instance started here), and ``results`` / ``checkpoints`` must be on a shared filesystem.
 """
 from __future__ import annotations
 
@@ -505,13 +507,18 @@ def run_sweep(sweep: SweepFile, *, backend: str = "local", jobs: int = 2, addres
                 futures = {pool.submit(execute_run, run, results_root, checkpoints_root, train_fn=train_fn,
                                        policy_loader=policy_loader, workers=1, force=force): run.run_id
                            for run in runs}
-                for future in as_completed(futures):
-                    try:
-                        statuses[futures[future]] = future.result()
-                    except Exception as error:  # noqa: BLE001 - e.g. the worker died
-                        statuses[futures[future]] = {"run_id": futures[future], "status": "failed", "cells": {},
-                                                     "error": f"{type(error).__name__}: {error}"}
-                    bar.update(1)
+                try:
+                    for future in as_completed(futures):
+                        try:
+                            statuses[futures[future]] = future.result()
+                        except Exception as error:  # noqa: BLE001 - e.g. the worker died
+                            statuses[futures[future]] = {"run_id": futures[future], "status": "failed",
+                                                         "cells": {}, "error": f"{type(error).__name__}: {error}"}
+                        bar.update(1)
+                except BaseException:
+                    # Ctrl-C: start nothing new; runs in progress keep their partial files.
+                    pool.shutdown(wait=False, cancel_futures=True)
+                    raise
     finally:
         bar.close()
     return [statuses[run.run_id] for run in runs]
