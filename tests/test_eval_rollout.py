@@ -127,3 +127,15 @@ def test_a_worker_that_cannot_start_reports_why():
     spec = PolicySpec("scripted", loader="vltsafe_bench.eval.testing:failing_train")  # wrong arity on purpose
     with pytest.raises(RuntimeError, match="evaluation worker could not start: TypeError"):
         evaluate(spec, FAKE, episodes=2, workers=2)
+
+
+def test_one_pool_serves_several_cells_with_the_serial_records():
+    from vltsafe_bench.eval.rollout import EvaluationPool
+
+    policy = ConstantPolicy()
+    with EvaluationPool(policy, workers=2) as pool:
+        for n in (2, 6):
+            env = fake_cell_id("AllFragileConst", n)
+            pooled = evaluate(policy, env, episodes=6, pool=pool)
+            assert pooled.records == evaluate(policy, env, episodes=6, workers=1).records
+            assert pooled.run["workers"] == 2

@@ -2,7 +2,8 @@
 
 Public API (heavy pieces such as matplotlib, Ray and torch are imported only when used):
 
-- rollouts: :func:`evaluate`, :func:`run_episode`, :class:`EnvConfig`, :class:`Evaluation`
+- rollouts: :func:`evaluate`, :func:`run_episode`, :class:`EnvConfig`, :class:`Evaluation`,
+  :class:`EvaluationPool`
 - policies: :func:`load_policy`, :class:`PolicySpec`, :data:`METHODS`
 - seeds: :func:`eval_seeds` (the published bank), :func:`is_published_prefix`
 - records: :class:`EpisodeRecord`, :data:`EPISODE_OUTCOMES`, :func:`read_episodes_csv`
@@ -25,11 +26,12 @@ from vltsafe_bench.eval.metrics import (
 from vltsafe_bench.eval.policies import METHODS, PolicySpec, load_policy
 from vltsafe_bench.eval.records import EPISODE_OUTCOMES, EpisodeRecord, read_episodes_csv
 from vltsafe_bench.eval.results import load_evaluations
-from vltsafe_bench.eval.rollout import EnvConfig, Evaluation, evaluate, run_episode
+from vltsafe_bench.eval.rollout import EnvConfig, Evaluation, EvaluationPool, evaluate, run_episode
 from vltsafe_bench.eval.seeds import eval_seeds, is_published_prefix
 
 __all__ = [
-    "EPISODE_OUTCOMES", "METHODS", "METRICS", "EnvConfig", "EpisodeRecord", "Evaluation", "PolicySpec",
+    "EPISODE_OUTCOMES", "METHODS", "METRICS", "EnvConfig", "EpisodeRecord", "Evaluation", "EvaluationPool",
+    "PolicySpec",
     "eval_seeds", "evaluate", "iqm", "is_published_prefix", "load_evaluations", "load_policy",
     "load_sweep", "outcome_counts", "outcome_rates", "read_episodes_csv", "record_rollout", "run_episode",
     "run_sweep", "stratified_bootstrap", "stratified_bootstrap_ci", "wilson_interval", "write_figures",

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import contextlib
 import importlib
+import json
 import math
 import os
 import pickle
@@ -50,7 +51,8 @@ from vltsafe_bench.eval.records import (
 )
 from vltsafe_bench.eval.seeds import BANK_NAME, cell_name, eval_seeds, is_published_prefix
 
-__all__ = ["DEFAULT_ENV_ID", "EnvConfig", "Evaluation", "evaluate", "run_episode", "resolve_env"]
+__all__ = ["DEFAULT_ENV_ID", "EnvConfig", "Evaluation", "EvaluationPool", "evaluate", "run_episode",
+           "resolve_env"]
 
 DEFAULT_ENV_ID = "VLTSafe/PullFromStack-v0"
 _CELL_ID = re.compile(r"^(?:[\w.]+:)?VLTSafe\w*/(?P<domain>\w+)-N(?P<n>\d+)-v\d+$")
@@ -238,7 +240,7 @@ def _single_thread_torch() -> Iterator[None]:
 _WORKER: dict[str, Any] = {}
 
 
-def _worker_init(policy_blob: bytes, env_config: EnvConfig, sys_path: list[str]) -> None:
+def _worker_init(policy_blob: bytes, sys_path: list[str]) -> None:
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     for entry in sys_path:  # the parent's import path (tests, editable installs)
         if entry not in sys.path:
@@ -249,19 +251,72 @@ def _worker_init(policy_blob: bytes, env_config: EnvConfig, sys_path: list[str])
         torch = sys.modules.get("torch")
         if torch is not None:
             torch.set_num_threads(1)
-        _WORKER.update(policy=policy, env=env_config.make(), env_id=env_config.id, versions=software_versions())
+        _WORKER.update(policy=policy, versions=software_versions(), env=None, env_key=None)
     except Exception as error:  # noqa: BLE001 - reported by the first task, not as a broken pool
         _WORKER["error"] = f"{type(error).__name__}: {error}"
 
 
-def _worker_episode(seed: int) -> EpisodeRecord:
+def _env_key(env_config: EnvConfig) -> str:
+    return json.dumps([env_config.id, dict(env_config.kwargs)], sort_keys=True, default=repr)
+
+
+def _worker_episode(env_config: EnvConfig, seed: int) -> EpisodeRecord:
     if "error" in _WORKER:
         raise RuntimeError(f"evaluation worker could not start: {_WORKER['error']}")
     torch = sys.modules.get("torch")
     if torch is not None and torch.get_num_threads() != 1:
         torch.set_num_threads(1)
+    key = _env_key(env_config)
+    if _WORKER["env_key"] != key:  # one env per worker, remade when the cell changes
+        if _WORKER["env"] is not None:
+            _WORKER["env"].close()
+        _WORKER.update(env=env_config.make(), env_key=key)
     return run_episode(_WORKER["env"], _WORKER["policy"], seed, versions=_WORKER["versions"],
-                       env_id=_WORKER["env_id"])
+                       env_id=env_config.id)
+
+
+class EvaluationPool:
+    """Worker processes holding one loaded policy, reused across evaluations (cells).
+
+    Starting a worker (imports, env, policy) costs seconds; a sweep run evaluated on many cells
+    starts its workers once::
+
+        with EvaluationPool(PolicySpec("scripted"), workers=2) as pool:
+            for env_id in ids:
+                evaluate(PolicySpec("scripted"), env_id, pool=pool)
+
+    ``policy`` must be picklable (a :class:`PolicySpec` always is).
+    """
+
+    def __init__(self, policy: Policy | PolicySpec, workers: int = 2):
+        import multiprocessing
+
+        if workers < 1:
+            raise ValueError(f"workers must be >= 1, got {workers}")
+        self.policy, self.workers = policy, int(workers)
+        self._executor = ProcessPoolExecutor(
+            max_workers=self.workers, mp_context=multiprocessing.get_context("spawn"),
+            initializer=_worker_init, initargs=(pickle.dumps(policy), list(sys.path)))
+
+    def run(self, env_config: EnvConfig, seeds: Sequence[int]) -> Iterator[EpisodeRecord]:
+        """Records of ``seeds`` as they finish (not in seed order); fails fast on an error."""
+        futures = [self._executor.submit(_worker_episode, env_config, seed) for seed in seeds]
+        try:
+            for future in as_completed(futures):
+                yield future.result()
+        except BaseException:
+            for future in futures:  # do not roll out the remaining episodes before raising
+                future.cancel()
+            raise
+
+    def close(self) -> None:
+        self._executor.shutdown(wait=True, cancel_futures=True)
+
+    def __enter__(self) -> "EvaluationPool":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
 
 @dataclass
@@ -282,16 +337,15 @@ class Evaluation:
         return directory
 
 
-def _policy_payload(policy: Policy | PolicySpec, workers: int) -> bytes | None:
-    if workers <= 1:
-        return None
+def _picklable(policy: Policy | PolicySpec) -> bool:
     try:
-        return pickle.dumps(policy)
+        pickle.dumps(policy)
     except Exception as error:  # noqa: BLE001 - any pickling failure means: run serially
         warnings.warn(
             f"policy {type(policy).__name__} cannot be sent to worker processes ({error}); "
             "evaluating serially. Pass a PolicySpec to use the pool.", RuntimeWarning, stacklevel=3)
-        return None
+        return False
+    return True
 
 
 def evaluate(
@@ -306,6 +360,7 @@ def evaluate(
     config: Mapping[str, Any] | None = None,
     skip_records: Sequence[EpisodeRecord] = (),
     on_record: Any = None,
+    pool: "EvaluationPool | None" = None,
 ) -> Evaluation:
     """Evaluate ``policy`` on ``env`` with one episode per reset seed.
 
@@ -322,6 +377,8 @@ def evaluate(
             resumed); their seeds are not rolled out again.
         on_record: called with each new :class:`EpisodeRecord` as it completes (for progress
             files); records may arrive out of seed order.
+        pool: an :class:`EvaluationPool` already holding ``policy`` (reused across cells);
+            ``workers`` is then ignored.
 
     Returns:
         an :class:`Evaluation`: records in the order of ``seeds`` and the run record.
@@ -349,45 +406,36 @@ def evaluate(
     todo = [s for s in seeds if s not in done]
     started = time.time()
     versions = software_versions()
-    payload = _policy_payload(policy, min(workers, len(todo))) if todo else None
+    own_pool = None
+    if pool is None and todo and min(workers, len(todo)) > 1 and _picklable(policy):
+        own_pool = pool = EvaluationPool(policy, min(workers, len(todo)))
     bar = _progress_bar(len(seeds), len(done), env_config, progress)
     results: dict[int, EpisodeRecord] = dict(done)
+
+    def keep(record: EpisodeRecord) -> None:
+        results[record.seed] = record
+        if on_record is not None:
+            on_record(record)
+        bar.update(1)
+
     try:
-        if payload is None:
+        if pool is None:
             with _single_thread_torch():
                 local_policy = policy.load() if isinstance(policy, PolicySpec) else policy
                 env_instance = env_config.make() if todo else None
                 try:
                     for seed in todo:
-                        record = run_episode(env_instance, local_policy, seed, versions=versions, env_id=env_config.id)
-                        results[seed] = record
-                        if on_record is not None:
-                            on_record(record)
-                        bar.update(1)
+                        keep(run_episode(env_instance, local_policy, seed, versions=versions, env_id=env_config.id))
                 finally:
                     if env_instance is not None:
                         env_instance.close()
-        else:
-            import multiprocessing
-
-            context = multiprocessing.get_context("spawn")
-            with ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=context,
-                                     initializer=_worker_init,
-                                     initargs=(payload, env_config, list(sys.path))) as pool:
-                futures = {pool.submit(_worker_episode, seed): seed for seed in todo}
-                try:
-                    for future in as_completed(futures):
-                        record = future.result()
-                        results[record.seed] = record
-                        if on_record is not None:
-                            on_record(record)
-                        bar.update(1)
-                except BaseException:
-                    # Fail fast: do not roll out the remaining episodes before raising.
-                    pool.shutdown(wait=True, cancel_futures=True)
-                    raise
+        elif todo:
+            for record in pool.run(env_config, todo):
+                keep(record)
     finally:
         bar.close()
+        if own_pool is not None:
+            own_pool.close()
 
     finished = time.time()
     published = (env_config.domain is not None and env_config.n_objects is not None
@@ -399,7 +447,7 @@ def evaluate(
         "env": env_config.describe(),
         "seeds": {"bank": BANK_NAME if published else "custom", "published_prefix": published,
                   "count": len(seeds), "list": seeds},
-        "workers": int(workers) if payload is not None else 1,
+        "workers": pool.workers if pool is not None else 1,
         "resumed_episodes": len(done),
         "versions": {**versions, "package_source": source_revision()},
         "host": {"node": platform.node(), "machine": platform.machine(), "cpus": os.cpu_count()},

@@ -49,6 +49,7 @@ Ray instance started here), and ``results`` / ``checkpoints`` must be on a share
 """
 from __future__ import annotations
 
+import contextlib
 import csv
 import hashlib
 import io
@@ -76,6 +77,7 @@ from vltsafe_bench.eval.records import (
     write_json_atomic,
 )
 from vltsafe_bench.eval.results import evaluation_dir
+from vltsafe_bench.eval.rollout import EvaluationPool
 from vltsafe_bench.eval.seeds import (
     DOMAINS,
     N_OBJECTS,
@@ -408,7 +410,7 @@ def execute_run(run: Run, results_root: str, checkpoints_root: str, *, train_fn:
     Status: ``{"run_id", "status": "done" | "skipped" | "failed", "cells": {cell: status},
     "error": traceback or None}``.
     """
-    from vltsafe_bench.eval.rollout import env_version, evaluate
+    from vltsafe_bench.eval.rollout import env_version
 
     status: dict[str, Any] = {"run_id": run.run_id, "status": "skipped", "cells": {}, "error": None}
     try:
@@ -437,21 +439,10 @@ def execute_run(run: Run, results_root: str, checkpoints_root: str, *, train_fn:
                                     "seed": run.train.seed, "preset": run.train.preset}
             policy_info["train_config"] = train_record.get("config", {})
         spec = PolicySpec(method=run.method, checkpoint=checkpoint, loader=policy_loader)
-        for domain, n, folder, seeds in todo:
-            env_id = run.env_id(domain, n)
-            partial_path = folder / PARTIAL_FILE
-            skip = [] if force else _read_partial(partial_path, set(seeds), versions, env_version(env_id))
-            writer = _PartialWriter(partial_path)
-            try:
-                evaluation = evaluate(spec, env_id, seeds, workers=workers, progress=progress,
-                                      policy_info=policy_info, skip_records=skip, on_record=writer,
-                                      config={"sweep_run": _jsonable(run)})
-            finally:
-                writer.close()
-            evaluation.run["run_id"] = run.run_id
-            evaluation.save(folder)
-            partial_path.unlink(missing_ok=True)
-            status["cells"][cell_name(domain, n)] = "done"
+        with contextlib.ExitStack() as stack:
+            # One set of workers for all the run's cells: starting them costs seconds each time.
+            pool = stack.enter_context(EvaluationPool(spec, workers)) if workers > 1 else None
+            _evaluate_cells(run, spec, todo, pool, versions, policy_info, force, progress, status)
         status["status"] = "done"
     except BaseException as error:  # noqa: BLE001 - a run's failure is reported, not raised
         if isinstance(error, KeyboardInterrupt):
@@ -459,6 +450,26 @@ def execute_run(run: Run, results_root: str, checkpoints_root: str, *, train_fn:
         status["status"] = "failed"
         status["error"] = "".join(traceback.format_exception(error))
     return status
+
+
+def _evaluate_cells(run, spec, todo, pool, versions, policy_info, force, progress, status) -> None:
+    from vltsafe_bench.eval.rollout import env_version, evaluate
+
+    for domain, n, folder, seeds in todo:
+        env_id = run.env_id(domain, n)
+        partial_path = folder / PARTIAL_FILE
+        skip = [] if force else _read_partial(partial_path, set(seeds), versions, env_version(env_id))
+        writer = _PartialWriter(partial_path)
+        try:
+            evaluation = evaluate(spec, env_id, seeds, workers=1, pool=pool, progress=progress,
+                                  policy_info=policy_info, skip_records=skip, on_record=writer,
+                                  config={"sweep_run": _jsonable(run)})
+        finally:
+            writer.close()
+        evaluation.run["run_id"] = run.run_id
+        evaluation.save(folder)
+        partial_path.unlink(missing_ok=True)
+        status["cells"][cell_name(domain, n)] = "done"
 
 
 def _jsonable(run: Run) -> dict[str, Any]:
