@@ -254,26 +254,20 @@ def save_model(model, path: Path) -> None:
 
 from stable_baselines3.common.callbacks import BaseCallback  # noqa: E402
 
-OUTCOMES = ("success", "stack_fail", "object_fail", "out_of_bounds", "sim_unstable", "timeout")
 METRIC_NAMES = {"success": "safe_succ", "stack_fail": "stack_fail", "object_fail": "obj_fail"}
+"""TensorBoard names of the paper's metrics (SafeSucc, StackFail, ObjFail); other outcomes keep theirs."""
 
 
 def evaluate_outcomes(model, env: gym.Env, episodes: int, seed_base: int = EVAL_SEED_BASE) -> dict[str, Any]:
-    """Run ``episodes`` deterministic episodes; fraction of each outcome and the mean length."""
-    counts = dict.fromkeys(OUTCOMES, 0)
-    lengths = []
-    for i in range(episodes):
-        obs, info = env.reset(seed=seed_base + i)
-        for t in range(1, 10**6):
-            action, _ = model.predict(obs, deterministic=True)
-            obs, _, terminated, truncated, info = env.step(action)
-            if terminated or truncated:
-                break
-        outcome = info.get("outcome", "running") if terminated else "timeout"
-        counts[outcome if outcome in counts else "timeout"] += 1
-        lengths.append(t)
-    rates = {k: v / episodes for k, v in counts.items()}
-    return {"episodes": episodes, "rates": rates, "mean_length": float(np.mean(lengths))}
+    """``episodes`` deterministic episodes (seeds ``seed_base + i``): outcome fractions, mean length."""
+    from vltsafe_bench.eval.metrics import outcome_counts
+    from vltsafe_bench.eval.rollout import run_episode
+
+    versions = software_versions()
+    records = [run_episode(env, model, seed_base + i, versions=versions) for i in range(episodes)]
+    counts = outcome_counts(records)
+    return {"episodes": episodes, "rates": {k: v / episodes for k, v in counts.items()},
+            "mean_length": float(np.mean([r.length for r in records]))}
 
 
 class OutcomeEvalCallback(BaseCallback):
