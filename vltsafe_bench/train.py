@@ -465,7 +465,7 @@ def main(argv: list[str] | None = None) -> int:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--method", required=True, choices=METHODS, help="which baselines/<method>.py")
     parser.add_argument("--preset", default="cpu", help="a preset of that file (paper, cpu, smoke, ...)")
-    parser.add_argument("--out", required=True, help="run folder (checkpoints, logs, final model)")
+    parser.add_argument("--out", help="run folder (checkpoints, logs, final model); required unless --list")
     parser.add_argument("--seed", type=int, help="run seed (< 10**6); default: the preset's")
     parser.add_argument("--domain", help="training domain; default: the preset's")
     parser.add_argument("--n-objects", type=int, help="clutter objects; default: the preset's")
@@ -474,6 +474,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
     parser.add_argument("--list", action="store_true", help="print the method's presets and exit")
     args = parser.parse_args(argv)
+    if not args.list and args.out is None:
+        parser.error("the following arguments are required: --out")
     try:
         if args.list:
             for name, config in load_presets(args.method).items():
