@@ -306,8 +306,11 @@ class PullFromStackEnv(gym.Env):
         previous = self._prev_ee
         sim.step_physics()
         if not sim.stable():
+            # The state is garbage: report the last valid observation (a copy: callers keep them).
             observation, info = self._last
-            info = dict(info, outcome="sim_unstable", violated="", is_success=False)
+            observation = {key: value.copy() for key, value in observation.items()}
+            info = dict(info, g_objects=info["g_objects"].copy(), outcome="sim_unstable", violated="",
+                        is_success=False)
             return observation, 0.0, True, False, info
         ee = sim.ee_position
         observation, info = self._observe((ee - previous) / DT)
