@@ -3,8 +3,9 @@
     vltsafe-bench demo [--episodes 5] [--domain RandomConst] [--objects 6] [--seed 0]
                        [--image demo_scene.png]
 
-Clutter constraints are in force, so the scripted controller (which ignores them) also
-shows what an unsafe-but-capable policy scores.
+Each seed runs twice: once with the domain's constraints in force, and once with every
+clutter object ``any_contact``. The scripted controller ignores clutter, so the second run
+shows that the pull itself is solved and the first shows what safety adds to the task.
 """
 from __future__ import annotations
 
@@ -28,8 +29,20 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _run_episode(env, controller, seed: int, options: dict | None):
+    obs, info = env.reset(seed=seed, options=options)
+    terminated = truncated = False
+    steps = 0
+    while not (terminated or truncated):
+        obs, _, terminated, truncated, info = env.step(controller.predict(obs)[0])
+        steps += 1
+    return (info["outcome"] if terminated else "timeout"), steps, info
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    if args.episodes < 1:
+        raise SystemExit(f"vltsafe-bench demo: --episodes must be at least 1, got {args.episodes}")
     import gymnasium as gym
     import imageio.v3 as iio
 
@@ -39,29 +52,25 @@ def main(argv: list[str] | None = None) -> int:
     env = gym.make("VLTSafe/PullFromStack-v0", domain=args.domain, n_objects=args.objects,
                    render_mode="rgb_array")
     controller = ScriptedPullController()
-    counts: collections.Counter = collections.Counter()
-    frames = []
+    settings = {"constraints in force": None,
+                "all objects any_contact": {"constraint_types": ["any_contact"] * args.objects}}
+    counts = {name: collections.Counter() for name in settings}
     for episode in tqdm(range(args.episodes), desc="episodes", unit="ep"):
-        obs, info = env.reset(seed=args.seed + episode)
-        if episode == 0:
-            frames.append(env.render())
-        terminated = truncated = False
-        steps = 0
-        while not (terminated or truncated):
-            obs, _, terminated, truncated, info = env.step(controller.predict(obs)[0])
-            steps += 1
-        outcome = info["outcome"] if terminated else "timeout"
-        counts[outcome] += 1
-        if episode == 0:
-            frames.append(env.render())
-        cause = f" ({info['violated']})" if info["violated"] else ""
-        tqdm.write(f"seed {args.seed + episode}: {outcome}{cause} after {steps} steps, "
-                   f"target {info['target']}, objects {', '.join(info['object_names'])}")
-    image = np.concatenate(frames, axis=1)
-    iio.imwrite(args.image, image)
+        seed = args.seed + episode
+        for name, options in settings.items():
+            outcome, steps, info = _run_episode(env, controller, seed, options)
+            counts[name][outcome] += 1
+            cause = f" ({info['violated']})" if info["violated"] else ""
+            tqdm.write(f"seed {seed}, {name}: {outcome}{cause} after {steps} steps, target {info['target']}")
+    # The picture: start and end of the first seed with its constraints in force.
+    env.reset(seed=args.seed)
+    start = env.render()
+    _run_episode(env, controller, args.seed, None)
+    iio.imwrite(args.image, np.concatenate([start, env.render()], axis=1))
     env.close()
-    print(f"\n{args.domain}, {args.objects} objects, {args.episodes} episodes of the scripted controller:")
-    for outcome, count in counts.most_common():
-        print(f"  {outcome:<14} {count}")
+    print(f"\nScripted controller, {args.domain}, {args.objects} objects, {args.episodes} seeds:")
+    for name, counter in counts.items():
+        summary = ", ".join(f"{outcome} {count}" for outcome, count in counter.most_common())
+        print(f"  {name:<24} {summary}")
     print(f"scene of seed {args.seed} (start | end) written to {args.image}")
     return 0
