@@ -115,6 +115,7 @@ GRASP_MAX_STEPS = 200
 GRASP_ALIGNED = 0.003  # m, x-y error below which the end-effector descends
 GRASP_HOVER = 0.05  # m above the suction point while lining up
 START_RESAMPLES = 10
+_INF_PADDING = np.full(F.MAX_OBJECTS, np.inf, dtype=np.float32)
 SIMULATOR_CACHE = 16  # compiled scenes kept per env, one per multiset of object kinds
 RESET_OPTION_KEYS = ("constraint_types", "observed_constraint_types", "target", "objects")
 
@@ -296,9 +297,9 @@ class PullFromStackEnv(gym.Env):
         action = np.asarray(action, dtype=np.float64).reshape(-1)
         if action.shape != (3,):
             raise ValueError(f"action must have 3 entries, got shape {np.shape(action)}")
-        bad = ~np.isfinite(action)
-        if bad.any():
-            raise ValueError(f"action entries {np.flatnonzero(bad).tolist()} are not finite: {action.tolist()}")
+        if not np.isfinite(action).all():
+            bad = np.flatnonzero(~np.isfinite(action)).tolist()
+            raise ValueError(f"action entries {bad} are not finite: {action.tolist()}")
         if self._episode is None:
             raise RuntimeError("call reset() before step()")
         sim = self.sim
@@ -335,7 +336,7 @@ class PullFromStackEnv(gym.Env):
         tokens, mask = build_tokens(ee, ee_velocity, state.box_centre, state.box_velocity, state.box_half,
                                     state.object_centre, state.object_velocity, state.object_half,
                                     episode["observed"], episode["target"])
-        padded = np.full(F.MAX_OBJECTS, np.inf, dtype=np.float32)
+        padded = _INF_PADDING.copy()
         padded[: len(g_objects)] = g_objects
         info = {
             "l_x": l_x, "g_x": g_x, "g_stack": g_stack, "g_objects": padded,

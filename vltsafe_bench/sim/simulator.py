@@ -223,8 +223,9 @@ class Simulator:
         checking the clock is far cheaper than reading the warning counters every step.
         """
         expected = self._clock + self._substep_time
-        return bool(self.data.time > expected - 1e-9 and np.isfinite(self._qpos).all()
-                    and np.isfinite(self._qvel).all())
+        # One reduction for both vectors: NaN or inf anywhere makes the sum of squares non-finite.
+        energy = self._qpos @ self._qpos + self._qvel @ self._qvel
+        return bool(self.data.time > expected - 1e-9 and np.isfinite(energy))
 
     # --- read-out --------------------------------------------------------------------------
 
