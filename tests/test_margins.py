@@ -181,3 +181,14 @@ def test_core_imports_neither_mujoco_nor_torch():
     )
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert result.returncode == 0, result.stdout + result.stderr
+
+
+def test_stack_region_gives_the_stack_margin_through_target_margin():
+    from vltsafe_bench.core.margins import stack_margin, stack_region, target_margin
+
+    settled = np.array([0.3, 0.6, 0.09])
+    for top in ([0.3, 0.6, 0.09], [0.55, 0.6, 0.09], [0.3, 0.6, 0.2], [0.3, 0.6, -0.5]):
+        assert target_margin(np.array(top), *stack_region(settled)) == stack_margin(np.array(top), settled)
+    low, high = stack_region(settled)
+    np.testing.assert_allclose(low, [0.1, 0.4, -np.inf])
+    np.testing.assert_allclose(high, [0.5, 0.8, 0.115])

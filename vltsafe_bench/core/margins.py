@@ -48,6 +48,7 @@ __all__ = [
     "GOAL_REGIONS",
     "target_margin",
     "stack_margin",
+    "stack_region",
     "no_contact_margin",
     "no_over_margin",
     "soft_contact_margin",
@@ -114,8 +115,18 @@ def stack_margin(top_position: ArrayLike, settled_position: ArrayLike) -> np.nda
     Returns:
         ``(...)`` float64 array.
     """
+    return -box_signed_distance(top_position, *stack_region(settled_position))
+
+
+def stack_region(settled_position: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+    """Corners ``(low, high)`` (m) of the region the top box must stay in (see ``stack_margin``).
+
+    ``stack_margin(top, settled) == target_margin(top, *stack_region(settled))``, so a caller
+    that evaluates the target and the stack every step can do both in one batched
+    ``target_margin`` call.
+    """
     settled = np.asarray(settled_position, dtype=np.float64)
-    return -box_signed_distance(top_position, settled + _STACK_LOW_OFFSET, settled + _STACK_HIGH_OFFSET)
+    return settled + _STACK_LOW_OFFSET, settled + _STACK_HIGH_OFFSET
 
 
 def no_contact_margin(

@@ -100,7 +100,7 @@ from gymnasium import spaces
 
 from vltsafe_bench import domains
 from vltsafe_bench.core import features as F
-from vltsafe_bench.core.margins import GOAL_REGIONS, constraint_codes, object_margins, stack_margin, target_margin
+from vltsafe_bench.core.margins import GOAL_REGIONS, constraint_codes, object_margins, stack_region, target_margin
 from vltsafe_bench.core.outcomes import classify, inside_workspace
 from vltsafe_bench.core.placement import sample_placement
 from vltsafe_bench.core.tokens import build_tokens
@@ -263,6 +263,11 @@ class PullFromStackEnv(gym.Env):
         for _ in range(SETTLE_STEPS):
             sim.step_physics()
         episode["settled_top"] = sim.read().box_centre[1].copy()
+        # Goal box (for the bottom box) and stack region (for the top box), stacked so that one
+        # batched target_margin call gives l_x and g_stack.
+        goal_low, goal_high = GOAL_REGIONS[episode["target"]]
+        stack_low, stack_high = stack_region(episode["settled_top"])
+        episode["box_regions"] = (np.stack([goal_low, stack_low]), np.stack([goal_high, stack_high]))
         for _ in range(GRASP_MAX_STEPS):
             if sim.gripper_touches_bottom_box():
                 break
@@ -323,10 +328,9 @@ class PullFromStackEnv(gym.Env):
     def _observe(self, ee_velocity: np.ndarray):
         episode = self._episode
         state = self.sim.read()
-        low, high = GOAL_REGIONS[episode["target"]]
         bottom = state.box_centre[0]
-        l_x = float(target_margin(bottom, low, high))
-        g_stack = float(stack_margin(state.box_centre[1], episode["settled_top"]))
+        # = target_margin(bottom, goal) and stack_margin(top, settled), in one call
+        l_x, g_stack = target_margin(state.box_centre, *episode["box_regions"]).tolist()
         g_objects = object_margins(episode["type_codes"], bottom, state.box_half[0], state.box_velocity[0],
                                    state.object_centre, state.object_half, state.object_velocity)
         g_x = min(g_stack, float(g_objects.min()))  # = safety_margin(g_stack, g_objects)
