@@ -152,6 +152,16 @@ def _scene_options(values: Mapping) -> SceneOptions:
     return SceneOptions(**values)
 
 
+def _approach_step(sim: Simulator, descend: bool) -> None:
+    """One control step of the reset's grasp approach: line up above the suction point, then
+    (if ``descend``) go down onto it, moving a fixed fraction of the remaining distance."""
+    goal = sim.suction_position()
+    if not descend or np.abs(goal[:2] - sim.ee_position[:2]).max() > GRASP_ALIGNED:
+        goal = goal + (0.0, 0.0, GRASP_HOVER)
+    sim.move_target(np.clip(GRASP_GAIN * (goal - sim.target) / ACTION_SCALE, -1.0, 1.0))
+    sim.step_physics()
+
+
 class PullFromStackEnv(gym.Env):
     __doc__ = __doc__
     metadata = {"render_modes": ["rgb_array"], "render_fps": int(round(1 / DT))}
@@ -260,8 +270,9 @@ class PullFromStackEnv(gym.Env):
         boxes, objects = sample_placement(self.np_random, halves[:2], halves[2:], lifts[2:],
                                           episode["types"], episode["target"], self.uncrowded)
         sim.reset(boxes, objects)
+        # While the bodies settle, the hand already lines up above the suction point.
         for _ in range(SETTLE_STEPS):
-            sim.step_physics()
+            _approach_step(sim, descend=False)
         episode["settled_top"] = sim.read().box_centre[1].copy()
         # Goal box (for the bottom box) and stack region (for the top box), stacked so that one
         # batched target_margin call gives l_x and g_stack.
@@ -271,14 +282,7 @@ class PullFromStackEnv(gym.Env):
         for _ in range(GRASP_MAX_STEPS):
             if sim.gripper_touches_bottom_box():
                 break
-            # Line up above the suction point first, then descend onto it.
-            goal = sim.suction_position()
-            error = goal - sim.ee_position
-            if np.abs(error[:2]).max() > GRASP_ALIGNED:
-                goal = goal + (0.0, 0.0, GRASP_HOVER)
-            approach = GRASP_GAIN * (goal - sim.target) / ACTION_SCALE
-            sim.move_target(np.clip(approach, -1.0, 1.0))
-            sim.step_physics()
+            _approach_step(sim, descend=True)
         sim.attach()
 
     # --- gymnasium API ---------------------------------------------------------------------
