@@ -55,8 +55,9 @@ Bottom box uniform in x ∈ [0.105, 0.395], y ∈ [0.555, 0.645]; top box on it,
 U(0.03, 0.04) m in +x, dropped from 2 cm; clutter uniform on the table (x ∈ [−0.65, 0.7],
 y ∈ [0.3, 0.9], shrunk by each radius) by rejection sampling: no overlap with placed bodies,
 and the bottom box starts clear of every constraint. The arm starts at the reference's hand
-pose; after 20 settling steps the end-effector descends onto the suction point 8 cm along −x
-from the bottom box's centre and the weld switches on at the first gripper–box contact. A
+pose; while the bodies settle (20 steps) the end-effector lines up above the suction point
+8 cm along −x from the bottom box's centre, then descends onto it, and the weld switches on at
+the first gripper–box contact (about 43 control steps in all). A
 start that already violates a constraint is resampled. Goal: one of the two regions, uniformly.
 
 ## Episode end
