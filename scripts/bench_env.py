@@ -91,11 +91,17 @@ def main() -> None:
     for n in args.objects:
         env, raw = rates(n, args.steps)
         print(f"| {n} | {env:,.0f} | {raw:,.0f} | {env / raw:.2f} |")
-    # Vector envs include resets (autoreset), so compare them with each other only. Wall time:
-    # this needs an otherwise idle machine.
-    one, two = _vector_rate(1, args.steps, 6), _vector_rate(2, args.steps, 6)
-    print(f"\nAsyncVectorEnv, n_objects=6, resets included: 1 process {one:,.0f} steps/s, "
-          f"2 processes {two:,.0f} steps/s, speed-up {two / one:.2f}x")
+    # Vector envs include resets (autoreset), so compare them with each other only. Wall time,
+    # alternating 1 and 2 processes three times and keeping the medians: this figure is noisy
+    # and needs an otherwise idle machine.
+    one, two = [], []
+    for _ in range(3):
+        one.append(_vector_rate(1, args.steps, 6))
+        two.append(_vector_rate(2, args.steps, 6))
+    one_rate, two_rate = float(np.median(one)), float(np.median(two))
+    print(f"\nAsyncVectorEnv, n_objects=6, resets included, median of 3: 1 process {one_rate:,.0f} steps/s, "
+          f"2 processes {two_rate:,.0f} steps/s, speed-up {two_rate / one_rate:.2f}x "
+          f"(runs: {', '.join(f'{b / a:.2f}' for a, b in zip(one, two))})")
 
 
 if __name__ == "__main__":
