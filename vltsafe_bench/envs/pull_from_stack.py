@@ -105,7 +105,7 @@ from vltsafe_bench.core.margins import GOAL_REGIONS, constraint_codes, object_ma
 from vltsafe_bench.core.outcomes import classify, inside_workspace
 from vltsafe_bench.core.placement import sample_placement
 from vltsafe_bench.core.tokens import build_tokens
-from vltsafe_bench.sim.objects import OBJECT_POOL, TRAINING_KINDS, instance_names, object_kind
+from vltsafe_bench.sim.objects import TRAINING_KINDS, object_kind
 from vltsafe_bench.sim.scene import SceneOptions
 from vltsafe_bench.sim.simulator import ACTION_SCALE, SUBSTEPS, Simulator
 
@@ -266,8 +266,7 @@ class PullFromStackEnv(gym.Env):
     def _start(self, episode: dict) -> None:
         sim: Simulator = episode["sim"]
         sim.set_object_order(episode["order"])
-        halves = sim.resting_half_extents()
-        lifts = sim.resting_bottom_offset()
+        halves, lifts = sim.resting_boxes()
         boxes, objects = sample_placement(self.np_random, halves[:2], halves[2:], lifts[2:],
                                           episode["types"], episode["target"], self.uncrowded)
         sim.reset(boxes, objects)

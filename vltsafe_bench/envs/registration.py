@@ -5,10 +5,10 @@ from __future__ import annotations
 import gymnasium as gym
 
 from vltsafe_bench.core.features import MAX_OBJECTS, MIN_OBJECTS
+from vltsafe_bench.domains import DOMAINS
 
 ENV_VERSION = "v0"
 MAX_EPISODE_STEPS = 300
-DOMAINS = ("AllFragileConst", "FixedConst", "RandomConst")
 ENTRY_POINT = "vltsafe_bench.envs.pull_from_stack:PullFromStackEnv"
 BASE_ID = f"VLTSafe/PullFromStack-{ENV_VERSION}"
 

@@ -39,16 +39,13 @@ class SceneState(NamedTuple):
     """What the task needs of one physics state, as plain arrays (m, m/s, world frame).
 
     Boxes: row 0 bottom box, row 1 top box. ``*_centre`` and ``*_half`` describe each body's
-    current axis-aligned bounding box (the union of its collision geoms); ``*_position`` is the
-    body origin.
+    current axis-aligned bounding box (the union of its collision geoms).
     """
 
     ee_position: np.ndarray  # (3,)
-    box_position: np.ndarray  # (2, 3)
     box_velocity: np.ndarray  # (2, 3)
     box_centre: np.ndarray  # (2, 3)
     box_half: np.ndarray  # (2, 3)
-    object_position: np.ndarray  # (N, 3)
     object_velocity: np.ndarray  # (N, 3)
     object_centre: np.ndarray  # (N, 3)
     object_half: np.ndarray  # (N, 3)
@@ -94,9 +91,8 @@ class Simulator:
         self._mocap = m.body_mocapid[_ids(m, body, [scene.MOCAP_BODY])[0]]
         self._suction = _ids(m, mujoco.mjtObj.mjOBJ_EQUALITY, [scene.SUCTION_WELD])[0]
         self._suction_site = _ids(m, mujoco.mjtObj.mjOBJ_SITE, [scene.SUCTION_SITE])[0]
-        self._gripper_geoms = _ids(m, mujoco.mjtObj.mjOBJ_GEOM, scene.GRIPPER_COLLISION_GEOMS)
         self._is_gripper_geom = np.zeros(m.ngeom, dtype=bool)
-        self._is_gripper_geom[self._gripper_geoms] = True
+        self._is_gripper_geom[_ids(m, mujoco.mjtObj.mjOBJ_GEOM, scene.GRIPPER_COLLISION_GEOMS)] = True
         self._is_bottom_geom = m.geom_bodyid == self._box_bodies[0]
         # Views into MjData, taken once: each attribute access through the bindings allocates.
         d = self.data
@@ -192,10 +188,6 @@ class Simulator:
         """Switch the suction weld on: the grip site is pulled onto the suction site."""
         self.data.eq_active[self._suction] = 1
 
-    @property
-    def attached(self) -> bool:
-        return bool(self.data.eq_active[self._suction])
-
     # --- control ---------------------------------------------------------------------------
 
     @property
@@ -246,33 +238,26 @@ class Simulator:
         position = self._xpos[self._ee_and_free_bodies]
         velocity = self._qvel[self._qvel_index]
         return SceneState(
-            ee_position=position[0], box_position=position[1:3], box_velocity=velocity[:2],
+            ee_position=position[0], box_velocity=velocity[:2],
             box_centre=centre[:2], box_half=half[:2],
-            object_position=position[3:], object_velocity=velocity[2:],
+            object_velocity=velocity[2:],
             object_centre=centre[2:], object_half=half[2:], stack_points=position[:3],
         )
 
-    def resting_half_extents(self) -> np.ndarray:
-        """(N+2, 3) AABB half-extents of boxes and objects at identity orientation (m)."""
-        if self._one_geom_each:
-            return self._aabb_local_half.copy()
-        rows = []
-        for start, stop in zip(self._aabb_starts, list(self._aabb_starts[1:]) + [len(self._aabb_geoms)]):
-            local_pos = self.model.geom_pos[self._aabb_geoms[start:stop]] + self._aabb_local_centre[start:stop]
-            low = (local_pos - self._aabb_local_half[start:stop]).min(0)
-            high = (local_pos + self._aabb_local_half[start:stop]).max(0)
-            rows.append((high - low) / 2)
-        return np.array(rows)
-
-    def resting_bottom_offset(self) -> np.ndarray:
-        """(N+2,) height of each body origin above its lowest point at identity orientation (m)."""
-        lows = []
+    def resting_boxes(self) -> tuple[np.ndarray, np.ndarray]:
+        """At identity orientation, per box and object (slot order): the half-extents (N+2, 3) of
+        its axis-aligned box and the height (N+2,) of its origin above its lowest point (m)."""
+        halves, lifts = [], []
         stops = list(self._aabb_starts[1:]) + [len(self._aabb_geoms)]
         for start, stop in zip(self._aabb_starts, stops):
-            geoms = self._aabb_geoms[start:stop]
-            z = self.model.geom_pos[geoms, 2] + self._aabb_local_centre[start:stop, 2]
-            lows.append(-(z - self._aabb_local_half[start:stop, 2]).min())
-        return np.array(lows)
+            centre = self.model.geom_pos[self._aabb_geoms[start:stop]] + self._aabb_local_centre[start:stop]
+            low = (centre - self._aabb_local_half[start:stop]).min(axis=0)
+            high = (centre + self._aabb_local_half[start:stop]).max(axis=0)
+            halves.append((high - low) / 2)
+            lifts.append(-low[2])
+        if self._one_geom_each:  # the geom's own half-extents, exactly
+            return self._aabb_local_half.copy(), np.array(lifts)
+        return np.array(halves), np.array(lifts)
 
     def render(self, camera: str = "front", width: int = 256, height: int = 256) -> np.ndarray:
         if camera not in scene.CAMERAS:
