@@ -11,7 +11,8 @@ Presets (``TrainConfig`` defaults are the paper's recipe, so each preset states 
   steps). On this project's 2-core CPU one update costs 0.2-0.6 s, so 3 M updates take about a
   week: run it on a GPU (``device="auto"`` picks one).
 - ``cpu``: about two hours on 2 CPU cores. The same algorithm with a transformer half as wide
-  (128 -> 64 embedding, feed-forward 128), batch 64, one update per 5 env steps, 200 k env steps.
+  (128 -> 64 embedding, feed-forward 128), batch 64, one update per 2 env steps, 250 k env steps
+  (about 41 ms per update and 3.4 ms per env step on one core, measured: ~1.7 h).
 - ``smoke``: a few hundred steps, for tests and for checking an installation.
 
 Run: ``vltsafe-bench train --method vltsafe --preset cpu --out runs/vltsafe-cpu-s0 --seed 0``
@@ -30,17 +31,17 @@ PRESETS: dict[str, TrainConfig] = {
     "cpu": TrainConfig(
         policy=POLICY,
         transformer=TransformerConfig(n_embd=64, ff_hidden=128),
-        total_steps=200_000,
+        total_steps=250_000,
         batch_size=64,
         learning_rate=3e-4,
         min_learning_rate=3e-5,
         start_steps=5_000,
         update_after=2_000,
         update_every=50,
-        updates_per_round=10,
-        buffer_size=200_000,
+        updates_per_round=25,
+        buffer_size=250_000,
         eval_every=25_000,
-        eval_episodes=20,
+        eval_episodes=40,
         checkpoint_every=25_000,
         n_threads=1,  # 2 threads on a busy 2-core machine: 3-10x slower updates (measured)
     ),

@@ -159,3 +159,19 @@ def test_buffer_pickles_its_filled_rows_and_restores_them(steps, tmp_path):
         assert len(data) < 0.2 * len(pickle.dumps(buf.__dict__))
     copy.add({"state": np.zeros((1, 2), np.float32)}, {"state": np.ones((1, 2), np.float32)},
              np.zeros((1, 1), np.float32), np.zeros(1), np.zeros(1), [{"l_x": -0.1, "g_x": 0.2}])
+
+
+def test_polyak_average_matches_sb3_polyak_update():
+    import torch
+    from stable_baselines3.common.utils import polyak_update
+
+    from vltsafe_bench.algos.ddpg import polyak_average
+
+    gen = torch.Generator().manual_seed(1)
+    online = [torch.randn(3, 4, generator=gen), torch.randn(7, generator=gen)]
+    target = [torch.randn(3, 4, generator=gen), torch.randn(7, generator=gen)]
+    expected = [t.clone() for t in target]
+    polyak_update(online, expected, 0.005)
+    polyak_average(online, target, 0.005)
+    for got, want in zip(target, expected):
+        torch.testing.assert_close(got, want)

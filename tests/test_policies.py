@@ -239,3 +239,16 @@ def test_bad_configurations_are_rejected():
         VLTSafePolicy(spaces.Dict({"state": spaces.Box(-1, 1, (2,))}), ACT_SPACE, lambda _: 1e-4)
     with pytest.raises(ValueError, match="share_features_extractor"):
         VLTSafePolicy(OBS_SPACE, ACT_SPACE, lambda _: 1e-4, share_features_extractor=True)
+
+
+def test_masked_attention_equals_torch_sdpa():
+    from torch.nn import functional as F
+
+    from vltsafe_bench.policies.transformer import masked_attention
+
+    gen = torch.Generator().manual_seed(0)
+    q, k, v = (torch.randn(5, 4, 18, 16, generator=gen) for _ in range(3))
+    mask = torch.rand(5, 1, 18, 18, generator=gen) > 0.5
+    mask |= torch.eye(18, dtype=torch.bool)  # as in the policies' masks: every token sees itself
+    expected = F.scaled_dot_product_attention(q, k, v, attn_mask=mask)
+    torch.testing.assert_close(masked_attention(q, k, v, mask), expected, rtol=1e-5, atol=1e-6)

@@ -191,7 +191,7 @@ def make_model(config: TrainConfig, env: gym.Env, tensorboard_log: str | None = 
 
     policy_kwargs: dict[str, Any] = dict(
         optimizer_class=torch.optim.AdamW,
-        optimizer_kwargs=dict(eps=config.adam_eps, weight_decay=config.weight_decay),
+        optimizer_kwargs=dict(eps=config.adam_eps, weight_decay=config.weight_decay, foreach=True),
     )
     if config.policy == "MlpPolicy":
         policy_kwargs["net_arch"] = list(config.mlp_hidden)

@@ -36,6 +36,16 @@ from vltsafe_bench.algos.buffer import ReachAvoidReplayBuffer
 from vltsafe_bench.policies import NoMaskPolicy, VLTSafePolicy
 
 
+def polyak_average(params, target_params, tau: float) -> None:
+    """target <- (1 - tau) * target + tau * online, in one fused call per network.
+
+    The same update as SB3's ``polyak_update``, which loops over the tensors one at a time; with
+    the transformers' ~100 small tensors per network that loop cost several ms per update on CPU.
+    """
+    with th.no_grad():
+        th._foreach_lerp_(list(target_params), list(params), tau)
+
+
 class ReachAvoidDDPG(DDPG):
     """DDPG with the discounted reach-avoid backup (VLTSafe App. 8.1.3).
 
@@ -133,8 +143,8 @@ class ReachAvoidDDPG(DDPG):
                 self.critic.requires_grad_(True)
                 actor_losses.append(actor_loss.item())
 
-                polyak_update(self.critic.parameters(), self.critic_target.parameters(), self.tau)
-                polyak_update(self.actor.parameters(), self.actor_target.parameters(), self.tau)
+                polyak_average(self.critic.parameters(), self.critic_target.parameters(), self.tau)
+                polyak_average(self.actor.parameters(), self.actor_target.parameters(), self.tau)
                 polyak_update(self.critic_batch_norm_stats, self.critic_batch_norm_stats_target, 1.0)
                 polyak_update(self.actor_batch_norm_stats, self.actor_batch_norm_stats_target, 1.0)
 

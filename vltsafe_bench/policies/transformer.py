@@ -148,6 +148,19 @@ def append_action_token(mask: torch.Tensor, token_mask: torch.Tensor, attention:
 # transformer
 
 
+def masked_attention(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """Softmax attention with a boolean mask (True: may attend), written out as matrix products.
+
+    Same result as ``F.scaled_dot_product_attention(q, k, v, attn_mask=mask)``, but for these
+    17-18-token sequences the explicit form is faster on CPU: the fused kernel cost about 1 ms
+    per call at batch 64, a quarter of a cpu-preset update (torch profiler). Every row of the
+    masks here attends at least to itself, so no softmax row is all -inf.
+    """
+    scores = (q @ k.transpose(-2, -1)) * (q.shape[-1] ** -0.5)
+    scores = scores.masked_fill(~mask, float("-inf"))
+    return scores.softmax(dim=-1) @ v
+
+
 class SelfAttention(nn.Module):
     def __init__(self, config: TransformerConfig):
         super().__init__()
@@ -161,7 +174,7 @@ class SelfAttention(nn.Module):
         q = q.view(B, T, self.n_head, C // self.n_head).transpose(1, 2)  # (B, nh, T, hs)
         k = k.view(B, T, self.n_head, C // self.n_head).transpose(1, 2)  # (B, nh, T, hs)
         v = v.view(B, T, self.n_head, C // self.n_head).transpose(1, 2)  # (B, nh, T, hs)
-        y = F.scaled_dot_product_attention(q, k, v, attn_mask=mask[:, None])  # (B, nh, T, hs)
+        y = masked_attention(q, k, v, mask[:, None])  # (B, nh, T, hs)
         y = y.transpose(1, 2).contiguous().view(B, T, C)  # (B, T, C)
         return self.c_proj(y)
 
