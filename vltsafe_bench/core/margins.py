@@ -312,10 +312,10 @@ def object_margins(
 
     gap = np.abs(b_c - o_c)  # (..., N, 3) per-axis gaps, computed once
     gap -= b_h + o_h
-    contact = gap.max(axis=-1)
-    contact -= CONTACT_THRESHOLD
-    over = gap[..., :2].max(axis=-1)
-    over -= CONTACT_THRESHOLD
+    gap -= CONTACT_THRESHOLD
+    # element-wise maxima of the axis columns: cheaper than reductions over a length-3 axis
+    over = np.maximum(gap[..., 0], gap[..., 1])
+    contact = np.maximum(over, gap[..., 2])
     choices = [None] * len(features.CONSTRAINT_TYPES)  # indexed like CONSTRAINT_TYPES
     choices[_NO_CONTACT] = contact
     choices[_ANY_CONTACT] = np.inf

@@ -53,7 +53,7 @@ def inside_workspace(points: ArrayLike) -> bool:
         ``True`` iff all points are inside on every coordinate (reduces over all points).
     """
     p = np.asarray(points, dtype=np.float64)
-    return bool(np.all((p > ENV_BOUNDS_LOW) & (p < ENV_BOUNDS_HIGH)))
+    return bool(((p > ENV_BOUNDS_LOW) & (p < ENV_BOUNDS_HIGH)).all())
 
 
 def classify(

@@ -312,7 +312,7 @@ class PullFromStackEnv(gym.Env):
         if self._episode is None:
             raise RuntimeError("call reset() before step()")
         sim = self.sim
-        sim.move_target(np.clip(action, -1.0, 1.0))
+        sim.move_target(np.minimum(np.maximum(action, -1.0), 1.0))  # = np.clip, with less overhead
         previous = self._prev_ee
         sim.step_physics()
         if not sim.stable():

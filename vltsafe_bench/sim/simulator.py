@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import copy
 import logging
+import math
 from typing import NamedTuple
 
 import mujoco
@@ -199,7 +200,8 @@ class Simulator:
 
     def move_target(self, action: np.ndarray) -> None:
         """Move the mocap target by ``ACTION_SCALE * action`` (m), clipped to the workspace."""
-        np.clip(self._target + ACTION_SCALE * action, MOCAP_LOW, MOCAP_HIGH, out=self._target)
+        # minimum/maximum rather than np.clip: the same result, without clip's dispatch overhead
+        np.minimum(np.maximum(self._target + ACTION_SCALE * action, MOCAP_LOW), MOCAP_HIGH, out=self._target)
 
     def step_physics(self) -> None:
         d = self.data
@@ -217,7 +219,7 @@ class Simulator:
         expected = self._clock + self._substep_time
         # One reduction for both vectors: NaN or inf anywhere makes the sum of squares non-finite.
         energy = self._qpos @ self._qpos + self._qvel @ self._qvel
-        return bool(self.data.time > expected - 1e-9 and np.isfinite(energy))
+        return self.data.time > expected - 1e-9 and math.isfinite(energy)
 
     # --- read-out --------------------------------------------------------------------------
 
