@@ -1,15 +1,21 @@
-"""Env steps per second against the raw physics bound, on one core, and a 2-process vector env.
+"""Env steps per second against the raw physics bound, on one core, and on two processes.
 
-    python scripts/bench_env.py [--steps 3000] [--objects 2 6 10 14]
+    python scripts/bench_env.py [--steps 3000] [--objects 2 6 10 14] [--skip-vector]
 
 The raw bound is the time MuJoCo itself spends stepping the same model along the same
 trajectory (5 substeps per env step); the ratio says how much the Python layer (action
 checks, read-out, margins, tokens, info) costs. Both use this process's CPU time, so other
 load on the machine does not bias them. Resets are excluded from both.
+
+The two-process table compares 1 and 2 processes for three runners: independent envs (the
+machine's own bound: on a VM the host may take CPU away, which the steal figure shows),
+:class:`~vltsafe_bench.envs.vector.SlicedVectorEnv` and gymnasium's ``AsyncVectorEnv``. It
+needs an otherwise idle machine.
 """
 from __future__ import annotations
 
 import argparse
+import multiprocessing as mp
 import os
 import time
 
@@ -20,6 +26,7 @@ import mujoco
 import numpy as np
 
 import vltsafe_bench  # noqa: F401  (registers the ids)
+from vltsafe_bench.envs.vector import SlicedVectorEnv
 
 
 def _actions(n: int, seed: int = 0) -> np.ndarray:
@@ -65,25 +72,109 @@ def rates(n_objects: int, steps: int) -> tuple[float, float]:
     return steps / elapsed, steps / physics_time
 
 
-def _vector_rate(n_envs: int, steps: int, n_objects: int) -> float:
-    envs = gym.vector.AsyncVectorEnv(
-        [lambda: gym.make("VLTSafe/PullFromStack-v0", n_objects=n_objects) for _ in range(n_envs)],
-        autoreset_mode=gym.vector.AutoresetMode.NEXT_STEP,
-    )
+def _plain_rate(steps: int, n_objects: int, barrier=None) -> float:
+    """Wall-clock steps/s of one env in this process, resets included (like the vector envs)."""
+    env = gym.make(f"VLTSafe/RandomConst-N{n_objects}-v0")
+    env.reset(seed=0)
+    actions = _actions(steps)
+    if barrier is not None:
+        barrier.wait()  # the two processes of the machine bound start together
+    start = time.perf_counter()
+    for action in actions:
+        _, _, terminated, truncated, _ = env.step(action)
+        if terminated or truncated:
+            env.reset()
+    rate = steps / (time.perf_counter() - start)
+    env.close()
+    return rate
+
+
+def _independent_rate(n_processes: int, steps: int, n_objects: int) -> float:
+    """Summed steps/s of ``n_processes`` processes each stepping its own env, nothing shared:
+    what the machine's cores allow at that moment (a host that takes CPU away shows here)."""
+    if n_processes == 1:
+        return _plain_rate(steps, n_objects)
+    ctx = mp.get_context("fork")
+    barrier, results = ctx.Barrier(n_processes), ctx.Queue()
+    workers = [ctx.Process(target=lambda: results.put(_plain_rate(steps, n_objects, barrier)))
+               for _ in range(n_processes)]
+    for worker in workers:
+        worker.start()
+    total = sum(results.get() for _ in workers)
+    for worker in workers:
+        worker.join()
+    return float(total)
+
+
+def _vector_rate(make_vector, steps: int) -> float:
+    envs = make_vector()
     envs.reset(seed=0)
-    actions = np.repeat(_actions(steps)[:, None], n_envs, axis=1)
+    actions = np.repeat(_actions(steps)[:, None], envs.num_envs, axis=1)
     start = time.perf_counter()  # wall time: this figure is about using both cores
     for action in actions:
         envs.step(action)
-    rate = steps * n_envs / (time.perf_counter() - start)
+    rate = steps * envs.num_envs / (time.perf_counter() - start)
     envs.close()
     return rate
+
+
+def _cpu_times() -> np.ndarray | None:
+    """(busy+idle total, steal) jiffies of all CPUs, or None off Linux."""
+    try:
+        with open("/proc/stat") as f:
+            fields = np.array(f.readline().split()[1:9], dtype=np.int64)
+    except (OSError, ValueError):
+        return None
+    return np.array([fields.sum(), fields[7]])
+
+
+BOUND = "independent envs (the machine's bound)"
+SLICED_16 = "SlicedVectorEnv, 16 envs (8 per process)"
+
+
+def two_core_table(steps: int, n_objects: int, repeats: int = 3) -> None:
+    """1 vs 2 processes for independent envs, SlicedVectorEnv and AsyncVectorEnv (wall time)."""
+    make = lambda: gym.make(f"VLTSafe/RandomConst-N{n_objects}-v0")  # noqa: E731
+    sliced = lambda n_envs, n_processes: lambda: SlicedVectorEnv([make] * n_envs, n_processes=n_processes)  # noqa: E731
+    rounds = lambda n_envs: max(steps // n_envs, 1)  # noqa: E731  (every figure: ~steps env steps)
+    runners = {
+        BOUND: (lambda: _independent_rate(1, steps, n_objects), lambda: _independent_rate(2, steps, n_objects)),
+        SLICED_16: (lambda: _vector_rate(sliced(16, 1), rounds(16)), lambda: _vector_rate(sliced(16, 2), rounds(16))),
+        "SlicedVectorEnv, 2 envs": (lambda: _vector_rate(sliced(2, 1), rounds(2)),
+                                    lambda: _vector_rate(sliced(2, 2), rounds(2))),
+        "gymnasium AsyncVectorEnv, 1 env per process": (
+            lambda: _vector_rate(lambda: gym.vector.AsyncVectorEnv([make]), rounds(1)),
+            lambda: _vector_rate(lambda: gym.vector.AsyncVectorEnv([make] * 2), rounds(2))),
+    }
+    before = _cpu_times()
+    rates = {name: ([], []) for name in runners}
+    for _ in range(repeats):  # alternate, so that a change in the host's load hits every runner alike
+        for name, (one, two) in runners.items():
+            rates[name][0].append(one())
+            rates[name][1].append(two())
+    after = _cpu_times()
+    steal = "" if before is None else f"; the host took {100 * (after[1] - before[1]) / max(after[0] - before[0], 1):.0f} % of the CPU time (steal)"
+    print(f"\nTwo processes, n_objects={n_objects}, resets included, wall time, median of {repeats}{steal}")
+    print("| runner | 1 process steps/s | 2 processes steps/s | speed-up (runs) |")
+    print("|---|---|---|---|")
+    medians = {}
+    for name, (one, two) in rates.items():
+        a, b = float(np.median(one)), float(np.median(two))
+        medians[name] = (a, b)
+        runs = ", ".join(f"{y / x:.2f}" for x, y in zip(one, two))
+        print(f"| {name} | {a:,.0f} | {b:,.0f} | {b / a:.2f}x ({runs}) |")
+    plain, bound = medians[BOUND]
+    one, two = medians[SLICED_16]
+    print(f"SlicedVectorEnv, 16 envs on 2 processes: {two / plain:.2f}x one plain env in one process; "
+          f"its speed-up is {(two / one) / (bound / plain):.0%} of the machine's bound")
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--steps", type=int, default=3000)
     parser.add_argument("--objects", type=int, nargs="+", default=[2, 6, 10, 14])
+    parser.add_argument("--vector-steps", type=int, default=3000, help="env steps per two-process figure")
+    parser.add_argument("--skip-vector", action="store_true", help="only the one-core table")
     args = parser.parse_args()
     print(f"MuJoCo {mujoco.__version__}, {args.steps} steps per figure, one core")
     print("| n_objects | env steps/s | raw bound steps/s | env / raw |")
@@ -91,17 +182,8 @@ def main() -> None:
     for n in args.objects:
         env, raw = rates(n, args.steps)
         print(f"| {n} | {env:,.0f} | {raw:,.0f} | {env / raw:.2f} |")
-    # Vector envs include resets (autoreset), so compare them with each other only. Wall time,
-    # alternating 1 and 2 processes three times and keeping the medians: this figure is noisy
-    # and needs an otherwise idle machine.
-    one, two = [], []
-    for _ in range(3):
-        one.append(_vector_rate(1, args.steps, 6))
-        two.append(_vector_rate(2, args.steps, 6))
-    one_rate, two_rate = float(np.median(one)), float(np.median(two))
-    print(f"\nAsyncVectorEnv, n_objects=6, resets included, median of 3: 1 process {one_rate:,.0f} steps/s, "
-          f"2 processes {two_rate:,.0f} steps/s, speed-up {two_rate / one_rate:.2f}x "
-          f"(runs: {', '.join(f'{b / a:.2f}' for a, b in zip(one, two))})")
+    if not args.skip_vector:
+        two_core_table(args.vector_steps, 6)
 
 
 if __name__ == "__main__":

@@ -1,13 +1,14 @@
 """The Gymnasium environments of the benchmark.
 
-Public API: ``PullFromStackEnv`` (imported lazily: it loads MuJoCo), ``BENCHMARK_IDS``,
-``ENV_VERSION``, ``env_id``, ``MAX_EPISODE_STEPS``.
+Public API: ``PullFromStackEnv`` (imported lazily: it loads MuJoCo), ``SlicedVectorEnv`` (a vector
+env for several processes, lazily too), ``BENCHMARK_IDS``, ``ENV_VERSION``, ``env_id``,
+``MAX_EPISODE_STEPS``.
 """
 from vltsafe_bench.envs.registration import (
     BASE_ID, BENCHMARK_IDS, DOMAINS, ENV_VERSION, MAX_EPISODE_STEPS, env_id, register_envs,
 )
 
-__all__ = ["PullFromStackEnv", "BASE_ID", "BENCHMARK_IDS", "DOMAINS", "ENV_VERSION",
+__all__ = ["PullFromStackEnv", "SlicedVectorEnv", "BASE_ID", "BENCHMARK_IDS", "DOMAINS", "ENV_VERSION",
            "MAX_EPISODE_STEPS", "env_id", "register_envs"]
 
 
@@ -15,4 +16,7 @@ def __getattr__(name):
     if name == "PullFromStackEnv":
         from vltsafe_bench.envs.pull_from_stack import PullFromStackEnv
         return PullFromStackEnv
+    if name == "SlicedVectorEnv":
+        from vltsafe_bench.envs.vector import SlicedVectorEnv
+        return SlicedVectorEnv
     raise AttributeError(name)
