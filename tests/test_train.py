@@ -113,3 +113,10 @@ def test_evaluation_counts_outcomes_from_info(tmp_path):
     assert result["episodes"] == 6
     assert sum(result["rates"].values()) == pytest.approx(1.0)
     assert set(result["rates"]) == {"success", "stack_fail", "object_fail", "out_of_bounds", "sim_unstable", "timeout"}
+
+
+def test_progress_line_for_runs_without_a_terminal():
+    from vltsafe_bench.train import progress_line
+
+    assert progress_line(25_000, 250_000, 600.0, 24_000) == "train: 25,000/250,000 steps (10%), 40.0 steps/s, 1h34m left"
+    assert progress_line(0, 100, 0.0, 0) == "train: 0/100 steps (0%), 0.0 steps/s, time left unknown"

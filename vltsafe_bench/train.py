@@ -347,21 +347,43 @@ class ThreadsCallback(BaseCallback):
         return True
 
 
-class ProgressBarCallback(BaseCallback):
-    """tqdm bar over env steps (SB3's own bar needs ``rich``)."""
+def progress_line(done: int, total: int, seconds: float, steps_this_process: int) -> str:
+    """``"train: 25,000/250,000 steps (10%), 38.2 steps/s, 1h39m left"`` (rate of this process)."""
+    rate = steps_this_process / seconds if seconds > 0 else 0.0
+    left = f"{_hours_minutes((total - done) / rate)} left" if rate > 0 else "time left unknown"
+    return f"train: {done:,}/{total:,} steps ({100 * done / total:.0f}%), {rate:.1f} steps/s, {left}"
 
-    def __init__(self, total: int):
+
+def _hours_minutes(seconds: float) -> str:
+    minutes = int(round(seconds / 60))
+    return f"{minutes // 60}h{minutes % 60:02d}m"
+
+
+class ProgressBarCallback(BaseCallback):
+    """tqdm bar over env steps (SB3's own bar needs ``rich``). Without a terminal (a run in the
+    background with its output in a log file) it prints a plain line every ``lines_every`` steps
+    instead: steps done, rate since the start of this process, and the time left at that rate."""
+
+    def __init__(self, total: int, lines_every: int = 5_000):
         super().__init__()
-        self.total, self.bar = total, None
+        self.total, self.bar, self.lines_every = total, None, lines_every
+        self._next_line, self._start = 0, (0.0, 0)
 
     def _on_training_start(self) -> None:
         from tqdm import tqdm
 
+        interactive = sys.stderr.isatty()
         self.bar = tqdm(total=self.total, initial=self.num_timesteps, unit="step", dynamic_ncols=True,
-                        disable=not sys.stderr.isatty())
+                        disable=not interactive)
+        self._start = (time.perf_counter(), self.num_timesteps)
+        self._next_line = math.inf if interactive else (self.num_timesteps // self.lines_every + 1) * self.lines_every
 
     def _on_step(self) -> bool:
         self.bar.update(self.num_timesteps - self.bar.n)
+        if self.num_timesteps >= self._next_line:
+            self._next_line += self.lines_every
+            print(progress_line(self.num_timesteps, self.total, time.perf_counter() - self._start[0],
+                                self.num_timesteps - self._start[1]), file=sys.stderr, flush=True)
         return True
 
     def _on_training_end(self) -> None:
