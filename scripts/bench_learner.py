@@ -21,10 +21,10 @@ import time
 import gymnasium as gym
 import numpy as np
 import torch
-from stable_baselines3.common.utils import polyak_update
 from torch.nn import functional as F
 
 from vltsafe_bench.algos import ReachAvoidDDPG, reach_avoid_target
+from vltsafe_bench.algos.ddpg import polyak_average
 from vltsafe_bench.core.features import FIRST_OBJECT_ROW, N_FEATURES, N_TOKENS
 
 POLICIES = ("VLTSafePolicy", "NoMaskPolicy", "MlpPolicy")
@@ -60,7 +60,7 @@ def make_model(policy: str, batch_size: int, transitions: int, real_objects: int
     model = ReachAvoidDDPG(getattr(policies, policy), TokenSpacesEnv(), buffer_size=transitions, batch_size=batch_size,
                            learning_rate=1e-4, tau=0.005, gamma=0.99, device="cpu", seed=0,
                            policy_kwargs=dict(optimizer_class=torch.optim.AdamW,
-                                              optimizer_kwargs=dict(eps=1e-8, weight_decay=0.01)))
+                                              optimizer_kwargs=dict(eps=1e-8, weight_decay=0.01, foreach=True)))
     from stable_baselines3.common.logger import configure
 
     model.set_logger(configure(None, []))
@@ -106,8 +106,8 @@ def time_bare(model: ReachAvoidDDPG, updates: int) -> float:
         torch.nn.utils.clip_grad_norm_(actor.parameters(), 5.0)
         a_opt.step()
         critic.requires_grad_(True)
-        polyak_update(critic.parameters(), critic_t.parameters(), 0.005)
-        polyak_update(actor.parameters(), actor_t.parameters(), 0.005)
+        polyak_average(critic.parameters(), critic_t.parameters(), 0.005)
+        polyak_average(actor.parameters(), actor_t.parameters(), 0.005)
 
     for b in batches[:2]:
         update(b)
