@@ -105,6 +105,25 @@ def test_resume_continues_from_the_last_checkpoint_with_nothing_lost(tmp_path):
     assert path.stat().st_mtime_ns == mtime
 
 
+def test_stop_at_ends_a_run_early_records_it_and_resumes_to_the_planned_total(tmp_path):
+    from vltsafe_bench.eval.policies import training_info
+
+    run = tmp_path / "run"
+    path = train(TOY, run, progress_bar=False, stop_at=200, method="mlp", preset_name="toy")
+    record = json.loads((run / "train.json").read_text())
+    assert (record["num_timesteps"], record["planned_steps"], record["stopped_at"]) == (200, 400, 200)
+    assert training_info(path)["preset"] == "toy@200-of-400"  # never mistaken for the full preset
+    # the learning rate followed the 400-step schedule, not a 200-step one
+    halfway = CosineSchedule(TOY.learning_rate, TOY.min_learning_rate)(0.5)  # the end would be min_learning_rate
+    assert record["final_learning_rate"] == pytest.approx(halfway, rel=0.05)
+    assert train(TOY, run, resume=True, progress_bar=False, stop_at=200) == path  # already there
+    train(TOY, run, resume=True, progress_bar=False)
+    record = json.loads((run / "train.json").read_text())
+    assert (record["num_timesteps"], record["stopped_at"], record["resumed_from"]) == (400, None, 200)
+    with pytest.raises(ValueError, match="stop_at must lie in 1..total_steps \\(400\\), got 500"):
+        train(TOY, tmp_path / "other", progress_bar=False, stop_at=500)
+
+
 def test_evaluation_counts_outcomes_from_info(tmp_path):
     from vltsafe_bench.algos.toy import PointReachAvoidEnv
 

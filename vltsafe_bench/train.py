@@ -326,6 +326,25 @@ class CheckpointCallback(BaseCallback):
         return True
 
 
+class StopAtCallback(BaseCallback):
+    """Ends ``learn()`` once ``stop_at`` env steps are done (see ``train``'s ``stop_at``)."""
+
+    def __init__(self, stop_at: int):
+        super().__init__()
+        self.stop_at = stop_at
+
+    def _on_step(self) -> bool:
+        return self.num_timesteps < self.stop_at
+
+
+def _steps_recorded(out: Path) -> int:
+    """Env steps of the run that ``out/train.json`` describes (0 without one)."""
+    try:
+        return int(json.loads((out / TRAIN_FILE).read_text())["num_timesteps"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return 0
+
+
 class ThreadsCallback(BaseCallback):
     """One torch thread while collecting (batch-1 forward passes), ``n_threads`` for updates."""
 
@@ -421,11 +440,17 @@ def load_checkpoint(directory: Path, env: gym.Env, config: TrainConfig, tensorbo
 
 
 def train(config: TrainConfig, out_dir: str | os.PathLike, resume: bool = False, method: str | None = None,
-          preset_name: str | None = None, progress_bar: bool = True, extra_callbacks: list | None = None) -> Path:
+          preset_name: str | None = None, progress_bar: bool = True, extra_callbacks: list | None = None,
+          stop_at: int | None = None) -> Path:
     """Train one run into ``out_dir``; returns the path of the final ``model.zip``.
 
     With ``resume`` a finished run is returned as is and an unfinished one continues from its
     checkpoint (starting afresh if it has none). Without it, an existing run folder is an error.
+
+    ``stop_at`` ends the run after that many env steps although it was planned for
+    ``config.total_steps``: the learning-rate schedule keeps spanning the planned total, and
+    ``train.json`` records both numbers, so a shortened run is never mistaken for a full one.
+    It can be resumed later (without ``stop_at``) to the planned total.
     """
     import torch
     from stable_baselines3.common.callbacks import CallbackList
@@ -434,7 +459,10 @@ def train(config: TrainConfig, out_dir: str | os.PathLike, resume: bool = False,
 
     out = Path(out_dir)
     final = out / "model.zip"
-    if resume and (out / TRAIN_FILE).is_file() and final.is_file():
+    if stop_at is not None and not 0 < stop_at <= config.total_steps:
+        raise ValueError(f"stop_at must lie in 1..total_steps ({config.total_steps}), got {stop_at}")
+    goal = config.total_steps if stop_at is None else stop_at
+    if resume and final.is_file() and _steps_recorded(out) >= goal:
         return final
     if not resume and (out / CHECKPOINT_DIR).exists():
         raise FileExistsError(f"{out} already holds a run; pass --resume to continue it or choose another --out")
@@ -452,17 +480,23 @@ def train(config: TrainConfig, out_dir: str | os.PathLike, resume: bool = False,
                  CheckpointCallback(out, config.checkpoint_every),
                  OutcomeEvalCallback(eval_env, config.eval_every, config.eval_episodes, out)]
     if progress_bar:
-        callbacks.append(ProgressBarCallback(config.total_steps))
+        callbacks.append(ProgressBarCallback(goal))
+    if stop_at is not None:
+        callbacks.append(StopAtCallback(stop_at))
     callbacks = [c for c in callbacks if c is not None] + (extra_callbacks or [])
     start, steps_before = time.perf_counter(), int(model.num_timesteps)
-    model.learn(total_timesteps=config.total_steps - model.num_timesteps, callback=CallbackList(callbacks),
-                reset_num_timesteps=resumed_from is None, tb_log_name="run")
+    if model.num_timesteps < goal:
+        # learn() always gets the planned total, so that the schedule does not depend on stop_at
+        model.learn(total_timesteps=config.total_steps - model.num_timesteps, callback=CallbackList(callbacks),
+                    reset_num_timesteps=resumed_from is None, tb_log_name="run")
     seconds = time.perf_counter() - start
     save_checkpoint(model, out / CHECKPOINT_DIR)
     save_model(model, final)
     record = {
         "method": method, "preset": preset_name, "config": dataclasses.asdict(config),
         "env_id": config.resolved_env_id(), "num_timesteps": int(model.num_timesteps),
+        "planned_steps": config.total_steps, "stopped_at": stop_at,
+        "final_learning_rate": float(model.lr_schedule(model._current_progress_remaining)),
         "n_updates": int(model._n_updates), "resumed_from": resumed_from, "device": str(model.device),
         "torch_threads": n_threads, "seconds_this_session": seconds,
         "steps_per_second_this_session": (model.num_timesteps - steps_before) / max(seconds, 1e-9),
@@ -494,6 +528,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--steps", type=int, help="total env steps; default: the preset's")
     parser.add_argument("--device", help="torch device; default: the preset's ('auto')")
     parser.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
+    parser.add_argument("--stop-at", type=int, help="end after this many env steps; the schedule still spans "
+                                                     "the planned total, and train.json records both")
     parser.add_argument("--list", action="store_true", help="print the method's presets and exit")
     args = parser.parse_args(argv)
     if not args.list and args.out is None:
@@ -506,7 +542,8 @@ def main(argv: list[str] | None = None) -> int:
         overrides = {k: v for k, v in dict(seed=args.seed, domain=args.domain, n_objects=args.n_objects,
                                            total_steps=args.steps, device=args.device).items() if v is not None}
         config = get_preset(args.method, args.preset, **overrides)
-        path = train(config, args.out, resume=args.resume, method=args.method, preset_name=args.preset)
+        path = train(config, args.out, resume=args.resume, method=args.method, preset_name=args.preset,
+                     stop_at=args.stop_at)
     except (ValueError, FileExistsError, FileNotFoundError) as error:
         print(f"vltsafe-bench train: {error}", file=sys.stderr)
         return 2

@@ -151,7 +151,10 @@ def training_info(checkpoint: str | os.PathLike) -> dict[str, Any] | None:
     try:
         record = json.loads(record_path.read_text(encoding="utf-8"))
         config = record["config"]
+        preset = str(record.get("preset") or "unknown")
+        if record.get("stopped_at"):  # a shortened run is its own row, never the full preset's
+            preset = f"{preset}@{int(record['num_timesteps'])}-of-{int(record['planned_steps'])}"
         return {"domain": str(config["domain"]), "n_objects": int(config["n_objects"]),
-                "seed": int(config["seed"]), "preset": str(record.get("preset") or "unknown")}
+                "seed": int(config["seed"]), "preset": preset}
     except (ValueError, KeyError, TypeError):
         return None
