@@ -6,7 +6,7 @@ The same networks as ``baselines/vltsafe.py``; every real token attends to every
 Presets mirror ``baselines/vltsafe.py`` so that the two differ only in the mask:
 
 - ``paper``: REFERENCE §6 / App. Table 2; needs a GPU (about a week on 2 CPU cores).
-- ``cpu``: about two hours on 2 CPU cores (transformer 64 wide, batch 64, one update per 2 env steps, 250 k env steps).
+- ``cpu``: about two hours on 2 CPU cores (transformer 64 wide, batch 64, one update per 2 env steps, 150 k env steps).
 - ``smoke``: a few hundred steps.
 
 Run: ``vltsafe-bench train --method nomask --preset cpu --out runs/nomask-cpu-s0 --seed 0``.
@@ -25,7 +25,7 @@ PRESETS: dict[str, TrainConfig] = {
     "cpu": TrainConfig(
         policy=POLICY,
         transformer=TransformerConfig(attention="full", n_embd=64, ff_hidden=128),
-        total_steps=250_000,
+        total_steps=150_000,
         batch_size=64,
         learning_rate=3e-4,
         min_learning_rate=3e-5,

@@ -10,9 +10,11 @@ Presets (``TrainConfig`` defaults are the paper's recipe, so each preset states 
 - ``paper``: REFERENCE §6 / App. Table 2 (batch 200, AdamW 1e-4, 3 M steps, 50 updates every 50
   steps). On this project's 2-core CPU one update costs 0.2-0.6 s, so 3 M updates take about a
   week: run it on a GPU (``device="auto"`` picks one).
-- ``cpu``: about two hours on 2 CPU cores. The same algorithm with a transformer half as wide
-  (128 -> 64 embedding, feed-forward 128), batch 64, one update per 2 env steps, 250 k env steps
-  (about 41 ms per update and 3.4 ms per env step on one core, measured: ~1.7 h).
+- ``cpu``: about two hours on this project's 2-core CPU. The same algorithm with a transformer
+  half as wide (128 -> 64 embedding, feed-forward 128), batch 64, one update per 2 env steps,
+  150 k env steps (75 k updates). A training run here went at 21-22 env+learner steps/s (one
+  update took 41-79 ms in separate measurements on this VM), so 150 k steps take about
+  1 h 55 min. The replay buffer (250 k) holds the whole run.
 - ``smoke``: a few hundred steps, for tests and for checking an installation.
 
 Run: ``vltsafe-bench train --method vltsafe --preset cpu --out runs/vltsafe-cpu-s0 --seed 0``
@@ -31,7 +33,7 @@ PRESETS: dict[str, TrainConfig] = {
     "cpu": TrainConfig(
         policy=POLICY,
         transformer=TransformerConfig(n_embd=64, ff_hidden=128),
-        total_steps=250_000,
+        total_steps=150_000,
         batch_size=64,
         learning_rate=3e-4,
         min_learning_rate=3e-5,

@@ -124,6 +124,14 @@ def test_stop_at_ends_a_run_early_records_it_and_resumes_to_the_planned_total(tm
         train(TOY, tmp_path / "other", progress_bar=False, stop_at=500)
 
 
+def test_resume_refuses_a_changed_config(tmp_path):
+    with pytest.raises(KeyboardInterrupt):
+        train(TOY, tmp_path, progress_bar=False, extra_callbacks=[Interrupt(at=150)])
+    changed = dataclasses.replace(TOY, learning_rate=5e-4)
+    with pytest.raises(ValueError, match="another config \\(learning_rate: run 0.0001, now 0.0005\\)"):
+        train(changed, tmp_path, resume=True, progress_bar=False)
+
+
 def test_evaluation_counts_outcomes_from_info(tmp_path):
     from vltsafe_bench.algos.toy import PointReachAvoidEnv
 

@@ -13,6 +13,8 @@ A run writes into its output folder:
 - ``checkpoint/``: the latest consistent state (model with optimizers, replay buffer, counters),
   written at the start of a rollout so that no collected step or gradient update is lost;
   ``--resume`` continues from it;
+- ``config.json``: the resolved config, written when the run starts; ``--resume`` refuses a
+  different one;
 - ``best.zip`` (highest SafeSucc so far), ``model.zip`` (final) and ``train.json`` (resolved
   config, versions, timings) at the end. Every file is written atomically (temporary file and
   ``os.replace``).
@@ -53,6 +55,7 @@ EVAL_SEED_BASE = 900_000
 (< 10**6) and far from the run seeds, so the published evaluation bank is never looked at."""
 CHECKPOINT_DIR = "checkpoint"
 TRAIN_FILE = "train.json"
+CONFIG_FILE = "config.json"
 
 
 @dataclass(frozen=True)
@@ -337,6 +340,23 @@ class StopAtCallback(BaseCallback):
         return self.num_timesteps < self.stop_at
 
 
+def _check_same_config(out: Path, config: TrainConfig) -> None:
+    """Record the run's config in ``out/config.json`` on its first start; on a resume, refuse a
+    config that differs from the recorded one (a changed preset must not silently alter a run)."""
+    wanted = json.loads(json.dumps(dataclasses.asdict(config)))
+    path = out / CONFIG_FILE
+    if path.is_file():
+        recorded = json.loads(path.read_text())
+        changed = sorted(k for k in set(recorded) | set(wanted) if recorded.get(k) != wanted.get(k))
+        if changed:
+            details = "; ".join(f"{k}: run {recorded.get(k)!r}, now {wanted.get(k)!r}" for k in changed)
+            raise ValueError(f"{out} was started with another config ({details}); resume it with the "
+                             f"same preset and overrides, or choose another --out")
+        return
+    out.mkdir(parents=True, exist_ok=True)
+    write_json_atomic(path, wanted)
+
+
 def _steps_recorded(out: Path) -> int:
     """Env steps of the run that ``out/train.json`` describes (0 without one)."""
     try:
@@ -467,6 +487,7 @@ def train(config: TrainConfig, out_dir: str | os.PathLike, resume: bool = False,
     if not resume and (out / CHECKPOINT_DIR).exists():
         raise FileExistsError(f"{out} already holds a run; pass --resume to continue it or choose another --out")
     assert_not_training_seed(config.seed)
+    _check_same_config(out, config)
     n_threads = config.n_threads or torch.get_num_threads()
 
     env, eval_env = make_env(config), make_env(config)
