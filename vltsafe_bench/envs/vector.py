@@ -24,7 +24,7 @@ observations, rewards, terminations, infos (``"_key"`` masks included) and autor
     envs = SlicedVectorEnv([lambda: gym.make("VLTSafe/RandomConst-N6-v0")] * 16, n_processes=2)
 
 Many envs per process pay off: the ~1 ms exchange is paid once per slice, so 16 envs on two
-processes ran 1.64-1.70x as fast as on one, where 2 envs gained little (scripts/bench_env.py).
+processes ran 1.49-1.70x as fast as on one, 2 envs only 1.3x (scripts/bench_env.py).
 """
 from __future__ import annotations
 
