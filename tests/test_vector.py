@@ -92,3 +92,5 @@ def test_bad_arguments_are_named():
         SlicedVectorEnv([])
     with pytest.raises(ValueError, match="n_processes must be between 1 and the number of envs \\(1\\), got 2"):
         SlicedVectorEnv([make_env], n_processes=2)
+    with pytest.raises(ValueError, match="autoreset_mode 'Disabled' is not supported; choose one of"):
+        SlicedVectorEnv([make_env], n_processes=1, autoreset_mode=AutoresetMode.DISABLED)

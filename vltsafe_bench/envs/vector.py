@@ -18,8 +18,10 @@ ping-pong of 2.5 ms pure-Python jobs, two processes ran 1.1-1.5x one when the wa
 1.6-1.75x when it blocked (measured).
 
 Semantics are those of one :class:`gymnasium.vector.SyncVectorEnv` over all the envs: the same
-observations, rewards, terminations, infos (``"_key"`` masks included) and autoreset mode; ``reset(seed=s)`` seeds env ``i`` with ``s + i``.
-``tests/test_vector.py`` checks this against a ``SyncVectorEnv`` of the same envs.
+observations, rewards, terminations, infos (``"_key"`` masks included) and autoreset mode
+(``NEXT_STEP`` or ``SAME_STEP``; ``DISABLED`` needs partial resets, which this class does not
+offer); ``reset(seed=s)`` seeds env ``i`` with ``s + i``. ``tests/test_vector.py`` checks this
+against a ``SyncVectorEnv`` of the same envs.
 
     envs = SlicedVectorEnv([lambda: gym.make("VLTSafe/RandomConst-N6-v0")] * 16, n_processes=2)
 
@@ -39,6 +41,8 @@ from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space, concatenate, create_empty_array
 
 __all__ = ["EnvSlice", "SlicedVectorEnv", "split_evenly"]
+
+SUPPORTED_AUTORESET = (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -82,8 +86,6 @@ class EnvSlice:
                 results.append((observation, 0.0, False, False, [info]))
                 self.needs_reset[i] = False
                 continue
-            if self.autoreset_mode == AutoresetMode.DISABLED and self.needs_reset[i]:
-                raise RuntimeError(f"env {i} of this slice ended: with autoreset disabled, reset it first")
             observation, reward, terminated, truncated, info = env.step(action)
             infos = [info]
             if self.autoreset_mode == AutoresetMode.SAME_STEP and (terminated or truncated):
@@ -143,7 +145,7 @@ class SlicedVectorEnv(gym.vector.VectorEnv):
         env_fns: functions that each create one env (all with the same spaces).
         n_processes: processes that step envs, the calling one included (1 to ``len(env_fns)``;
             1 steps every env here, like ``SyncVectorEnv``). Default 2, the project machine's cores.
-        autoreset_mode: as for gymnasium's vector envs (default ``NEXT_STEP``).
+        autoreset_mode: ``NEXT_STEP`` (default) or ``SAME_STEP``, as for gymnasium's vector envs.
         context: multiprocessing start method (``None``: the platform's default).
     """
 
@@ -161,6 +163,9 @@ class SlicedVectorEnv(gym.vector.VectorEnv):
         self.sizes = [s.stop - s.start for s in self.slices]
         self.num_envs = len(env_fns)
         self.autoreset_mode = AutoresetMode(autoreset_mode)
+        if self.autoreset_mode not in SUPPORTED_AUTORESET:
+            raise ValueError(f"autoreset_mode {self.autoreset_mode.value!r} is not supported; choose one of "
+                             f"{[m.value for m in SUPPORTED_AUTORESET]}")
         self.closed = False
         ctx = mp.get_context(context)
         self._conns, self._processes = [], []
