@@ -1,14 +1,16 @@
 """Env steps per second against the raw physics bound, on one core, and on two processes.
 
-    python scripts/bench_env.py [--steps 3000] [--objects 2 6 10 14] [--skip-vector]
+    python scripts/bench_env.py [--steps 3000] [--objects 2 6 10 14] [--repeats 3] [--skip-vector]
 
 The raw bound is the time MuJoCo itself spends stepping the same model along the same
 trajectory (5 substeps per env step); the ratio says how much the Python layer (action
 checks, read-out, margins, tokens, info) costs. Both use this process's CPU time, so other
 load on the machine does not bias them. Resets are excluded from both.
 
-The two-process table compares 1 and 2 processes for three runners: independent envs (the
-machine's own bound: on a VM the host may take CPU away, which the steal figure shows),
+The two-process table compares 1 and 2 processes for three runners: independent processes
+(the machine's own bound: on a VM the host may take CPU away, which the steal figure shows;
+with 8 envs each, the bound for the working set of a 16-env vector env, since two busy cores
+slow each other more when each process holds more envs),
 :class:`~vltsafe_bench.envs.vector.SlicedVectorEnv` and gymnasium's ``AsyncVectorEnv``. It
 needs an otherwise idle machine.
 """
@@ -72,31 +74,37 @@ def rates(n_objects: int, steps: int) -> tuple[float, float]:
     return steps / elapsed, steps / physics_time
 
 
-def _plain_rate(steps: int, n_objects: int, barrier=None) -> float:
-    """Wall-clock steps/s of one env in this process, resets included (like the vector envs)."""
-    env = gym.make(f"VLTSafe/RandomConst-N{n_objects}-v0")
-    env.reset(seed=0)
-    actions = _actions(steps)
+def _plain_rate(steps: int, n_objects: int, n_envs: int = 1, barrier=None) -> float:
+    """Wall-clock steps/s of ``n_envs`` envs stepped in turn in this process, resets included
+    (like the vector envs), with no vector env around them."""
+    envs = [gym.make(f"VLTSafe/RandomConst-N{n_objects}-v0") for _ in range(n_envs)]
+    for i, env in enumerate(envs):
+        env.reset(seed=i)
+    rounds = max(steps // n_envs, 1)
+    actions = np.repeat(_actions(rounds)[:, None], n_envs, axis=1)
     if barrier is not None:
-        barrier.wait()  # the two processes of the machine bound start together
+        barrier.wait()  # the processes of a bound start together
     start = time.perf_counter()
-    for action in actions:
-        _, _, terminated, truncated, _ = env.step(action)
-        if terminated or truncated:
-            env.reset()
-    rate = steps / (time.perf_counter() - start)
-    env.close()
+    for round_actions in actions:
+        for env, action in zip(envs, round_actions):
+            _, _, terminated, truncated, _ = env.step(action)
+            if terminated or truncated:
+                env.reset()
+    rate = rounds * n_envs / (time.perf_counter() - start)
+    for env in envs:
+        env.close()
     return rate
 
 
-def _independent_rate(n_processes: int, steps: int, n_objects: int) -> float:
-    """Summed steps/s of ``n_processes`` processes each stepping its own env, nothing shared:
-    what the machine's cores allow at that moment (a host that takes CPU away shows here)."""
+def _independent_rate(n_processes: int, steps: int, n_objects: int, n_envs: int = 1) -> float:
+    """Summed steps/s of ``n_processes`` processes each stepping its own ``n_envs`` envs, nothing
+    shared: what the machine's cores allow at that moment for that working set (a host that
+    takes CPU away, or a cache that two busy cores share, shows here)."""
     if n_processes == 1:
-        return _plain_rate(steps, n_objects)
+        return _plain_rate(steps, n_objects, n_envs)
     ctx = mp.get_context("fork")
     barrier, results = ctx.Barrier(n_processes), ctx.Queue()
-    workers = [ctx.Process(target=lambda: results.put(_plain_rate(steps, n_objects, barrier)))
+    workers = [ctx.Process(target=lambda: results.put(_plain_rate(steps, n_objects, n_envs, barrier)))
                for _ in range(n_processes)]
     for worker in workers:
         worker.start()
@@ -128,7 +136,8 @@ def _cpu_times() -> np.ndarray | None:
     return np.array([fields.sum(), fields[7]])
 
 
-BOUND = "independent envs (the machine's bound)"
+BOUND = "independent processes, 1 env each (the machine's bound)"
+BOUND_8 = "independent processes, 8 envs each (the bound for 8 envs per process)"
 SLICED_16 = "SlicedVectorEnv, 16 envs (8 per process)"
 
 
@@ -139,7 +148,10 @@ def two_core_table(steps: int, n_objects: int, repeats: int = 3) -> None:
     rounds = lambda n_envs: max(steps // n_envs, 1)  # noqa: E731  (every figure: ~steps env steps)
     runners = {
         BOUND: (lambda: _independent_rate(1, steps, n_objects), lambda: _independent_rate(2, steps, n_objects)),
+        BOUND_8: (lambda: _independent_rate(1, steps, n_objects, 8), lambda: _independent_rate(2, steps, n_objects, 8)),
         SLICED_16: (lambda: _vector_rate(sliced(16, 1), rounds(16)), lambda: _vector_rate(sliced(16, 2), rounds(16))),
+        "SlicedVectorEnv, 32 envs (16 per process)": (lambda: _vector_rate(sliced(32, 1), rounds(32)),
+                                                      lambda: _vector_rate(sliced(32, 2), rounds(32))),
         "SlicedVectorEnv, 2 envs": (lambda: _vector_rate(sliced(2, 1), rounds(2)),
                                     lambda: _vector_rate(sliced(2, 2), rounds(2))),
         "gymnasium AsyncVectorEnv, 1 env per process": (
@@ -163,10 +175,11 @@ def two_core_table(steps: int, n_objects: int, repeats: int = 3) -> None:
         medians[name] = (a, b)
         runs = ", ".join(f"{y / x:.2f}" for x, y in zip(one, two))
         print(f"| {name} | {a:,.0f} | {b:,.0f} | {b / a:.2f}x ({runs}) |")
-    plain, bound = medians[BOUND]
+    plain = medians[BOUND][0]
     one, two = medians[SLICED_16]
-    print(f"SlicedVectorEnv, 16 envs on 2 processes: {two / plain:.2f}x one plain env in one process; "
-          f"its speed-up is {(two / one) / (bound / plain):.0%} of the machine's bound")
+    bound_one, bound_two = medians[BOUND_8]
+    print(f"SlicedVectorEnv, 16 envs on 2 processes: {two / plain:.2f}x one plain env in one process; its speed-up "
+          f"is {(two / one) / (bound_two / bound_one):.0%} of the bound for 8 envs per process")
 
 
 def main() -> None:
@@ -174,6 +187,7 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=3000)
     parser.add_argument("--objects", type=int, nargs="+", default=[2, 6, 10, 14])
     parser.add_argument("--vector-steps", type=int, default=3000, help="env steps per two-process figure")
+    parser.add_argument("--repeats", type=int, default=3, help="runs per two-process figure (the median is shown)")
     parser.add_argument("--skip-vector", action="store_true", help="only the one-core table")
     args = parser.parse_args()
     print(f"MuJoCo {mujoco.__version__}, {args.steps} steps per figure, one core")
@@ -183,7 +197,7 @@ def main() -> None:
         env, raw = rates(n, args.steps)
         print(f"| {n} | {env:,.0f} | {raw:,.0f} | {env / raw:.2f} |")
     if not args.skip_vector:
-        two_core_table(args.vector_steps, 6)
+        two_core_table(args.vector_steps, 6, args.repeats)
 
 
 if __name__ == "__main__":

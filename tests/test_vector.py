@@ -5,7 +5,10 @@ import pytest
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
 import vltsafe_bench  # noqa: F401  (registers the ids)
-from vltsafe_bench.envs.vector import SlicedVectorEnv, split_evenly
+from gymnasium.vector.utils import concatenate, create_empty_array
+
+from vltsafe_bench.envs.vector import (SlicedVectorEnv, batch_infos, concatenate_batches, merge_batched_infos, pack,
+                                       split_evenly, unpack)
 
 ENV_ID = "VLTSafe/RandomConst-N2-v0"
 
@@ -15,11 +18,16 @@ def make_env():
 
 
 def assert_same_tree(got, want, where="") -> None:
-    """Equal nested dicts of arrays; object arrays compared element by element (NaN == NaN)."""
+    """Equal nested dicts and tuples of arrays; object arrays compared element by element (NaN == NaN)."""
     if isinstance(want, dict):
         assert set(got) == set(want), f"{where}: keys {set(got) ^ set(want)} differ"
         for key in want:
             assert_same_tree(got[key], want[key], f"{where}/{key}")
+        return
+    if isinstance(want, tuple):
+        assert isinstance(got, tuple) and len(got) == len(want), f"{where}: {got!r} vs {want!r}"
+        for i, (a, b) in enumerate(zip(got, want)):
+            assert_same_tree(a, b, f"{where}[{i}]")
         return
     got, want = np.asarray(got), np.asarray(want)
     assert got.dtype == want.dtype and got.shape == want.shape, f"{where}: {got.dtype}{got.shape} vs {want.dtype}{want.shape}"
@@ -40,6 +48,46 @@ def test_split_evenly_covers_every_env_once():
     assert max(p.stop - p.start for p in parts) - min(p.stop - p.start for p in parts) <= 1
     with pytest.raises(ValueError, match="n_processes must be between 1 and the number of envs \\(2\\), got 3"):
         split_evenly(2, 3)
+
+
+# Env infos as gymnasium's batching meets them: keys only some envs have, nested dicts, final
+# observations, strings, tuples, arrays, and an env with two info dicts in one step (SAME_STEP).
+MIXED_INFOS = [
+    [{"cost": 1.0, "outcome": "running", "names": ("mug", "bowl")}],
+    [{"cost": 2.0, "g_objects": np.array([0.5, -1.0], np.float32)}],
+    [{"final_obs": {"x": np.ones(2, np.float32)}, "final_info": {"cost": 3.0, "outcome": "success"}},
+     {"cost": 0.0, "names": ("can",)}],
+    [{}],
+    [{"cost": 5.0, "g_objects": np.array([2.0, 3.0], np.float32), "outcome": "stack_fail"}],
+]
+
+
+@pytest.mark.parametrize("cuts", [[2], [1, 3], [4], [1, 2, 3, 4]])
+def test_merged_slice_infos_equal_batching_all_envs(cuts):
+    want = batch_infos(MIXED_INFOS)
+    bounds = [0, *cuts, len(MIXED_INFOS)]
+    parts = [(a, unpack(pack(batch_infos(MIXED_INFOS[a:b])))) for a, b in zip(bounds[:-1], bounds[1:])]
+    got = merge_batched_infos(parts, len(MIXED_INFOS))
+    assert_same_tree(got, want)
+    assert got["cost"].flags.writeable and got["g_objects"].flags.writeable  # unpacked arrays are read-only
+
+
+def test_pack_round_trips_batches_of_every_kind():
+    batch = {"a": np.arange(6, dtype=np.float32).reshape(2, 3), "b": (np.array([True, False]), 7),
+             "names": np.array([("x",), ("y", "z")], dtype=object), "grid": np.full((2, 2), None, dtype=object)}
+    assert_same_tree(unpack(pack(batch)), batch)
+
+
+@pytest.mark.parametrize("space", [
+    gym.spaces.Dict({"tokens": gym.spaces.Box(-1, 1, (3, 2)), "mask": gym.spaces.MultiBinary(3)}),
+    gym.spaces.Tuple((gym.spaces.Discrete(4), gym.spaces.Box(0, 1, (2,)))),
+    gym.spaces.Text(5),
+])
+def test_concatenated_batches_equal_one_batch(space):
+    space.seed(0)
+    items = [space.sample() for _ in range(5)]
+    batch = lambda chunk: concatenate(space, chunk, create_empty_array(space, len(chunk)))  # noqa: E731
+    assert_same_tree(concatenate_batches(space, [batch(items[:2]), batch(items[2:])]), batch(items))
 
 
 @pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP])
