@@ -30,7 +30,8 @@ against a ``SyncVectorEnv`` of the same envs.
     envs = SlicedVectorEnv([lambda: gym.make("VLTSafe/RandomConst-N6-v0")] * 16, n_processes=2)
 
 Many envs per process pay off: the ~1 ms exchange is paid once per slice, so 16 envs on two
-processes ran 1.49-1.70x as fast as on one, 2 envs only 1.3x (scripts/bench_env.py).
+processes ran 1.40-1.70x as fast as on one (as fast as two independent processes with 8 envs
+each, at the same moment), 2 envs 0.9-1.3x (scripts/bench_env.py).
 """
 from __future__ import annotations
 
