@@ -45,7 +45,8 @@ import numpy as np
 from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space, concatenate, create_empty_array, iterate
 
-__all__ = ["EnvSlice", "SlicedVectorEnv", "batch_infos", "concatenate_batches", "merge_batched_infos", "split_evenly"]
+__all__ = ["EnvSlice", "SlicedVectorEnv", "batch_infos", "concatenate_batches", "merge_batched_infos", "pack",
+           "split_evenly", "unpack"]
 
 SUPPORTED_AUTORESET = (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP)
 
@@ -362,8 +363,6 @@ class SlicedVectorEnv(gym.vector.VectorEnv):
         for conn, part in zip(self._conns, self.slices[1:]):
             conn.send(("step", actions[part]))
         parts = [self._local.step(actions[self.slices[0]]), *map(unpack, self._receive_all())]
-        if len(parts) == 1:
-            return parts[0]
         observations, rewards, terminations, truncations, infos = zip(*parts)
         return (self._join(observations), np.concatenate(rewards), np.concatenate(terminations),
                 np.concatenate(truncations), self._join_infos(infos))
