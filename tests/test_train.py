@@ -132,13 +132,26 @@ def test_resume_refuses_a_changed_config(tmp_path):
         train(changed, tmp_path, resume=True, progress_bar=False)
 
 
-def test_evaluation_counts_outcomes_from_info(tmp_path):
+def test_periodic_check_rolls_the_same_episodes_as_the_evaluation_loop(tmp_path):
     from vltsafe_bench.algos.toy import PointReachAvoidEnv
+    from vltsafe_bench.eval.periodic import PeriodicChecker
+    from vltsafe_bench.eval.rollout import run_episode
 
     model = train_module.make_model(TOY, PointReachAvoidEnv())
-    result = train_module.evaluate_outcomes(model, gym.make(TOY_ID), episodes=6)
-    assert result["episodes"] == 6
+    checker = PeriodicChecker(TOY_ID, episodes=20, seed_base=900_000, workers=2)
+    try:
+        result = checker.check(train_module.actor_snapshot(model))
+    finally:
+        checker.close()
+    env = gym.make(TOY_ID)
+    records = [run_episode(env, model, 900_000 + i) for i in range(20)]
+    expected = {o: sum(r.outcome == o for r in records) for o in result["counts"]}
+    assert result["counts"] == expected
+    assert result["episodes"] == 20
+    assert result["mean_length"] == pytest.approx(sum(r.length for r in records) / 20)
     assert sum(result["rates"].values()) == pytest.approx(1.0)
+    low, high = result["intervals"]["success"]
+    assert low <= result["rates"]["success"] <= high
     assert set(result["rates"]) == {"success", "stack_fail", "object_fail", "out_of_bounds", "sim_unstable", "timeout"}
 
 

@@ -44,7 +44,9 @@ from typing import Any, Callable
 import gymnasium as gym
 import numpy as np
 
-from vltsafe_bench.eval.records import software_versions, write_json_atomic
+from vltsafe_bench.demonstrations import check_metadata, read_metadata, success_rate
+from vltsafe_bench.eval.periodic import PeriodicChecker
+from vltsafe_bench.eval.records import software_versions, write_atomic, write_json_atomic
 from vltsafe_bench.policies.transformer import TransformerConfig
 
 METHODS = ("vltsafe", "nomask", "mlp")
@@ -113,6 +115,29 @@ class TrainConfig:
     """Env steps between periodic evaluations (0: none)."""
     eval_episodes: int = 80
     """Deterministic episodes per periodic evaluation (the reference tests 80)."""
+    eval_workers: int = 2
+    """Worker processes that roll the periodic evaluations (each steps a batch of envs)."""
+    demo_episodes: int = 0
+    """Episodes of ``demo_method`` collected at the start of the run on training-range seeds
+    (``demonstrations.DEMO_SEED_BASE + i``) into ``<out>/demonstrations/``; their successful
+    episodes seed learning. 0: no demonstrations (the paper's pure recipe)."""
+    demo_method: str = "planner"
+    """The demonstrator: an evaluable method without a checkpoint (``planner``, ``scripted``)."""
+    demonstrations: str | None = None
+    """A dataset folder to use instead of collecting (``vltsafe-bench train --demonstrations``)."""
+    demo_share: float = 0.0
+    """Fraction of every batch drawn from the demonstrations."""
+    bc_weight: float = 0.0
+    """Weight of the Q-filtered behaviour-cloning term in the actor loss (the Q term is then
+    normalised by its mean magnitude, as in TD3+BC, so the weight does not depend on units)."""
+    bc_pretrain_steps: int = 0
+    """Actor steps of pure behaviour cloning on the demonstrations before the first env step."""
+    critic_pretrain_steps: int = 0
+    """Critic steps of the reach-avoid backup on the demonstrations, after the cloning."""
+    pretrain_learning_rate: float | None = None
+    """Learning rate of the pre-training steps (None: ``learning_rate``)."""
+    preactivation_penalty: float = 0.0
+    """Weight of ``mean(u²)`` on the actor's pre-tanh outputs ``u``: keeps it off the tanh plateau."""
     checkpoint_every: int = 50_000
     """Env steps between checkpoints for ``--resume`` (0: only at the end)."""
     seed: int = 0
@@ -134,9 +159,25 @@ class TrainConfig:
                              f"got {self.transformer.attention!r}")
         if not 0.0 < self.polyak <= 1.0:
             raise ValueError(f"polyak must lie in (0, 1], got {self.polyak}")
-        for name in ("total_steps", "batch_size", "update_every", "buffer_size"):
+        for name in ("total_steps", "batch_size", "update_every", "buffer_size", "eval_workers"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+        if not 0.0 <= self.demo_share <= 1.0:
+            raise ValueError(f"demo_share must lie in [0, 1], got {self.demo_share!r}")
+        for name in ("demo_episodes", "bc_pretrain_steps", "critic_pretrain_steps", "bc_weight",
+                     "preactivation_penalty"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)!r}")
+        if self.uses_demonstrations and self.demonstrations is None and self.demo_episodes == 0:
+            raise ValueError("demo_share, bc_weight or pre-training steps need demonstrations: set "
+                             "demo_episodes > 0 or give a demonstrations folder")
+        if not self.uses_demonstrations and (self.demonstrations is not None or self.demo_episodes):
+            raise ValueError("demonstrations are given but this config does not learn from them (demo_share, "
+                             "bc_weight and the pre-training steps are all 0); pick a preset that uses them")
+
+    @property
+    def uses_demonstrations(self) -> bool:
+        return bool(self.demo_share or self.bc_weight or self.bc_pretrain_steps or self.critic_pretrain_steps)
 
     def resolved_env_id(self) -> str:
         return self.env_id or f"VLTSafe/{self.domain}-N{self.n_objects}-v0"
@@ -219,6 +260,9 @@ def make_model(config: TrainConfig, env: gym.Env, tensorboard_log: str | None = 
         action_noise=NormalActionNoise(np.zeros(n_actions), config.action_noise * np.ones(n_actions)),
         margin_scale=config.margin_scale,
         q_loss_scale=config.q_loss_scale,
+        demo_share=config.demo_share,
+        bc_weight=config.bc_weight,
+        preactivation_penalty=config.preactivation_penalty,
         max_grad_norm=config.max_grad_norm,
         policy_kwargs=policy_kwargs,
         tensorboard_log=tensorboard_log,
@@ -230,27 +274,8 @@ def make_model(config: TrainConfig, env: gym.Env, tensorboard_log: str | None = 
 # --- atomic files ----------------------------------------------------------------------------
 
 
-def _write_atomic(path: Path, write: Callable[[io.BufferedWriter], None]) -> None:
-    """Binary sibling of ``eval.records.write_text_atomic``, for SB3's zip and pickle writers."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            write(f)
-            f.flush()
-            os.fsync(f.fileno())
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; give what open() would
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
 def save_model(model, path: Path) -> None:
-    _write_atomic(path, lambda f: model.save(f))
+    write_atomic(path, lambda f: model.save(f))
 
 
 # --- callbacks -------------------------------------------------------------------------------
@@ -261,25 +286,65 @@ METRIC_NAMES = {"success": "safe_succ", "stack_fail": "stack_fail", "object_fail
 """TensorBoard names of the paper's metrics (SafeSucc, StackFail, ObjFail); other outcomes keep theirs."""
 
 
-def evaluate_outcomes(model, env: gym.Env, episodes: int, seed_base: int = EVAL_SEED_BASE) -> dict[str, Any]:
-    """``episodes`` deterministic episodes (seeds ``seed_base + i``): outcome fractions, mean length."""
-    from vltsafe_bench.eval.metrics import outcome_counts
-    from vltsafe_bench.eval.rollout import run_episode
+SATURATED_SHARE = 0.9
+"""An actor with at least this share of its action entries at ±1 is reported as saturated."""
 
-    versions = software_versions()
-    records = [run_episode(env, model, seed_base + i, versions=versions) for i in range(episodes)]
-    counts = outcome_counts(records)
-    return {"episodes": episodes, "rates": {k: v / episodes for k, v in counts.items()},
-            "mean_length": float(np.mean([r.length for r in records]))}
+
+def actor_snapshot(model):
+    """A CPU copy of the model's actor (an SB3 policy with ``predict``), without its optimizer:
+    what the periodic checks send to their workers."""
+    import copy
+
+    optimizer, model.actor.optimizer = model.actor.optimizer, None
+    try:
+        actor = copy.deepcopy(model.actor)
+    finally:
+        model.actor.optimizer = optimizer
+    actor.set_training_mode(False)
+    return actor.to("cpu")
+
+
+def saturation_report(model, batch_size: int = 1024) -> dict[str, Any]:
+    """The actor's saturation on states from its replay buffer (or its demonstrations before it
+    has any): ``share_at_bound``, pre-tanh magnitudes and ``saturated`` (share ≥ SATURATED_SHARE)."""
+    buffer = model.replay_buffer if model.replay_buffer.size() > 0 else model.demo_buffer
+    if buffer is None or buffer.size() == 0:
+        return {}
+    stats = model.saturation(buffer.sample(batch_size).observations)
+    return {**stats, "saturated": stats["share_at_bound"] >= SATURATED_SHARE}
+
+
+def saturation_warning(step: int, report: dict[str, Any]) -> str:
+    return (f"warning: the actor is saturated at step {step:,}: {100 * report['share_at_bound']:.0f}% of its "
+            f"action entries are at ±1 (mean |pre-tanh| {report['preactivation_abs_mean']:.1f}); tanh's gradient "
+            f"vanishes there, so the actor has almost stopped learning")
+
+
+class RunClock:
+    """Wall time of a run across sessions: the time recorded at its checkpoint plus this session's."""
+
+    def __init__(self, before: float = 0.0):
+        self.before, self.start = float(before), time.perf_counter()
+
+    def seconds(self) -> float:
+        return self.before + time.perf_counter() - self.start
 
 
 class OutcomeEvalCallback(BaseCallback):
-    """Every ``every`` steps: evaluate, log ``eval/safe_succ``, ``eval/stack_fail``,
-    ``eval/obj_fail`` (and the other outcomes), append to ``evaluations.json``, keep ``best.zip``."""
+    """Every ``every`` env steps (and at the start when ``at_start``): a periodic check of
+    ``checker.episodes`` episodes on worker processes. Logs ``eval/safe_succ``,
+    ``eval/stack_fail``, ``eval/obj_fail`` (and the other outcomes), the actor's saturation,
+    appends to ``evaluations.json`` (rates, Wilson intervals, env step, run wall time) and keeps
+    ``best.zip``.
 
-    def __init__(self, env: gym.Env, every: int, episodes: int, out_dir: Path):
+    Rule for ``best.zip``: the check with the highest SafeSucc; a tie keeps the earlier one. All
+    checks have the same episodes, so this is also the highest Wilson lower bound. Choosing the
+    best of several checks is optimistic by a few points, which is why a policy's score is its
+    evaluation on the published seeds, never its best check."""
+
+    def __init__(self, checker, every: int, out_dir: Path, clock: RunClock, at_start: bool = False):
         super().__init__()
-        self.env, self.every, self.episodes, self.out_dir = env, every, episodes, out_dir
+        self.checker, self.every, self.out_dir, self.clock, self.at_start = checker, every, out_dir, clock, at_start
         self.path = out_dir / "evaluations.json"
         self.history: list[dict] = []
         self.next_at = every
@@ -289,32 +354,74 @@ class OutcomeEvalCallback(BaseCallback):
         if self.path.is_file():
             self.history = [h for h in json.loads(self.path.read_text()) if h["step"] <= self.num_timesteps]
         self.next_at = (self.history[-1]["step"] if self.history else 0) + self.every
+        if self.at_start and not self.history:
+            self.run_check()
+
+    def run_check(self) -> dict[str, Any]:
+        start = time.perf_counter()
+        result = self.checker.check(actor_snapshot(self.model))
+        result.update(step=int(self.num_timesteps), seconds=time.perf_counter() - start,
+                      wall_seconds=self.clock.seconds(), saturation=saturation_report(self.model))
+        for outcome, rate in result["rates"].items():
+            self.logger.record(f"eval/{METRIC_NAMES.get(outcome, outcome)}", rate)
+        self.logger.record("eval/mean_length", result["mean_length"])
+        self.logger.record("eval/actions_at_bound", result["actions_at_bound"])
+        if result["saturation"]:
+            self.logger.record("eval/actor_saturated", float(result["saturation"]["saturated"]))
+            if result["saturation"]["saturated"]:
+                print(saturation_warning(self.num_timesteps, result["saturation"]), file=sys.stderr, flush=True)
+        best = max((h["rates"].get("success", 0.0) for h in self.history), default=-1.0)
+        self.history.append(result)
+        write_json_atomic(self.path, self.history)
+        if result["rates"].get("success", 0.0) > best:
+            save_model(self.model, self.out_dir / "best.zip")
+        if self.num_timesteps == 0:  # a check before any env step has no rollout to be logged with
+            self.logger.dump(0)
+        return result
 
     def _on_step(self) -> bool:
         if self.every and self.num_timesteps >= self.next_at:
             self.next_at += self.every
-            start = time.perf_counter()
-            result = evaluate_outcomes(self.model, self.env, self.episodes)
-            result.update(step=self.num_timesteps, seconds=time.perf_counter() - start)
-            for outcome, rate in result["rates"].items():
-                self.logger.record(f"eval/{METRIC_NAMES.get(outcome, outcome)}", rate)
-            self.logger.record("eval/mean_length", result["mean_length"])
-            best = max((h["rates"]["success"] for h in self.history), default=-1.0)
-            self.history.append(result)
-            write_json_atomic(self.path, self.history)
-            if result["rates"]["success"] > best:
-                save_model(self.model, self.out_dir / "best.zip")
+            self.run_check()
+        return True
+
+
+class DemonstrationCallback(BaseCallback):
+    """Before the first env step of a fresh run: behaviour cloning and critic pre-training on
+    the demonstrations (:meth:`ReachAvoidDDPG.pretrain`), then a checkpoint, so that a resume
+    never repeats them."""
+
+    def __init__(self, config: "TrainConfig", checkpoint_dir: Path, clock: RunClock):
+        super().__init__()
+        self.config, self.checkpoint_dir, self.clock = config, checkpoint_dir, clock
+
+    def _on_training_start(self) -> None:
+        if self.num_timesteps > 0:
+            return
+        config, model = self.config, self.model
+        rate = config.pretrain_learning_rate or config.learning_rate
+        for optimizer in (model.actor.optimizer, model.critic.optimizer):
+            for group in optimizer.param_groups:
+                group["lr"] = rate  # train() sets the schedule's rate again on its first call
+        start = time.perf_counter()
+        losses = model.pretrain(config.bc_pretrain_steps, config.critic_pretrain_steps, config.batch_size)
+        print(f"pre-trained on the demonstrations: {config.bc_pretrain_steps} cloning and "
+              f"{config.critic_pretrain_steps} critic steps in {time.perf_counter() - start:.0f} s "
+              f"({', '.join(f'{k} {v:.4g}' for k, v in sorted(losses.items()))})", file=sys.stderr, flush=True)
+        save_checkpoint(model, self.checkpoint_dir, self.clock.seconds())
+
+    def _on_step(self) -> bool:
         return True
 
 
 class CheckpointCallback(BaseCallback):
     """Every ``every`` steps, at the start of a rollout (when the buffer, the counters and the
     optimizers agree: the previous rollout's updates are done), save everything ``--resume``
-    needs into ``checkpoint/`` atomically: model and buffer first, ``state.json`` last."""
+    needs into ``checkpoint/`` as one unit (:func:`save_checkpoint`)."""
 
-    def __init__(self, out_dir: Path, every: int):
+    def __init__(self, out_dir: Path, every: int, clock: "RunClock"):
         super().__init__()
-        self.dir, self.every = out_dir / CHECKPOINT_DIR, every
+        self.dir, self.every, self.clock = out_dir / CHECKPOINT_DIR, every, clock
         self.last = None
 
     def _on_training_start(self) -> None:
@@ -322,7 +429,7 @@ class CheckpointCallback(BaseCallback):
 
     def _on_rollout_start(self) -> None:
         if self.every and self.num_timesteps - self.last >= self.every:
-            save_checkpoint(self.model, self.dir)
+            save_checkpoint(self.model, self.dir, self.clock.seconds())
             self.last = self.num_timesteps
 
     def _on_step(self) -> bool:
@@ -429,31 +536,62 @@ class ProgressBarCallback(BaseCallback):
         self.bar.close()
 
 
-def save_checkpoint(model, directory: Path) -> None:
-    save_model(model, directory / "model.zip")
-    _write_atomic(directory / "replay_buffer.pkl", lambda f: model.save_replay_buffer(f))
-    write_json_atomic(directory / "state.json", {"num_timesteps": int(model.num_timesteps),
-                                          "n_updates": int(model._n_updates),
-                                          "buffer_transitions": int(model.replay_buffer.size())})
+def _checkpoint_siblings(directory: Path) -> tuple[Path, Path]:
+    """(folder being written, previous folder kept during the swap) of checkpoint ``directory``."""
+    return directory.with_name(directory.name + ".new"), directory.with_name(directory.name + ".old")
+
+
+def save_checkpoint(model, directory: Path, wall_seconds: float = 0.0) -> None:
+    """Write everything ``--resume`` needs as one unit: model, replay buffer and ``state.json``
+    (last) go into ``<directory>.new``, which then replaces ``directory`` by renames; the previous
+    checkpoint is kept as ``<directory>.old`` until the new one is in place. A kill at any moment
+    leaves at least one complete checkpoint, which :func:`complete_checkpoint` finds."""
+    import shutil
+
+    new, old = _checkpoint_siblings(directory)
+    if new.exists():
+        shutil.rmtree(new)
+    save_model(model, new / "model.zip")
+    write_atomic(new / "replay_buffer.pkl", lambda f: model.save_replay_buffer(f))
+    write_json_atomic(new / "state.json", {"num_timesteps": int(model.num_timesteps),
+                                           "n_updates": int(model._n_updates),
+                                           "buffer_transitions": int(model.replay_buffer.size()),
+                                           "wall_seconds": float(wall_seconds)})
+    if old.exists():
+        shutil.rmtree(old)
+    if directory.exists():
+        os.replace(directory, old)
+    os.replace(new, directory)
+    shutil.rmtree(old, ignore_errors=True)
+
+
+def complete_checkpoint(directory: Path) -> Path | None:
+    """The newest complete checkpoint folder among ``directory`` and its swap siblings."""
+    new, old = _checkpoint_siblings(directory)
+    for candidate in (directory, new, old):  # new is complete only if the swap was interrupted
+        if (candidate / "state.json").is_file():
+            return candidate
+    return None
 
 
 def load_checkpoint(directory: Path, env: gym.Env, config: TrainConfig, tensorboard_log: str | None):
-    """The model saved in ``directory`` with its replay buffer, or None if there is no checkpoint."""
+    """The model of the newest complete checkpoint (with its replay buffer) and its state, or
+    ``(None, {})`` if there is none."""
     from vltsafe_bench.algos import ReachAvoidDDPG
 
-    state_file = directory / "state.json"
-    if not state_file.is_file():
-        return None
-    state = json.loads(state_file.read_text())
-    model = ReachAvoidDDPG.load(directory / "model.zip", env=env, device=config.device,
+    found = complete_checkpoint(directory)
+    if found is None:
+        return None, {}
+    state = json.loads((found / "state.json").read_text())
+    model = ReachAvoidDDPG.load(found / "model.zip", env=env, device=config.device,
                                 tensorboard_log=tensorboard_log)
-    model.load_replay_buffer(directory / "replay_buffer.pkl")
+    model.load_replay_buffer(found / "replay_buffer.pkl")
     if (model.num_timesteps, model.replay_buffer.size()) != (state["num_timesteps"], state["buffer_transitions"]):
-        raise RuntimeError(f"checkpoint in {directory} is inconsistent: {state} vs model at "
+        raise RuntimeError(f"checkpoint in {found} is inconsistent: {state} vs model at "
                            f"{model.num_timesteps} steps with {model.replay_buffer.size()} transitions")
     # a fresh, reproducible stream of randomness for the continuation
     model.set_random_seed(config.seed + model.num_timesteps)
-    return model
+    return model, state
 
 
 # --- the run ---------------------------------------------------------------------------------
@@ -484,34 +622,49 @@ def train(config: TrainConfig, out_dir: str | os.PathLike, resume: bool = False,
     goal = config.total_steps if stop_at is None else stop_at
     if resume and final.is_file() and _steps_recorded(out) >= goal:
         return final
-    if not resume and (out / CHECKPOINT_DIR).exists():
+    if not resume and complete_checkpoint(out / CHECKPOINT_DIR) is not None:
         raise FileExistsError(f"{out} already holds a run; pass --resume to continue it or choose another --out")
     assert_not_training_seed(config.seed)
+    if config.demonstrations is not None:  # checked before anything of the run is written
+        check_metadata(read_metadata(config.demonstrations), config.resolved_env_id(), config.demonstrations)
     _check_same_config(out, config)
     n_threads = config.n_threads or torch.get_num_threads()
 
-    env, eval_env = make_env(config), make_env(config)
+    env = make_env(config)
     tb = str(out / "tb")
-    model = load_checkpoint(out / CHECKPOINT_DIR, env, config, tb) if resume else None
+    model, state = load_checkpoint(out / CHECKPOINT_DIR, env, config, tb) if resume else (None, {})
+    clock = RunClock(state.get("wall_seconds", 0.0))
     resumed_from = None if model is None else int(model.num_timesteps)
     if model is None:
         model = make_model(config, env, tensorboard_log=tb)
         model.set_random_seed(config.seed)
+    demo_record = None
+    if config.uses_demonstrations:
+        demos = run_demonstrations(config, out)
+        model.set_demonstrations(demonstration_buffer(demos, env, model.device))
+        demo_record = {"path": str(demos_path(config, out)), "episodes": len(demos.lengths),
+                       "success_rate": success_rate(demos), "sha256": demos.meta["episodes_sha256"]}
+    checker = PeriodicChecker(config.resolved_env_id(), config.eval_episodes, EVAL_SEED_BASE, config.eval_workers)
     callbacks = [ThreadsCallback(n_threads) if model.device.type == "cpu" else None,
-                 CheckpointCallback(out, config.checkpoint_every),
-                 OutcomeEvalCallback(eval_env, config.eval_every, config.eval_episodes, out)]
+                 DemonstrationCallback(config, out / CHECKPOINT_DIR, clock) if config.uses_demonstrations else None,
+                 CheckpointCallback(out, config.checkpoint_every, clock),
+                 OutcomeEvalCallback(checker, config.eval_every, out, clock, at_start=config.uses_demonstrations)
+                 if config.eval_every else None]
     if progress_bar:
         callbacks.append(ProgressBarCallback(goal))
     if stop_at is not None:
         callbacks.append(StopAtCallback(stop_at))
     callbacks = [c for c in callbacks if c is not None] + (extra_callbacks or [])
     start, steps_before = time.perf_counter(), int(model.num_timesteps)
-    if model.num_timesteps < goal:
-        # learn() always gets the planned total, so that the schedule does not depend on stop_at
-        model.learn(total_timesteps=config.total_steps - model.num_timesteps, callback=CallbackList(callbacks),
-                    reset_num_timesteps=resumed_from is None, tb_log_name="run")
+    try:
+        if model.num_timesteps < goal:
+            # learn() always gets the planned total, so that the schedule does not depend on stop_at
+            model.learn(total_timesteps=config.total_steps - model.num_timesteps, callback=CallbackList(callbacks),
+                        reset_num_timesteps=resumed_from is None, tb_log_name="run")
+    finally:
+        checker.close()
     seconds = time.perf_counter() - start
-    save_checkpoint(model, out / CHECKPOINT_DIR)
+    save_checkpoint(model, out / CHECKPOINT_DIR, clock.seconds())
     save_model(model, final)
     record = {
         "method": method, "preset": preset_name, "config": dataclasses.asdict(config),
@@ -519,14 +672,49 @@ def train(config: TrainConfig, out_dir: str | os.PathLike, resume: bool = False,
         "planned_steps": config.total_steps, "stopped_at": stop_at,
         "final_learning_rate": float(model.lr_schedule(model._current_progress_remaining)),
         "n_updates": int(model._n_updates), "resumed_from": resumed_from, "device": str(model.device),
-        "torch_threads": n_threads, "seconds_this_session": seconds,
+        "torch_threads": n_threads, "seconds_this_session": seconds, "wall_seconds": clock.seconds(),
         "steps_per_second_this_session": (model.num_timesteps - steps_before) / max(seconds, 1e-9),
+        "demonstrations": demo_record,
         "versions": software_versions(), "checkpoint": str(final),
     }
     write_json_atomic(out / TRAIN_FILE, record)
     env.close()
-    eval_env.close()
     return final
+
+
+DEMONSTRATIONS_DIR = "demonstrations"
+
+
+def demos_path(config: TrainConfig, out: Path) -> Path:
+    return Path(config.demonstrations) if config.demonstrations is not None else out / DEMONSTRATIONS_DIR
+
+
+def run_demonstrations(config: TrainConfig, out: Path):
+    """The run's demonstrations: the given dataset, the one collected earlier into the run folder,
+    or a new collection of ``config.demo_episodes`` episodes of ``config.demo_method``."""
+    from vltsafe_bench.demonstrations import (
+        collect_demonstrations,
+        load_demonstrations,
+        save_demonstrations,
+    )
+
+    path = demos_path(config, out)
+    if config.demonstrations is None and not (path / "dataset.json").is_file():
+        start = time.perf_counter()
+        demos = collect_demonstrations(config.resolved_env_id(), config.demo_method, config.demo_episodes,
+                                       workers=config.eval_workers, progress=sys.stderr.isatty())
+        save_demonstrations(demos, path)
+        print(f"collected {len(demos.lengths)} {config.demo_method} episodes in {time.perf_counter() - start:.0f} s "
+              f"({100 * success_rate(demos):.0f}% successful) into {path}", file=sys.stderr, flush=True)
+    return load_demonstrations(path, config.resolved_env_id())
+
+
+def demonstration_buffer(demos, env: gym.Env, device="cpu"):
+    """A replay buffer of the successful demonstration episodes' transitions."""
+    from vltsafe_bench.algos.buffer import ReachAvoidReplayBuffer
+
+    rows = demos.transitions(("success",))
+    return ReachAvoidReplayBuffer.from_transitions(env.observation_space, env.action_space, device=device, **rows)
 
 
 def train_run(method: str, domain: str, n_objects: int, seed: int, preset: str, out_dir: str,
@@ -548,6 +736,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--n-objects", type=int, help="clutter objects; default: the preset's")
     parser.add_argument("--steps", type=int, help="total env steps; default: the preset's")
     parser.add_argument("--device", help="torch device; default: the preset's ('auto')")
+    parser.add_argument("--demonstrations", metavar="DIR",
+                        help="a demonstration dataset to learn from instead of collecting one (presets "
+                             "with demo_episodes > 0 collect their own into <out>/demonstrations)")
     parser.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
     parser.add_argument("--stop-at", type=int, help="end after this many env steps; the schedule still spans "
                                                      "the planned total, and train.json records both")
@@ -561,11 +752,12 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"{name}: {config}")
             return 0
         overrides = {k: v for k, v in dict(seed=args.seed, domain=args.domain, n_objects=args.n_objects,
-                                           total_steps=args.steps, device=args.device).items() if v is not None}
+                                           total_steps=args.steps, device=args.device,
+                                           demonstrations=args.demonstrations).items() if v is not None}
         config = get_preset(args.method, args.preset, **overrides)
         path = train(config, args.out, resume=args.resume, method=args.method, preset_name=args.preset,
                      stop_at=args.stop_at)
-    except (ValueError, FileExistsError, FileNotFoundError) as error:
+    except (ValueError, FileExistsError, FileNotFoundError) as error:  # DemonstrationError is a ValueError
         print(f"vltsafe-bench train: {error}", file=sys.stderr)
         return 2
     print(f"saved {path}")

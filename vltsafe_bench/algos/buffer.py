@@ -81,6 +81,30 @@ class ReachAvoidReplayBuffer(DictReplayBuffer):
                 state[key] = {k: grow(v) for k, v in state[key].items()}
         self.__dict__.update(state)
 
+    @classmethod
+    def from_transitions(cls, observation_space, action_space, observations: dict[str, np.ndarray],
+                         next_observations: dict[str, np.ndarray], actions: np.ndarray, l_next: np.ndarray,
+                         g_next: np.ndarray, terminated: np.ndarray, device="auto") -> "ReachAvoidReplayBuffer":
+        """A full buffer holding exactly these transitions (one env; rows are transitions).
+
+        Rewards are stored as ``min(l_next, g_next)``, as the env would give them; a
+        ``terminated`` row is a true episode end (never a time-limit truncation).
+        """
+        n = len(actions)
+        if n == 0:
+            raise ValueError("no transitions given")
+        buffer = cls(n, observation_space, action_space, device=device, n_envs=1)
+        for key in buffer.observations:
+            buffer.observations[key][:, 0] = observations[key]
+            buffer.next_observations[key][:, 0] = next_observations[key]
+        buffer.actions[:, 0] = actions
+        buffer.margins[:, 0, 0], buffer.margins[:, 0, 1] = l_next, g_next
+        buffer.rewards[:, 0] = np.minimum(l_next, g_next)
+        buffer.dones[:, 0] = terminated
+        buffer.timeouts[:, 0] = 0.0
+        buffer.pos, buffer.full = 0, True
+        return buffer
+
     def add(self, obs, next_obs, action, reward, done, infos) -> None:  # type: ignore[override]
         self.margins[self.pos] = margins_from_infos(infos)  # before super() moves pos on
         super().add(obs, next_obs, action, reward, done, infos)

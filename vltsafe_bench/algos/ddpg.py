@@ -32,7 +32,8 @@ from stable_baselines3.common.utils import polyak_update
 from torch.nn import functional as F
 
 from vltsafe_bench.algos.backup import reach_avoid_target
-from vltsafe_bench.algos.buffer import ReachAvoidReplayBuffer
+from vltsafe_bench.algos.buffer import ReachAvoidReplayBuffer, ReachAvoidReplayBufferSamples
+from vltsafe_bench.algos.demo_losses import behaviour_cloning_loss, preactivation_penalty, q_filter, saturation_stats
 from vltsafe_bench.policies import NoMaskPolicy, VLTSafePolicy
 
 
@@ -58,6 +59,11 @@ class ReachAvoidDDPG(DDPG):
         disables clipping.
     :param start_steps: env steps with uniform random actions; ``None`` means ``learning_starts``
         (SB3's behaviour).
+    :param demo_share: fraction of each batch drawn from the demonstrations once
+        :meth:`set_demonstrations` gave them (0: none).
+    :param bc_weight: weight of the Q-filtered behaviour-cloning term in the actor's loss; when
+        it is used, the actor's Q term is divided by its batch mean magnitude (as in TD3+BC).
+    :param preactivation_penalty: weight of ``mean(u²)`` on the actor's pre-tanh outputs ``u``.
     """
 
     # The MLP baseline is passed as the class ``MlpPolicy``: SB3 refuses the string "MlpPolicy"
@@ -78,6 +84,9 @@ class ReachAvoidDDPG(DDPG):
         q_loss_scale: float = 1000.0,
         max_grad_norm: float | None = 5.0,
         start_steps: int | None = None,
+        demo_share: float = 0.0,
+        bc_weight: float = 0.0,
+        preactivation_penalty: float = 0.0,
         replay_buffer_class: type[ReachAvoidReplayBuffer] = ReachAvoidReplayBuffer,
         _init_setup_model: bool = True,
         **kwargs: Any,
@@ -92,11 +101,20 @@ class ReachAvoidDDPG(DDPG):
             raise ValueError(f"q_loss_scale must be > 0, got {q_loss_scale!r}")
         if max_grad_norm is not None and not max_grad_norm > 0:
             raise ValueError(f"max_grad_norm must be > 0 or None, got {max_grad_norm!r}")
+        if not 0.0 <= demo_share <= 1.0:
+            raise ValueError(f"demo_share must lie in [0, 1], got {demo_share!r}")
+        for name, value in (("bc_weight", bc_weight), ("preactivation_penalty", preactivation_penalty)):
+            if not value >= 0:
+                raise ValueError(f"{name} must be >= 0, got {value!r}")
         super().__init__(policy, env, *args, replay_buffer_class=replay_buffer_class, _init_setup_model=False, **kwargs)
         self.margin_scale = float(margin_scale)
         self.q_loss_scale = float(q_loss_scale)
         self.max_grad_norm = max_grad_norm
         self.start_steps = self.learning_starts if start_steps is None else int(start_steps)
+        self.demo_share = float(demo_share)
+        self.bc_weight = float(bc_weight)
+        self.preactivation_penalty = float(preactivation_penalty)
+        self.demo_buffer: ReachAvoidReplayBuffer | None = None
         if _init_setup_model:
             self._setup_model()
 
@@ -107,49 +125,162 @@ class ReachAvoidDDPG(DDPG):
         if self.max_grad_norm is not None:
             th.nn.utils.clip_grad_norm_(parameters, self.max_grad_norm)
 
+    # --- demonstrations ------------------------------------------------------------------
+
+    def _excluded_save_params(self) -> list[str]:
+        # The demonstrations are data with their own file; a checkpoint must not copy them.
+        return [*super()._excluded_save_params(), "demo_buffer"]
+
+    def set_demonstrations(self, buffer: ReachAvoidReplayBuffer | None) -> None:
+        """Use ``buffer`` (transitions of a demonstrator) for the demonstration share of each
+        batch, the behaviour-cloning term and :meth:`pretrain`. ``None`` removes them."""
+        if buffer is not None and buffer.size() == 0:
+            raise ValueError("the demonstration buffer is empty")
+        self.demo_buffer = buffer
+
+    def _demo_rows(self, batch_size: int) -> int:
+        if self.demo_buffer is None or self.demo_share == 0.0:
+            return 0
+        return min(batch_size, int(round(self.demo_share * batch_size)))
+
+    def _sample(self, batch_size: int) -> tuple[ReachAvoidReplayBufferSamples, int]:
+        """A batch whose last ``n_demo`` rows come from the demonstrations; returns (batch, n_demo)."""
+        n_demo = self._demo_rows(batch_size)
+        if n_demo == 0:
+            return self.replay_buffer.sample(batch_size, env=self._vec_normalize_env), 0
+        demo = self.demo_buffer.sample(n_demo)
+        if n_demo == batch_size:
+            return demo, n_demo
+        own = self.replay_buffer.sample(batch_size - n_demo, env=self._vec_normalize_env)
+        return concatenate_samples(own, demo), n_demo
+
+    def actor_outputs(self, observations) -> tuple[th.Tensor, th.Tensor]:
+        """The actor's actions and their pre-tanh values ``u`` (``a = tanh(u)``) for a batch."""
+        actor = self.actor
+        features = actor.extract_features(observations, actor.features_extractor)
+        pre_tanh = actor.mu[:-1](features)
+        return th.tanh(pre_tanh), pre_tanh
+
+    def saturation(self, observations) -> dict[str, float]:
+        """:func:`~vltsafe_bench.algos.demo_losses.saturation_stats` of the actor on a batch."""
+        with th.no_grad():
+            actions, pre_tanh = self.actor_outputs(observations)
+        return saturation_stats(actions, pre_tanh)
+
+    # --- gradient steps --------------------------------------------------------------------
+
+    def _critic_step(self, data: ReachAvoidReplayBufferSamples) -> tuple[float, float]:
+        with th.no_grad():
+            next_actions = self.actor_target(data.next_observations)
+            q_next = th.cat(self.critic_target(data.next_observations, next_actions), dim=1)
+            q_next, _ = th.min(q_next, dim=1, keepdim=True)
+            target = reach_avoid_target(
+                self.margin_scale * data.l_next, self.margin_scale * data.g_next, q_next, data.dones, self.gamma
+            )
+        current_q = self.critic(data.observations, data.actions)
+        critic_loss = self.q_loss_scale * sum(F.mse_loss(q, target) for q in current_q)
+        self.critic.optimizer.zero_grad()
+        critic_loss.backward()
+        self._clip(self.critic.parameters())
+        self.critic.optimizer.step()
+        return critic_loss.item(), target.mean().item()
+
+    def _actor_step(self, data: ReachAvoidReplayBufferSamples, n_demo: int, q_weight: float = 1.0) -> dict[str, float]:
+        """One actor step: ``-q_weight·Q(s, mu(s))`` + Q-filtered cloning of the last ``n_demo``
+        rows + the pre-activation penalty. ``q_weight=0`` is pure behaviour cloning of all rows."""
+        self.critic.requires_grad_(False)  # the actor step needs d/da only
+        actions, pre_tanh = self.actor_outputs(data.observations)
+        loss = self.preactivation_penalty * preactivation_penalty(pre_tanh)
+        stats: dict[str, float] = {}
+        if q_weight:
+            q_policy = self.critic.q1_forward(data.observations, actions)
+            q_term = q_policy.mean()
+            if n_demo and self.bc_weight:
+                # TD3+BC's normalisation: the Q term has magnitude ~1 whatever the critic's units,
+                # so bc_weight means the same thing for every margin scale and training stage.
+                q_term = q_term / q_policy.abs().mean().detach().clamp(min=1e-6)
+            loss = loss - q_weight * q_term
+            stats["actor_q"] = q_policy.mean().item()
+        if n_demo and (self.bc_weight or not q_weight):
+            demo_obs = {k: v[-n_demo:] for k, v in data.observations.items()}
+            demo_actions = data.actions[-n_demo:]
+            if q_weight:
+                with th.no_grad():
+                    keep = q_filter(self.critic.q1_forward(demo_obs, demo_actions), q_policy[-n_demo:].detach())
+                weight = self.bc_weight
+            else:
+                keep, weight = th.ones_like(demo_actions[:, :1]), 1.0
+            bc = behaviour_cloning_loss(actions[-n_demo:], demo_actions, keep)
+            loss = loss + weight * bc
+            stats.update(bc_loss=bc.item(), q_filter_kept=keep.mean().item())
+        self.actor.optimizer.zero_grad()
+        loss.backward()
+        self._clip(self.actor.parameters())
+        self.actor.optimizer.step()
+        self.critic.requires_grad_(True)
+        stats["actor_loss"] = loss.item()
+        stats.update(saturation_stats(actions, pre_tanh))
+        return stats
+
+    def _update_targets(self, critic: bool = True, actor: bool = True) -> None:
+        if critic:
+            polyak_average(self.critic.parameters(), self.critic_target.parameters(), self.tau)
+            polyak_update(self.critic_batch_norm_stats, self.critic_batch_norm_stats_target, 1.0)
+        if actor:
+            polyak_average(self.actor.parameters(), self.actor_target.parameters(), self.tau)
+            polyak_update(self.actor_batch_norm_stats, self.actor_batch_norm_stats_target, 1.0)
+
     def train(self, gradient_steps: int, batch_size: int = 100) -> None:
         self.policy.set_training_mode(True)
         self._update_learning_rate([self.actor.optimizer, self.critic.optimizer])
 
-        actor_losses, critic_losses, targets = [], [], []
+        critic_losses, targets, actor_stats = [], [], []
         for _ in range(gradient_steps):
             self._n_updates += 1
-            data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)
-
-            with th.no_grad():
-                next_actions = self.actor_target(data.next_observations)
-                q_next = th.cat(self.critic_target(data.next_observations, next_actions), dim=1)
-                q_next, _ = th.min(q_next, dim=1, keepdim=True)
-                target = reach_avoid_target(
-                    self.margin_scale * data.l_next, self.margin_scale * data.g_next, q_next, data.dones, self.gamma
-                )
-
-            current_q = self.critic(data.observations, data.actions)
-            critic_loss = self.q_loss_scale * sum(F.mse_loss(q, target) for q in current_q)
-            self.critic.optimizer.zero_grad()
-            critic_loss.backward()
-            self._clip(self.critic.parameters())
-            self.critic.optimizer.step()
-            critic_losses.append(critic_loss.item())
-            targets.append(target.mean().item())
-
+            data, n_demo = self._sample(batch_size)
+            critic_loss, target = self._critic_step(data)
+            critic_losses.append(critic_loss)
+            targets.append(target)
             if self._n_updates % self.policy_delay == 0:
-                self.critic.requires_grad_(False)  # the actor step needs d/da only
-                actor_loss = -self.critic.q1_forward(data.observations, self.actor(data.observations)).mean()
-                self.actor.optimizer.zero_grad()
-                actor_loss.backward()
-                self._clip(self.actor.parameters())
-                self.actor.optimizer.step()
-                self.critic.requires_grad_(True)
-                actor_losses.append(actor_loss.item())
-
-                polyak_average(self.critic.parameters(), self.critic_target.parameters(), self.tau)
-                polyak_average(self.actor.parameters(), self.actor_target.parameters(), self.tau)
-                polyak_update(self.critic_batch_norm_stats, self.critic_batch_norm_stats_target, 1.0)
-                polyak_update(self.actor_batch_norm_stats, self.actor_batch_norm_stats_target, 1.0)
+                actor_stats.append(self._actor_step(data, n_demo))
+                self._update_targets()
 
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
         self.logger.record("train/critic_loss", np.mean(critic_losses))
         self.logger.record("train/target_mean", np.mean(targets))
-        if actor_losses:
-            self.logger.record("train/actor_loss", np.mean(actor_losses))
+        for key in actor_stats[0] if actor_stats else ():
+            reduce = np.max if key == "preactivation_abs_max" else np.mean
+            self.logger.record(f"train/{key}", float(reduce([s[key] for s in actor_stats if key in s])))
+
+    def pretrain(self, actor_steps: int, critic_steps: int, batch_size: int) -> dict[str, float]:
+        """Pre-train on the demonstrations alone: behaviour cloning of the actor, then the critic
+        with the reach-avoid backup under that actor (its value of the demonstrated behaviour).
+
+        Target networks are synchronised with the online ones before and after the critic phase.
+        Returns the last losses; logs them under ``pretrain/``.
+        """
+        if self.demo_buffer is None:
+            raise ValueError("pretrain needs demonstrations: call set_demonstrations first")
+        self.policy.set_training_mode(True)
+        last: dict[str, float] = {}
+        for _ in range(actor_steps):
+            last.update(self._actor_step(self.demo_buffer.sample(batch_size), batch_size, q_weight=0.0))
+        self.actor_target.load_state_dict(self.actor.state_dict())
+        for _ in range(critic_steps):
+            last["critic_loss"], last["target_mean"] = self._critic_step(self.demo_buffer.sample(batch_size))
+            self._update_targets(actor=False)
+        self.critic_target.load_state_dict(self.critic.state_dict())
+        for key, value in last.items():
+            self.logger.record(f"pretrain/{key}", value)
+        return last
+
+
+def concatenate_samples(first: ReachAvoidReplayBufferSamples,
+                        second: ReachAvoidReplayBufferSamples) -> ReachAvoidReplayBufferSamples:
+    """Rows of ``first`` then rows of ``second``, field by field (observation dicts key by key)."""
+    def join(a, b):
+        if isinstance(a, dict):
+            return {k: th.cat([a[k], b[k]]) for k in a}
+        return th.cat([a, b])
+
+    return ReachAvoidReplayBufferSamples(*(join(a, b) for a, b in zip(first, second)))

@@ -1,0 +1,70 @@
+"""Losses and diagnostics of demonstration-seeded DDPG, as pure functions of tensors.
+
+ReachAvoidDDPG learns from demonstrations the way DDPGfD and "Overcoming Exploration in RL
+with Demonstrations" (Nair et al., 2018) do, on the reach-avoid critic:
+
+- a fixed share of every batch comes from the demonstrations, so the critic keeps seeing the
+  states where the task is solved while its own data is still poor;
+- the actor's loss adds a behaviour-cloning term on the demonstration rows, kept only where
+  the critic values the demonstrated action above the actor's own (the *Q-filter*): once the
+  critic prefers the actor's action, imitation stops pulling it back;
+- a small penalty on the actor's pre-tanh outputs keeps it off the tanh plateau, where its
+  gradient vanishes and it can no longer learn (the saturated actor outputs ±1 on every step).
+
+Every function here takes plain tensors and returns tensors; :class:`ReachAvoidDDPG` wires them.
+"""
+from __future__ import annotations
+
+import torch
+
+__all__ = ["q_filter", "behaviour_cloning_loss", "preactivation_penalty", "saturation_stats",
+           "SATURATION_BOUND"]
+
+SATURATION_BOUND = 0.99
+"""An action entry with ``|a| > SATURATION_BOUND`` counts as at the bound of [-1, 1]."""
+
+
+def q_filter(q_demo: torch.Tensor, q_policy: torch.Tensor) -> torch.Tensor:
+    """1.0 where the critic values the demonstrated action strictly above the actor's, else 0.0.
+
+    :param q_demo: ``Q(s, a_demo)``, shape (B, 1).
+    :param q_policy: ``Q(s, mu(s))``, shape (B, 1).
+    :return: float mask of shape (B, 1), without gradient.
+    """
+    return (q_demo > q_policy).to(q_demo.dtype).detach()
+
+
+def behaviour_cloning_loss(actions: torch.Tensor, demo_actions: torch.Tensor, keep: torch.Tensor) -> torch.Tensor:
+    """Mean over the batch of ``keep * ||actions - demo_actions||²`` (0 for an empty batch).
+
+    The mean is over all rows, kept or not, so that the term shrinks as the Q-filter lets go
+    instead of staying at full strength on the few rows still kept.
+
+    :param actions: the actor's actions, (B, A).
+    :param demo_actions: the demonstrated actions, (B, A).
+    :param keep: (B, 1) weights in [0, 1], e.g. from :func:`q_filter`.
+    """
+    if actions.shape[0] == 0:
+        return actions.sum() * 0.0
+    squared = ((actions - demo_actions) ** 2).sum(dim=1, keepdim=True)
+    return (keep * squared).mean()
+
+
+def preactivation_penalty(pre_tanh: torch.Tensor) -> torch.Tensor:
+    """Mean squared pre-tanh output ``mean(u²)``; zero at the centre of the tanh, large on its plateau."""
+    return (pre_tanh ** 2).mean()
+
+
+def saturation_stats(actions: torch.Tensor, pre_tanh: torch.Tensor) -> dict[str, float]:
+    """How close an actor is to saturation on a batch of states.
+
+    :return: ``share_at_bound``: fraction of action entries with ``|a| > SATURATION_BOUND``;
+        ``preactivation_abs_mean`` and ``preactivation_abs_max``: of ``|u|``, where a = tanh(u).
+    """
+    with torch.no_grad():
+        magnitude = pre_tanh.abs()
+        return {
+            "share_at_bound": float((actions.abs() > SATURATION_BOUND).float().mean()),
+            "preactivation_abs_mean": float(magnitude.mean()),
+            "preactivation_abs_max": float(magnitude.max()),
+        }

@@ -1,0 +1,263 @@
+"""Demonstrations as data: episodes of a demonstrator on training-range seeds, on disk.
+
+A dataset is a folder with two files, written once and never edited:
+
+- ``episodes.npz`` (compressed numpy arrays, laid out per episode as Minari lays out its
+  episodes: an episode of ``n`` steps has ``n + 1`` observations and ``n`` of everything else;
+  episodes follow each other):
+
+  ==================  =====================  ==================================================
+  array               shape                  meaning
+  ==================  =====================  ==================================================
+  ``tokens``          (Σ(n+1), 17, 18) f32   observation tokens, the reset observation first
+  ``token_mask``      (Σ(n+1), 17) f32       their token mask
+  ``actions``         (Σn, 3) f32            the demonstrator's action at each step
+  ``l_x``, ``g_x``    (Σn,) f32              margins (m) of the state each step returned
+  ``terminations``    (Σn,) bool             the step ended the episode (success, violation, ...)
+  ``truncations``     (Σn,) bool             the step hit the time limit
+  ``lengths``         (E,) i64               steps per episode
+  ``seeds``           (E,) i64               reset seed of each episode
+  ==================  =====================  ==================================================
+
+- ``dataset.json``: ``format`` and ``format_version``; ``env_id`` (with its version, e.g.
+  ``VLTSafe/RandomConst-N6-v0``); ``layout`` (token count, feature names: the observation
+  layout of :mod:`vltsafe_bench.core.features`); ``demonstrator``; ``seeds`` (first, count);
+  ``outcomes`` (one per episode); ``package_version``; ``episodes_sha256`` of the npz file.
+
+Why not Minari, the Farama standard for such datasets: its releases for Gymnasium 1.x
+(0.5) require numpy >= 2, which the Panda model's package (robosuite 1.5, through mink) rules
+out, and the last release for numpy 1 (0.4.3) requires google-cloud-storage and predates
+Gymnasium 1. The layout above mirrors Minari's episodes, so converting is a loop.
+
+Seeds are always training-range seeds (< 10**6); the published evaluation bank is refused.
+"""
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import io
+import json
+import os
+import sys
+from collections.abc import Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from vltsafe_bench.core import features as F
+
+__all__ = ["Demonstrations", "DemonstrationError", "collect_demonstrations", "save_demonstrations",
+           "load_demonstrations", "DEMO_SEED_BASE", "FORMAT", "FORMAT_VERSION"]
+
+FORMAT = "vltsafe-bench-demonstrations"
+FORMAT_VERSION = 1
+EPISODES_FILE = "episodes.npz"
+META_FILE = "dataset.json"
+DEMO_SEED_BASE = 100_000
+"""Demonstration episodes reset with seeds DEMO_SEED_BASE + i (training range, apart from the
+run seeds and from the periodic checks' seeds)."""
+_STEP_ARRAYS = ("actions", "l_x", "g_x", "terminations", "truncations")
+
+
+class DemonstrationError(ValueError):
+    """A demonstration dataset that cannot be used for this run (the message says why)."""
+
+
+def observation_layout() -> dict[str, Any]:
+    """The token layout a dataset must share with the env it is used on."""
+    return {"n_tokens": F.N_TOKENS, "n_features": F.N_FEATURES, "feature_names": list(F.FEATURE_NAMES)}
+
+
+@dataclass
+class Demonstrations:
+    """Episodes of one demonstrator (arrays as in the module docstring) and their metadata."""
+
+    tokens: np.ndarray
+    token_mask: np.ndarray
+    actions: np.ndarray
+    l_x: np.ndarray
+    g_x: np.ndarray
+    terminations: np.ndarray
+    truncations: np.ndarray
+    lengths: np.ndarray
+    seeds: np.ndarray
+    meta: dict[str, Any]
+
+    @property
+    def outcomes(self) -> list[str]:
+        return list(self.meta["outcomes"])
+
+    def transitions(self, outcomes: Sequence[str] = ("success",)) -> dict[str, Any]:
+        """(s, a, s') rows of the episodes whose outcome is in ``outcomes``, as arrays.
+
+        :return: ``observations`` and ``next_observations`` (dicts of ``tokens`` and
+            ``token_mask``), ``actions``, ``l_next``, ``g_next``, ``terminated``.
+        """
+        step_starts = np.concatenate([[0], np.cumsum(self.lengths)[:-1]])
+        obs_starts = step_starts + np.arange(len(self.lengths))  # each episode has one more observation
+        chosen = [i for i, outcome in enumerate(self.outcomes) if outcome in outcomes]
+        if not chosen:
+            raise DemonstrationError(f"no demonstration episode has an outcome in {list(outcomes)} "
+                                     f"(outcomes: {sorted(set(self.outcomes))})")
+        steps = np.concatenate([step_starts[i] + np.arange(self.lengths[i]) for i in chosen])
+        obs = np.concatenate([obs_starts[i] + np.arange(self.lengths[i]) for i in chosen])
+        return {
+            "observations": {"tokens": self.tokens[obs], "token_mask": self.token_mask[obs]},
+            "next_observations": {"tokens": self.tokens[obs + 1], "token_mask": self.token_mask[obs + 1]},
+            "actions": self.actions[steps], "l_next": self.l_x[steps], "g_next": self.g_x[steps],
+            "terminated": self.terminations[steps].astype(np.float32),
+        }
+
+
+# --- collection ----------------------------------------------------------------------------
+
+_WORKER: dict[str, Any] = {}
+
+
+def _worker_init(method: str, env_id: str, sys_path: list[str]) -> None:
+    for entry in sys_path:
+        if entry not in sys.path:
+            sys.path.append(entry)
+    import gymnasium as gym
+
+    import vltsafe_bench  # noqa: F401  (registers the ids in this fresh process)
+    from vltsafe_bench.eval.policies import load_policy
+
+    _WORKER.update(policy=load_policy(method), env=gym.make(env_id))
+
+
+def record_episode(env, policy, seed: int) -> dict[str, Any]:
+    """One episode of ``policy`` from ``env.reset(seed=seed)``, as the dataset's arrays."""
+    obs, info = env.reset(seed=int(seed))
+    tokens, masks = [obs["tokens"]], [obs["token_mask"]]
+    steps: dict[str, list] = {key: [] for key in _STEP_ARRAYS}
+    terminated = truncated = False
+    while not (terminated or truncated):
+        action, _ = policy.predict(obs, deterministic=True)
+        action = np.asarray(action, dtype=np.float32)
+        obs, _, terminated, truncated, info = env.step(action)
+        tokens.append(obs["tokens"])
+        masks.append(obs["token_mask"])
+        for key, value in zip(_STEP_ARRAYS, (action, info["l_x"], info["g_x"], terminated, truncated)):
+            steps[key].append(value)
+    outcome = str(info["outcome"])
+    return {"tokens": np.stack(tokens), "token_mask": np.stack(masks), "seed": int(seed),
+            "outcome": "timeout" if outcome == "running" else outcome,
+            **{key: np.asarray(values) for key, values in steps.items()}}
+
+
+def _worker_episode(seed: int) -> dict[str, Any]:
+    return record_episode(_WORKER["env"], _WORKER["policy"], seed)
+
+
+def collect_demonstrations(env_id: str, method: str = "planner", episodes: int = 500,
+                           seed_base: int = DEMO_SEED_BASE, workers: int = 2,
+                           progress: bool = True) -> Demonstrations:
+    """``episodes`` episodes of ``method`` (any evaluable method without a checkpoint, e.g.
+    ``planner``) on ``env_id``, reset seeds ``seed_base .. seed_base + episodes - 1``, rolled
+    out on ``workers`` processes."""
+    import multiprocessing
+
+    from tqdm import tqdm
+
+    from vltsafe_bench.eval.seeds import assert_not_training_seed
+
+    if episodes < 1:
+        raise ValueError(f"episodes must be >= 1, got {episodes}")
+    seeds = list(range(seed_base, seed_base + episodes))
+    for seed in (seeds[0], seeds[-1]):
+        assert_not_training_seed(seed)
+    context = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_worker_init,
+                             initargs=(method, env_id, list(sys.path))) as pool:
+        results = list(tqdm(pool.map(_worker_episode, seeds, chunksize=4), total=len(seeds), unit="episode",
+                            desc=f"demonstrations ({method})", disable=not progress, mininterval=5))
+    return _assemble(results, env_id, method)
+
+
+def _assemble(results: list[dict[str, Any]], env_id: str, method: str) -> Demonstrations:
+    from vltsafe_bench.eval.records import software_versions
+
+    arrays = {key: np.concatenate([r[key] for r in results]) for key in ("tokens", "token_mask", *_STEP_ARRAYS)}
+    arrays["actions"] = arrays["actions"].astype(np.float32)
+    for key in ("l_x", "g_x"):
+        arrays[key] = arrays[key].astype(np.float32)
+    seeds = np.array([r["seed"] for r in results], dtype=np.int64)
+    meta = {
+        "format": FORMAT, "format_version": FORMAT_VERSION, "env_id": env_id, "layout": observation_layout(),
+        "demonstrator": method, "seeds": {"first": int(seeds.min()), "count": len(seeds)},
+        "outcomes": [r["outcome"] for r in results], "package_version": software_versions()["package"],
+    }
+    return Demonstrations(**arrays, lengths=np.array([len(r["actions"]) for r in results], dtype=np.int64),
+                          seeds=seeds, meta=meta)
+
+
+# --- files ---------------------------------------------------------------------------------
+
+
+def save_demonstrations(demos: Demonstrations, directory: str | os.PathLike) -> Path:
+    """Write the dataset into ``directory`` (created; an existing dataset there is an error).
+
+    The npz file is written first and the json (which holds its hash) last, each atomically, so a
+    folder with a ``dataset.json`` always holds a complete dataset.
+    """
+    from vltsafe_bench.eval.records import write_bytes_atomic, write_json_atomic
+
+    out = Path(directory)
+    if (out / META_FILE).exists():
+        raise FileExistsError(f"{out} already holds a demonstration dataset")
+    buffer = io.BytesIO()
+    arrays = {f.name: getattr(demos, f.name) for f in dataclasses.fields(demos) if f.name != "meta"}
+    np.savez_compressed(buffer, **arrays)
+    payload = buffer.getvalue()
+    write_bytes_atomic(out / EPISODES_FILE, payload)
+    meta = dict(demos.meta, episodes_sha256=hashlib.sha256(payload).hexdigest())
+    write_json_atomic(out / META_FILE, meta)
+    demos.meta = meta
+    return out
+
+
+def read_metadata(directory: str | os.PathLike) -> dict[str, Any]:
+    path = Path(directory) / META_FILE
+    if not Path(directory).is_dir():
+        raise FileNotFoundError(f"demonstrations folder {directory} does not exist")
+    if not path.is_file():
+        raise DemonstrationError(f"{directory} is not a demonstration dataset: it has no {META_FILE}")
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except ValueError as error:
+        raise DemonstrationError(f"{path} is not valid JSON: {error}") from None
+
+
+def check_metadata(meta: dict[str, Any], env_id: str, where: str) -> None:
+    """Refuse a dataset of another format, env (id or version) or observation layout."""
+    if meta.get("format") != FORMAT or meta.get("format_version") != FORMAT_VERSION:
+        raise DemonstrationError(f"{where}: format {meta.get('format')!r} version {meta.get('format_version')!r}; "
+                                 f"expected {FORMAT!r} version {FORMAT_VERSION}")
+    if meta.get("env_id") != env_id:
+        raise DemonstrationError(f"{where} was recorded on {meta.get('env_id')!r}, but this run trains on "
+                                 f"{env_id!r} (another env id or version); record demonstrations on {env_id!r}")
+    if meta.get("layout") != observation_layout():
+        raise DemonstrationError(f"{where} has the token layout {meta.get('layout')!r}, which differs from "
+                                 f"this package's {observation_layout()!r}")
+
+
+def load_demonstrations(directory: str | os.PathLike, env_id: str) -> Demonstrations:
+    """The dataset in ``directory``, checked against ``env_id`` and this package's token layout
+    (:class:`DemonstrationError` names what differs) and against its recorded hash."""
+    meta = read_metadata(directory)
+    check_metadata(meta, env_id, str(directory))
+    payload = (Path(directory) / EPISODES_FILE).read_bytes()
+    if hashlib.sha256(payload).hexdigest() != meta.get("episodes_sha256"):
+        raise DemonstrationError(f"{directory}/{EPISODES_FILE} does not match the hash in its {META_FILE}")
+    with np.load(io.BytesIO(payload), allow_pickle=False) as data:
+        arrays = {key: data[key] for key in data.files}
+    return Demonstrations(**arrays, meta=meta)
+
+
+def success_rate(demos: Demonstrations) -> float:
+    return float(np.mean([o == "success" for o in demos.outcomes]))
+
