@@ -23,7 +23,7 @@ Run: ``vltsafe-bench train --method vltsafe --preset cpu --out runs/vltsafe-cpu-
 import sys
 
 from vltsafe_bench.policies import TransformerConfig
-from vltsafe_bench.train import TrainConfig, main
+from vltsafe_bench.train import DEMO_SEEDED, TrainConfig, main
 
 METHOD = "vltsafe"
 POLICY = "VLTSafePolicy"
@@ -33,18 +33,20 @@ PRESETS: dict[str, TrainConfig] = {
     "cpu": TrainConfig(
         policy=POLICY,
         transformer=TransformerConfig(n_embd=64, ff_hidden=128),
-        total_steps=150_000,
+        **DEMO_SEEDED,
+        total_steps=120_000,
         batch_size=64,
-        learning_rate=3e-4,
-        min_learning_rate=3e-5,
-        start_steps=5_000,
-        update_after=2_000,
+        learning_rate=1e-4,
+        min_learning_rate=1e-5,
+        pretrain_learning_rate=3e-4,
+        start_steps=0,
+        update_after=1_000,
         update_every=50,
         updates_per_round=25,
-        buffer_size=250_000,
-        eval_every=25_000,
-        eval_episodes=40,
-        checkpoint_every=25_000,
+        buffer_size=150_000,
+        eval_every=20_000,
+        eval_episodes=100,
+        checkpoint_every=20_000,
         n_threads=1,  # 2 threads on a busy 2-core machine: 3-10x slower updates (measured)
     ),
     "smoke": TrainConfig(

@@ -183,6 +183,31 @@ class TrainConfig:
         return self.env_id or f"VLTSafe/{self.domain}-N{self.n_objects}-v0"
 
 
+DEMO_SEEDED: dict[str, Any] = dict(
+    demo_episodes=500,
+    demo_method="planner",
+    demo_share=0.25,
+    bc_weight=1.0,
+    bc_pretrain_steps=8_000,
+    critic_pretrain_steps=4_000,
+    preactivation_penalty=1e-3,
+)
+"""The demonstration-seeded recipe the ``cpu`` presets share (the ``paper`` presets stay pure).
+
+- 500 privileged-planner episodes on training-range seeds: a few CPU minutes on two worker
+  processes; their successful episodes (about 80 %) give some 60 k transitions.
+- A quarter of each batch from them: enough that the critic keeps valuing solved states while
+  the run's own data is poor, little enough that three quarters of every batch is on-policy.
+- Behaviour cloning weighted 1 against a Q term normalised to magnitude 1 (TD3+BC), kept
+  only where the critic prefers the demonstrated action (Q-filter), so it fades as the critic
+  learns better actions instead of being annealed on a schedule.
+- 8 k cloning steps, then 4 k critic steps under the cloned actor: about 3 minutes at batch 64,
+  and the first env step is taken by an actor that already solves many scenes.
+- A pre-activation penalty of 1e-3 on ``mean(u²)``: negligible for ``|u|`` near 1, but about 1
+  at the ``|u| ≈ 30`` of a saturated actor, so it pulls such an actor back where tanh has slope.
+"""
+
+
 @dataclass(frozen=True)
 class CosineSchedule:
     """SB3 learning-rate schedule: cosine from ``start`` (progress 1) to ``end`` (progress 0)."""

@@ -1,0 +1,225 @@
+"""Demonstration datasets, demonstration-seeded ReachAvoidDDPG, and actor saturation reports."""
+import dataclasses
+import json
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.logger import configure
+
+from vltsafe_bench import train as train_module
+from vltsafe_bench.algos.buffer import ReachAvoidReplayBuffer
+from vltsafe_bench.algos.demo_losses import behaviour_cloning_loss, preactivation_penalty, q_filter, saturation_stats
+from vltsafe_bench.demonstrations import (
+    DemonstrationError,
+    _assemble,
+    load_demonstrations,
+    record_episode,
+    save_demonstrations,
+)
+from vltsafe_bench.train import TrainConfig, main, train
+
+TOY_ID = "VLTSafeTest/Point-v0"
+if TOY_ID not in gym.registry:
+    gym.register(TOY_ID, entry_point="vltsafe_bench.algos.toy:PointReachAvoidEnv", max_episode_steps=20)
+
+TOY = TrainConfig(policy="MlpPolicy", env_id=TOY_ID, total_steps=200, batch_size=16, start_steps=50,
+                  update_after=50, update_every=50, updates_per_round=5, buffer_size=1000, eval_every=100,
+                  eval_episodes=4, eval_workers=1, checkpoint_every=100, mlp_hidden=(16, 16), device="cpu",
+                  n_threads=1)
+ENV_ID = "VLTSafe/RandomConst-N2-v0"
+
+
+# --- pure losses -------------------------------------------------------------------------------
+
+def test_q_filter_keeps_only_rows_where_the_demonstration_is_valued_higher():
+    keep = q_filter(torch.tensor([[1.0], [2.0], [3.0]]), torch.tensor([[2.0], [2.0], [1.0]]))
+    assert keep.flatten().tolist() == [0.0, 0.0, 1.0]
+
+
+def test_behaviour_cloning_loss_counts_kept_rows_over_the_whole_batch():
+    actions = torch.tensor([[1.0, 0.0], [0.0, 0.0]])
+    demo = torch.zeros(2, 2)
+    assert behaviour_cloning_loss(actions, demo, torch.tensor([[1.0], [1.0]])).item() == pytest.approx(0.5)
+    assert behaviour_cloning_loss(actions, demo, torch.tensor([[0.0], [1.0]])).item() == 0.0
+    assert behaviour_cloning_loss(actions[:0], demo[:0], torch.ones(0, 1)).item() == 0.0
+
+
+def test_preactivation_penalty_and_saturation_stats():
+    pre = torch.tensor([[0.0, 3.0], [40.0, -1.0]])
+    assert preactivation_penalty(pre).item() == pytest.approx((9 + 1600 + 1) / 4)
+    stats = saturation_stats(torch.tanh(pre), pre)
+    assert stats["share_at_bound"] == pytest.approx(0.5)  # tanh(3) = 0.995 and tanh(40) = 1
+    assert stats["preactivation_abs_max"] == pytest.approx(40.0)
+    assert stats["preactivation_abs_mean"] == pytest.approx(11.0)
+
+
+# --- datasets ----------------------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory):
+    """Three scripted episodes of the real env, saved and loaded back."""
+    from vltsafe_bench.scripted import ScriptedPullController
+
+    env = gym.make(ENV_ID)
+    episodes = [record_episode(env, ScriptedPullController(), 100_000 + i) for i in range(3)]
+    # the constraints of N=2 rarely stop the scripted pull; make sure one episode succeeded
+    assert any(e["outcome"] == "success" for e in episodes), [e["outcome"] for e in episodes]
+    path = tmp_path_factory.mktemp("demos") / "set"
+    save_demonstrations(_assemble(episodes, ENV_ID, "scripted"), path)
+    return path, episodes
+
+
+def test_a_saved_dataset_loads_back_with_its_episodes_and_metadata(dataset):
+    path, episodes = dataset
+    demos = load_demonstrations(path, ENV_ID)
+    assert demos.lengths.tolist() == [len(e["actions"]) for e in episodes]
+    assert demos.seeds.tolist() == [100_000, 100_001, 100_002]
+    assert demos.outcomes == [e["outcome"] for e in episodes]
+    assert len(demos.tokens) == sum(demos.lengths) + len(demos.lengths)  # n + 1 observations per episode
+    meta = json.loads((path / "dataset.json").read_text())
+    assert meta["env_id"] == ENV_ID and meta["demonstrator"] == "scripted"
+    assert meta["layout"]["n_tokens"] == 17 and len(meta["layout"]["feature_names"]) == 18
+
+
+def test_transitions_pair_each_state_with_its_successor_within_an_episode(dataset):
+    path, episodes = dataset
+    demos = load_demonstrations(path, ENV_ID)
+    everything = demos.transitions(("success", "object_fail", "stack_fail", "timeout", "out_of_bounds"))
+    first = episodes[0]
+    n = len(first["actions"])
+    np.testing.assert_array_equal(everything["observations"]["tokens"][:n], first["tokens"][:-1])
+    np.testing.assert_array_equal(everything["next_observations"]["tokens"][:n], first["tokens"][1:])
+    np.testing.assert_array_equal(everything["l_next"][:n], first["l_x"].astype(np.float32))
+    assert everything["terminated"][n - 1] == float(first["terminations"][-1])
+    # the next episode starts at its own reset observation, not at the previous episode's end
+    np.testing.assert_array_equal(everything["observations"]["tokens"][n], episodes[1]["tokens"][0])
+    successes = demos.transitions()
+    assert len(successes["actions"]) == sum(len(e["actions"]) for e in episodes if e["outcome"] == "success")
+
+
+def _copy_with_meta(path, tmp_path, **changes):
+    copy = tmp_path / "copy"
+    copy.mkdir()
+    (copy / "episodes.npz").write_bytes((path / "episodes.npz").read_bytes())
+    meta = json.loads((path / "dataset.json").read_text())
+    meta.update(changes)
+    (copy / "dataset.json").write_text(json.dumps(meta))
+    return copy
+
+
+def test_a_dataset_of_another_env_version_or_layout_is_refused(dataset, tmp_path):
+    path, _ = dataset
+    with pytest.raises(DemonstrationError, match="recorded on 'VLTSafe/RandomConst-N2-v0'.*'VLTSafe/RandomConst-N2-v1'"):
+        load_demonstrations(path, "VLTSafe/RandomConst-N2-v1")
+    other_layout = _copy_with_meta(path, tmp_path, layout={"n_tokens": 9, "n_features": 18, "feature_names": []})
+    with pytest.raises(DemonstrationError, match="token layout"):
+        load_demonstrations(other_layout, ENV_ID)
+
+
+def test_a_changed_or_missing_dataset_is_refused(dataset, tmp_path):
+    path, _ = dataset
+    tampered = _copy_with_meta(path, tmp_path, episodes_sha256="0" * 64)
+    with pytest.raises(DemonstrationError, match="does not match the hash"):
+        load_demonstrations(tampered, ENV_ID)
+    with pytest.raises(FileNotFoundError, match="nope"):
+        load_demonstrations(tmp_path / "nope", ENV_ID)
+    with pytest.raises(DemonstrationError, match="no dataset.json"):
+        load_demonstrations(tmp_path, ENV_ID)
+
+
+# --- bad input before anything is written ------------------------------------------------------
+
+def test_a_demonstration_share_outside_the_unit_interval_is_refused():
+    with pytest.raises(ValueError, match="demo_share must lie in \\[0, 1\\], got 1.5"):
+        dataclasses.replace(TOY, demo_share=1.5, demo_episodes=3)
+    with pytest.raises(ValueError, match="need demonstrations"):
+        dataclasses.replace(TOY, demo_share=0.5)
+
+
+def test_a_missing_demonstrations_folder_stops_the_run_before_it_writes(tmp_path, capsys):
+    out = tmp_path / "run"
+    config = dataclasses.replace(TOY, demo_share=0.25, demonstrations=str(tmp_path / "missing"))
+    with pytest.raises(FileNotFoundError, match="missing"):
+        train(config, out, progress_bar=False)
+    assert not out.exists()
+    code = main(["--method", "vltsafe", "--preset", "cpu", "--out", str(out), "--demonstrations",
+                 str(tmp_path / "missing")])
+    assert code == 2 and "missing" in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_a_dataset_of_another_env_stops_the_run_before_it_writes(dataset, tmp_path):
+    path, _ = dataset
+    out = tmp_path / "run"
+    config = dataclasses.replace(TOY, demo_share=0.25, demonstrations=str(path))
+    with pytest.raises(DemonstrationError, match="recorded on 'VLTSafe/RandomConst-N2-v0'"):
+        train(config, out, progress_bar=False)
+    assert not out.exists()
+
+
+# --- the algorithm -----------------------------------------------------------------------------
+
+def _toy_buffer(env, n, action):
+    obs = {"state": np.random.default_rng(0).uniform(-1, 1, (n, 2)).astype(np.float32)}
+    return ReachAvoidReplayBuffer.from_transitions(
+        env.observation_space, env.action_space, obs, obs, np.full((n, 1), action, np.float32),
+        np.full(n, -0.1, np.float32), np.full(n, 0.1, np.float32), np.zeros(n, np.float32), device="cpu")
+
+
+def _toy_model(**overrides):
+    from vltsafe_bench.algos.toy import PointReachAvoidEnv
+
+    env = PointReachAvoidEnv()
+    model = train_module.make_model(dataclasses.replace(TOY, **overrides), env)
+    model.set_logger(configure(None, []))
+    return model, env
+
+
+def test_batches_take_the_demonstration_share_from_the_demonstrations():
+    model, env = _toy_model(demo_share=0.25, demo_episodes=1)
+    model.replay_buffer = _toy_buffer(env, 50, -0.5)
+    model.set_demonstrations(_toy_buffer(env, 50, 0.5))
+    batch, n_demo = model._sample(16)
+    assert n_demo == 4
+    assert batch.actions[:12].flatten().tolist() == [-0.5] * 12
+    assert batch.actions[12:].flatten().tolist() == [0.5] * 4
+
+
+def test_pretraining_clones_the_demonstrated_action():
+    model, env = _toy_model(demo_share=0.25, demo_episodes=1, learning_rate=3e-3, min_learning_rate=None)
+    model.set_demonstrations(_toy_buffer(env, 64, 0.6))
+    obs = {"state": torch.zeros(8, 2)}
+    before = model.actor(obs).detach()
+    model.pretrain(actor_steps=300, critic_steps=10, batch_size=32)
+    after = model.actor(obs).detach()
+    assert (after - 0.6).abs().max() < 0.05 < (before - 0.6).abs().max()
+    # the targets start from the pre-trained networks
+    assert torch.equal(model.actor_target(obs), model.actor(obs))
+
+
+class Saturate(BaseCallback):
+    """Drives the actor's last layer onto the tanh plateau before training."""
+
+    def _on_training_start(self) -> None:
+        with torch.no_grad():
+            self.model.actor.mu[-2].bias.fill_(50.0)
+
+    def _on_step(self) -> bool:
+        return True
+
+
+def test_a_saturated_actor_is_detected_and_reported(tmp_path, capsys):
+    train(TOY, tmp_path / "ok", progress_bar=False)
+    healthy = json.loads((tmp_path / "ok" / "evaluations.json").read_text())
+    assert healthy and not any(h["saturation"]["saturated"] for h in healthy)
+    assert "saturated" not in capsys.readouterr().err
+
+    train(TOY, tmp_path / "bad", progress_bar=False, extra_callbacks=[Saturate()])
+    history = json.loads((tmp_path / "bad" / "evaluations.json").read_text())
+    assert history[0]["saturation"]["saturated"]
+    assert history[0]["saturation"]["share_at_bound"] == 1.0
+    assert history[0]["actions_at_bound"] == 1.0
+    assert "warning: the actor is saturated at step 100" in capsys.readouterr().err
