@@ -6,7 +6,8 @@ The same networks as ``baselines/vltsafe.py``; every real token attends to every
 Presets mirror ``baselines/vltsafe.py`` so that the two differ only in the mask:
 
 - ``paper``: REFERENCE §6 / App. Table 2; needs a GPU (about a week on 2 CPU cores).
-- ``cpu``: about two hours on 2 CPU cores (transformer 64 wide, batch 64, one update per 2 env steps, 150 k env steps).
+- ``cpu``: demonstration-seeded, under two hours on 2 CPU cores; the same recipe as VLTSafe's
+  ``cpu`` preset (see ``baselines/vltsafe.py``).
 - ``smoke``: a few hundred steps.
 
 Run: ``vltsafe-bench train --method nomask --preset cpu --out runs/nomask-cpu-s0 --seed 0``.
@@ -14,7 +15,7 @@ Run: ``vltsafe-bench train --method nomask --preset cpu --out runs/nomask-cpu-s0
 import sys
 
 from vltsafe_bench.policies import TransformerConfig
-from vltsafe_bench.train import TrainConfig, main
+from vltsafe_bench.train import DEMO_SEEDED, TrainConfig, main
 
 METHOD = "nomask"
 POLICY = "NoMaskPolicy"
@@ -25,18 +26,20 @@ PRESETS: dict[str, TrainConfig] = {
     "cpu": TrainConfig(
         policy=POLICY,
         transformer=TransformerConfig(attention="full", n_embd=64, ff_hidden=128),
-        total_steps=150_000,
+        **DEMO_SEEDED,
+        total_steps=120_000,
         batch_size=64,
-        learning_rate=3e-4,
-        min_learning_rate=3e-5,
-        start_steps=5_000,
-        update_after=2_000,
+        learning_rate=1e-4,
+        min_learning_rate=1e-5,
+        pretrain_learning_rate=3e-4,
+        start_steps=0,
+        update_after=1_000,
         update_every=50,
         updates_per_round=25,
-        buffer_size=250_000,
-        eval_every=25_000,
-        eval_episodes=40,
-        checkpoint_every=25_000,
+        buffer_size=150_000,
+        eval_every=20_000,
+        eval_episodes=100,
+        checkpoint_every=20_000,
         n_threads=1,  # 2 threads on a busy 2-core machine: 3-10x slower updates (measured)
     ),
     "smoke": TrainConfig(

@@ -10,11 +10,24 @@ Presets (``TrainConfig`` defaults are the paper's recipe, so each preset states 
 - ``paper``: REFERENCE §6 / App. Table 2 (batch 200, AdamW 1e-4, 3 M steps, 50 updates every 50
   steps). On this project's 2-core CPU one update costs 0.2-0.6 s, so 3 M updates take about a
   week: run it on a GPU (``device="auto"`` picks one).
-- ``cpu``: about two hours on this project's 2-core CPU. The same algorithm with a transformer
-  half as wide (128 -> 64 embedding, feed-forward 128), batch 64, one update per 2 env steps,
-  150 k env steps (75 k updates). A training run here went at 21-22 env+learner steps/s (one
-  update took 41-79 ms in separate measurements on this VM), so 150 k steps take about
-  1 h 55 min. The replay buffer (250 k) holds the whole run.
+- ``cpu``: demonstration-seeded, under two hours on this project's 2-core CPU. The same
+  networks with a transformer half as wide (128 -> 64 embedding, feed-forward 128), batch 64,
+  one update per 2 env steps, 120 k env steps (60 k updates), and the demonstration recipe
+  ``vltsafe_bench.train.DEMO_SEEDED``, whose docstring gives each value and why:
+
+  1. 500 episodes of the privileged planner (the ``planner`` method) on training-range seeds,
+     collected into ``<out>/demonstrations/`` on two worker processes;
+  2. behaviour cloning of their successful episodes (8 k steps at lr 3e-4), then the critic
+     pre-trained with the reach-avoid backup under the cloned actor (4 k steps);
+  3. DDPG with a quarter of every batch from the demonstrations, Q-filtered cloning in the
+     actor's loss, a small penalty on the actor's pre-tanh outputs against saturation, no
+     random-action phase (the cloned actor explores, with the usual 0.1 noise), and the paper's
+     learning rate 1e-4 decaying to 1e-5, which fine-tunes without undoing the cloning;
+  4. a check of 100 training-range episodes right after pre-training and every 20 k steps;
+     ``best.zip`` is the best check.
+
+  An earlier run here went at 21-22 env+learner steps/s for one update per 2 env steps, so the
+  120 k steps take about 1 h 35 min, plus a few minutes of demonstrations and pre-training.
 - ``smoke``: a few hundred steps, for tests and for checking an installation.
 
 Run: ``vltsafe-bench train --method vltsafe --preset cpu --out runs/vltsafe-cpu-s0 --seed 0``

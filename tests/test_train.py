@@ -160,3 +160,24 @@ def test_progress_line_for_runs_without_a_terminal():
 
     assert progress_line(25_000, 250_000, 600.0, 24_000) == "train: 25,000/250,000 steps (10%), 40.0 steps/s, 1h34m left"
     assert progress_line(0, 100, 0.0, 0) == "train: 0/100 steps (0%), 0.0 steps/s, time left unknown"
+
+
+def test_an_interrupted_checkpoint_swap_still_resumes_from_a_complete_checkpoint(tmp_path):
+    import shutil
+
+    from vltsafe_bench.train import complete_checkpoint
+
+    with pytest.raises(KeyboardInterrupt):
+        train(TOY, tmp_path, progress_bar=False, extra_callbacks=[Interrupt(at=250)])
+    checkpoint = tmp_path / "checkpoint"
+    saved = _state(tmp_path)["num_timesteps"]
+    # killed after the old checkpoint was moved aside and before the new one took its place
+    shutil.copytree(checkpoint, tmp_path / "checkpoint.new")
+    previous = checkpoint.rename(tmp_path / "checkpoint.old")
+    assert complete_checkpoint(checkpoint) == tmp_path / "checkpoint.new"
+    # killed while the new checkpoint was being written: it has no state.json yet
+    (tmp_path / "checkpoint.new" / "state.json").unlink()
+    assert complete_checkpoint(checkpoint) == previous
+    train(TOY, tmp_path, resume=True, progress_bar=False)
+    assert _state(tmp_path)["num_timesteps"] == TOY.total_steps > saved
+    assert not (tmp_path / "checkpoint.new").exists() and not (tmp_path / "checkpoint.old").exists()
