@@ -1,4 +1,4 @@
-"""numpy-only maths of the benchmark: token layout, geometry, margins, outcomes.
+"""numpy-only maths of the benchmark: token layout, geometry, margins, outcomes, observations.
 
 Nothing here imports mujoco or torch, so margins can be recomputed offline.
 """
@@ -22,10 +22,13 @@ from vltsafe_bench.core.margins import (
 from vltsafe_bench.core.outcomes import (
     ENV_BOUNDS_HIGH,
     ENV_BOUNDS_LOW,
+    ON_VIOLATION,
     OUTCOMES,
     classify,
+    episode_ends,
     inside_workspace,
 )
+from vltsafe_bench.core.observations import STATE_HIGH, STATE_LOW, STATE_SIZE, state_vector, token_one_hots
 from vltsafe_bench.core.tokens import build_tokens, observed_types_from_tokens
 
 __all__ = [
@@ -51,8 +54,16 @@ __all__ = [
     "ENV_BOUNDS_LOW",
     "ENV_BOUNDS_HIGH",
     "OUTCOMES",
+    "ON_VIOLATION",
     "inside_workspace",
     "classify",
+    "episode_ends",
+    # other observation modes
+    "STATE_SIZE",
+    "STATE_LOW",
+    "STATE_HIGH",
+    "state_vector",
+    "token_one_hots",
     # tokens
     "build_tokens",
     "observed_types_from_tokens",

@@ -16,6 +16,12 @@ Differences from the reference (REFERENCE.md §5.2), both deliberate: a violatio
 as reaching the goal counts as the violation (safety first; the reference let ``success``
 overwrite it), and a violation outranks leaving the workspace. As in the reference, the stack
 failure wins when the stack and an object fail together.
+
+Whether a step ends the episode is :func:`episode_ends`: under the benchmark protocol
+(``on_violation="terminate"``) every outcome but ``running`` does; with
+``on_violation="continue"`` a violation alone does not (``stack_fail`` / ``object_fail`` then
+label the step, not the episode), while success, leaving the workspace (even on a violating
+step) and an instability still do.
 """
 from __future__ import annotations
 
@@ -26,7 +32,8 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike
 
-__all__ = ["ENV_BOUNDS_LOW", "ENV_BOUNDS_HIGH", "OUTCOMES", "inside_workspace", "classify"]
+__all__ = ["ENV_BOUNDS_LOW", "ENV_BOUNDS_HIGH", "OUTCOMES", "ON_VIOLATION", "VIOLATION_OUTCOMES",
+           "inside_workspace", "classify", "episode_ends"]
 
 ENV_BOUNDS_LOW = np.array([-0.69, 0.2, -0.2])
 """Lower corner (m, world frame) of the workspace the EE and both boxes must stay in."""
@@ -38,6 +45,9 @@ ENV_BOUNDS_HIGH.flags.writeable = False
 OUTCOMES: tuple[str, ...] = (
     "running", "success", "stack_fail", "object_fail", "out_of_bounds", "sim_unstable"
 )
+VIOLATION_OUTCOMES: tuple[str, ...] = ("stack_fail", "object_fail")
+ON_VIOLATION: tuple[str, ...] = ("terminate", "continue")
+"""What a violation does to the episode: end it (the benchmark protocol) or not (cost mode)."""
 
 
 def inside_workspace(points: ArrayLike) -> bool:
@@ -107,3 +117,23 @@ def classify(
     if l_x > 0.0:
         return "success", ""
     return "running", ""
+
+
+def episode_ends(outcome: str, in_workspace: bool, on_violation: str = "terminate") -> bool:
+    """Whether a step with this :func:`classify` outcome ends (``terminated``) the episode.
+
+    Args:
+        outcome: the step's outcome, an entry of ``OUTCOMES``.
+        in_workspace: result of :func:`inside_workspace` for the step (a violating step hides
+            leaving the workspace in its outcome, by the precedence above).
+        on_violation: ``"terminate"`` (every outcome but ``running`` ends the episode) or
+            ``"continue"`` (``stack_fail`` and ``object_fail`` end it only outside the
+            workspace).
+    """
+    if on_violation == "terminate":
+        return outcome != "running"
+    if on_violation != "continue":
+        raise ValueError(f"unknown on_violation {on_violation!r}; valid choices: {', '.join(ON_VIOLATION)}")
+    if outcome in VIOLATION_OUTCOMES:
+        return not in_workspace
+    return outcome != "running"

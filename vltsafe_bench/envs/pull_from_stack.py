@@ -37,6 +37,15 @@ the episode's slot order (a fresh random permutation every episode unless `objec
 | 9–15     | one-hot: ee, bottom_box, top_box, no_contact, soft_contact, any_contact, no_over (observed type) | – |
 | 16–17    | one-hot target: bottom_goal, top_goal (on every real token)               | –    |
 
+Other observations, chosen by `obs_mode` (as ManiSkill's `obs_mode`), all derived from these
+tokens (`vltsafe_bench.core.observations`):
+
+| obs_mode           | space                                                                  |
+|--------------------|------------------------------------------------------------------------|
+| "tokens" (default) | the Dict above                                                         |
+| "state"            | `Box(STATE_LOW, STATE_HIGH, (323,), float32)`: the tokens row by row, each feature clipped into finite bounds (position x ∈ [−1.5, 1.5], y ∈ [−0.8, 2.0], z ∈ [−1.0, 1.5] m; velocity ±5 m/s; half-extents [0, 0.25] m; one-hots [0, 1]), then `token_mask` |
+| "rgb"              | `Dict(image=Box(0, 255, (height, width, 3), uint8), one_hots=Box(0, 1, (17, 9), float32), token_mask)`: the `camera_name` picture, and features 9–17 (role / constraint and target one-hots) of every token row, so that a pixel policy is still told the constraints and the goal |
+
 ## Margins (metres, positive is good; `vltsafe_bench.core.margins`)
 
 Computed on the state of the observation returned:
@@ -67,6 +76,13 @@ end-effector or a box leaves x ∈ (−0.69, 0.69), y ∈ (0.2, 0.99), z ∈ (�
 physics instability (non-finite state or a MuJoCo bad-state warning; the last valid
 observation is returned). Truncation at 300 steps comes from the `TimeLimit` wrapper.
 
+With `on_violation="continue"` (for safe-RL methods that learn from a per-step cost) a
+violation does not end the episode: it goes on, each violating step with `cost = 1.0`, and
+ends on success (`l_x > 0` with no violation on that step; earlier violations do not prevent
+it), on leaving the workspace (also on a violating step), on an instability, or at the time
+limit. `outcome` then labels the step, not the episode: a violating step reads `stack_fail` or
+`object_fail` with `terminated=False`. Benchmark results use the default, `"terminate"`.
+
 ## Info
 
 `l_x`, `g_x`, `g_stack` (float), `g_objects` (float32 (14,), +inf on padding),
@@ -74,12 +90,30 @@ observation is returned). Truncation at 300 steps comes from the `TimeLimit` wra
 `target`, `cost` (1.0 if `g_x < 0`), `is_success`, `outcome` (running, success, stack_fail,
 object_fail, out_of_bounds, sim_unstable), `violated` ("stack", an object name or "").
 
+Which constraints this step violates, and by how much (the same keys in both `on_violation`
+modes; all zero on a step that violates nothing and on a `sim_unstable` step):
+
+| key                 | type                | meaning                                                     |
+|---------------------|---------------------|-------------------------------------------------------------|
+| `violation_stack`   | float               | `max(0, −g_stack)`, m                                       |
+| `violation_objects` | float32 (14,)       | `max(0, −g_objects)` per slot (0 on padding): m for no_contact / no_over, m/s of excess relative speed for soft_contact |
+| `violation_steps`   | int                 | steps of this episode so far with `cost = 1.0`, this one included (0 at reset): the episode's summed cost |
+
+`vltsafe_bench.envs.safety.violations(info)` turns them into a dict name → amount ("stack" and
+object names).
+
 ## Arguments
 
 - `domain`: "AllFragileConst" | "FixedConst" | "RandomConst" (default).
 - `n_objects`: 2..14 (default 6). Default objects: a random subset of the six training kinds
   (n ≤ 6); beyond six, further copies of the training kinds (suffix `_1`, `_2`).
-- `render_mode`: None | "rgb_array" (256×256 front camera).
+- `render_mode`: None | "rgb_array" (the `camera_name` picture, `width` × `height`).
+- `obs_mode`: "tokens" (default) | "state" | "rgb" (see Observation space).
+- `on_violation`: "terminate" (default, the benchmark protocol: the first violation ends the
+  episode) | "continue" (the episode goes on with a cost on every violating step; see Episode
+  end).
+- `width`, `height`: pixels of `render()` and of the "rgb" observation (default 256 × 256).
+- `camera_name`: "front" (default) | "side".
 - `uncrowded`: also reject starts that crowd the slide path or put clutter in the goal
   (the reference's `reset_uncrowded`; default False as in its released config).
 - `physics`: a `SceneOptions` or dict (box masses in kg, box friction).
@@ -89,6 +123,10 @@ object_fail, out_of_bounds, sim_unstable), `violated` ("stack", an object name o
 ## Version history
 
 - v0: first release.
+- v0 (same dynamics, margins and default results): keyword arguments `obs_mode`, `on_violation`,
+  `width`, `height`, `camera_name`, and the info keys `violation_stack`, `violation_objects`,
+  `violation_steps`. Their defaults keep the behaviour of the first release: token
+  observations, the episode ends on the first violation, a 256 × 256 front-camera render.
 """
 from __future__ import annotations
 
@@ -102,11 +140,12 @@ from gymnasium import spaces
 from vltsafe_bench import domains
 from vltsafe_bench.core import features as F
 from vltsafe_bench.core.margins import GOAL_REGIONS, constraint_codes, object_margins, stack_region, target_margin
-from vltsafe_bench.core.outcomes import classify, inside_workspace
+from vltsafe_bench.core.observations import N_ONE_HOTS, STATE_HIGH, STATE_LOW, state_vector, token_one_hots
+from vltsafe_bench.core.outcomes import ON_VIOLATION, classify, episode_ends, inside_workspace
 from vltsafe_bench.core.placement import sample_placement
 from vltsafe_bench.core.tokens import build_tokens
 from vltsafe_bench.sim.objects import TRAINING_KINDS, object_kind
-from vltsafe_bench.sim.scene import SceneOptions
+from vltsafe_bench.sim.scene import CAMERAS, SceneOptions
 from vltsafe_bench.sim.simulator import ACTION_SCALE, SUBSTEPS, Simulator
 
 DT = 0.002 * SUBSTEPS  # s per env step
@@ -119,6 +158,7 @@ START_RESAMPLES = 10
 _INF_PADDING = np.full(F.MAX_OBJECTS, np.inf, dtype=np.float32)
 SIMULATOR_CACHE = 16  # compiled scenes kept per env, one per multiset of object kinds
 RESET_OPTION_KEYS = ("constraint_types", "observed_constraint_types", "target", "objects")
+OBS_MODES = ("tokens", "state", "rgb")
 
 
 def _check_choice(name: str, value, choices) -> None:
@@ -145,6 +185,34 @@ def _types_option(name: str, value, object_names: tuple[str, ...]) -> tuple[str,
     return types
 
 
+def _positive_int(name: str, value) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise ValueError(f"{name} must be a positive integer, got {value!r}")
+    return int(value)
+
+
+def _observation_space(obs_mode: str, width: int, height: int) -> spaces.Space:
+    mask = spaces.Box(0.0, 1.0, (F.N_TOKENS,), np.float32)
+    if obs_mode == "state":
+        return spaces.Box(STATE_LOW, STATE_HIGH, dtype=np.float32)
+    if obs_mode == "rgb":
+        return spaces.Dict({
+            "image": spaces.Box(0, 255, (height, width, 3), np.uint8),
+            "one_hots": spaces.Box(0.0, 1.0, (F.N_TOKENS, N_ONE_HOTS), np.float32),
+            "token_mask": mask,
+        })
+    return spaces.Dict({
+        "tokens": spaces.Box(-np.inf, np.inf, (F.N_TOKENS, F.N_FEATURES), np.float32),
+        "token_mask": mask,
+    })
+
+
+def _copy_observation(observation):
+    if isinstance(observation, np.ndarray):
+        return observation.copy()
+    return {key: value.copy() for key, value in observation.items()}
+
+
 def _scene_options(values: Mapping) -> SceneOptions:
     valid = [f.name for f in dataclasses.fields(SceneOptions)]
     unknown = sorted(set(values) - set(valid))
@@ -168,7 +236,9 @@ class PullFromStackEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": int(round(1 / DT))}
 
     def __init__(self, domain: str = "RandomConst", n_objects: int = 6, render_mode: str | None = None,
-                 uncrowded: bool = False, physics: SceneOptions | Mapping | None = None):
+                 uncrowded: bool = False, physics: SceneOptions | Mapping | None = None, *,
+                 obs_mode: str = "tokens", on_violation: str = "terminate", width: int = 256,
+                 height: int = 256, camera_name: str = "front"):
         domains.check_domain(domain)
         if isinstance(n_objects, bool) or not isinstance(n_objects, (int, np.integer)) \
                 or not F.MIN_OBJECTS <= n_objects <= F.MAX_OBJECTS:
@@ -176,21 +246,27 @@ class PullFromStackEnv(gym.Env):
                              f"got {n_objects!r}")
         if render_mode is not None:
             _check_choice("render_mode", render_mode, self.metadata["render_modes"])
+        _check_choice("obs_mode", obs_mode, OBS_MODES)
+        _check_choice("on_violation", on_violation, ON_VIOLATION)
+        _check_choice("camera_name", camera_name, CAMERAS)
+        self.width, self.height = _positive_int("width", width), _positive_int("height", height)
+        self.camera_name = camera_name
+        self.obs_mode = obs_mode
+        self.on_violation = on_violation
+        self._tokens_mode = obs_mode == "tokens"  # the default path does no work for other modes
         self.domain = domain
         self.n_objects = int(n_objects)
         self.render_mode = render_mode
         self.uncrowded = bool(uncrowded)
         self.physics = physics if isinstance(physics, SceneOptions) else _scene_options(physics or {})
         self.action_space = spaces.Box(-1.0, 1.0, (3,), np.float32)
-        self.observation_space = spaces.Dict({
-            "tokens": spaces.Box(-np.inf, np.inf, (F.N_TOKENS, F.N_FEATURES), np.float32),
-            "token_mask": spaces.Box(0.0, 1.0, (F.N_TOKENS,), np.float32),
-        })
+        self.observation_space = _observation_space(obs_mode, self.width, self.height)
         self._simulators: dict[tuple[str, ...], Simulator] = {}
         # A model to show before the first reset: the training kinds, cycled.
         first_kinds = [TRAINING_KINDS[i % len(TRAINING_KINDS)] for i in range(self.n_objects)]
         self.sim = self._simulator(tuple(sorted(first_kinds)))
         self._episode = None
+        self._violation_steps = 0
 
     # --- MuJoCo handles, as Gymnasium's MuJoCo envs expose them (valid until the next reset).
     @property
@@ -296,7 +372,8 @@ class PullFromStackEnv(gym.Env):
             self._episode = episode
             self._start(episode)
             self._prev_ee = self.sim.ee_position
-            observation, info = self._observe(np.zeros(3))
+            self._violation_steps = 0
+            observation, info, _ = self._observe(np.zeros(3))
             if info["outcome"] == "running":
                 break
         self._last = (observation, info)
@@ -318,16 +395,19 @@ class PullFromStackEnv(gym.Env):
         if not sim.stable():
             # The state is garbage: report the last valid observation (a copy: callers keep them).
             observation, info = self._last
-            observation = {key: value.copy() for key, value in observation.items()}
             info = dict(info, g_objects=info["g_objects"].copy(), outcome="sim_unstable", violated="",
-                        is_success=False)
-            return observation, 0.0, True, False, info
+                        is_success=False, cost=0.0, violation_stack=0.0,
+                        violation_objects=np.zeros(F.MAX_OBJECTS, np.float32))
+            return _copy_observation(observation), 0.0, True, False, info
         ee = sim.ee_position
-        observation, info = self._observe((ee - previous) / DT)
+        observation, info, ended = self._observe((ee - previous) / DT)
+        if info["cost"]:
+            self._violation_steps += 1
+            info["violation_steps"] = self._violation_steps
         self._prev_ee = ee
         self._last = (observation, info)
         reward = min(info["l_x"], info["g_x"])
-        return observation, reward, info["outcome"] != "running", False, info
+        return observation, reward, ended, False, info
 
     def _observe(self, ee_velocity: np.ndarray):
         episode = self._episode
@@ -346,19 +426,31 @@ class PullFromStackEnv(gym.Env):
                                     episode["observed"], episode["target"])
         padded = _INF_PADDING.copy()
         padded[: len(g_objects)] = g_objects
+        cost = 1.0 if g_x < 0 else 0.0
         info = {
             "l_x": l_x, "g_x": g_x, "g_stack": g_stack, "g_objects": padded,
             "constraint_types": episode["types"], "observed_constraint_types": episode["observed"],
             "object_names": episode["names"], "target": episode["target"],
-            "cost": 1.0 if g_x < 0 else 0.0, "is_success": outcome == "success",
+            "cost": cost, "is_success": outcome == "success",
             "outcome": outcome, "violated": violated,
+            # -(+inf) padding gives 0; the arithmetic is skipped on the (usual) safe step
+            "violation_stack": max(-g_stack, 0.0) if cost else 0.0,
+            "violation_objects": np.maximum(-padded, 0.0) if cost else np.zeros(F.MAX_OBJECTS, np.float32),
+            "violation_steps": self._violation_steps,
         }
-        return {"tokens": tokens, "token_mask": mask}, info
+        if self._tokens_mode:
+            observation = {"tokens": tokens, "token_mask": mask}
+        elif self.obs_mode == "state":
+            observation = state_vector(tokens, mask)
+        else:
+            observation = {"image": self.sim.render(self.camera_name, self.width, self.height),
+                           "one_hots": token_one_hots(tokens), "token_mask": mask}
+        return observation, info, episode_ends(outcome, in_workspace, self.on_violation)
 
     def render(self):
         if self.render_mode != "rgb_array":
             return None
-        return self.sim.render("front")
+        return self.sim.render(self.camera_name, self.width, self.height)
 
     def close(self):
         for sim in self._simulators.values():

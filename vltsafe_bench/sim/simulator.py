@@ -266,6 +266,9 @@ class Simulator:
             raise ValueError(f"unknown camera {camera!r}; valid cameras: {', '.join(scene.CAMERAS)}")
         if self.renderer is None or (self.renderer.width, self.renderer.height) != (width, height):
             self.close_renderer()
+            # The offscreen buffer (640x480 by default) bounds the picture; only drawing reads it.
+            visual = self.model.vis.global_
+            visual.offwidth, visual.offheight = max(visual.offwidth, width), max(visual.offheight, height)
             self.renderer = mujoco.Renderer(self.model, height=height, width=width)
         self.renderer.update_scene(self.data, camera=camera)
         return self.renderer.render()
