@@ -6,6 +6,7 @@ from vltsafe_bench.core.outcomes import (
     ENV_BOUNDS_LOW,
     OUTCOMES,
     classify,
+    episode_ends,
     inside_workspace,
 )
 
@@ -72,3 +73,24 @@ def test_classify_padding():
         classify(-0.5, 0.02, not_padding, NAMES, True, True)
     with pytest.raises(ValueError, match="2 entries for 3"):
         classify(-0.5, 0.02, padded[:2], NAMES, True, True)
+
+
+@pytest.mark.parametrize("outcome, in_workspace, terminate, cont", [
+    ("running", True, False, False),
+    ("success", True, True, True),
+    ("stack_fail", True, True, False),
+    ("object_fail", True, True, False),
+    ("stack_fail", False, True, True),  # a violating step that also left the workspace
+    ("object_fail", False, True, True),
+    ("out_of_bounds", False, True, True),
+    ("sim_unstable", True, True, True),
+])
+def test_episode_ends_by_on_violation(outcome, in_workspace, terminate, cont):
+    assert episode_ends(outcome, in_workspace) is terminate
+    assert episode_ends(outcome, in_workspace, "terminate") is terminate
+    assert episode_ends(outcome, in_workspace, "continue") is cont
+
+
+def test_episode_ends_rejects_unknown_mode():
+    with pytest.raises(ValueError, match="unknown on_violation 'stop'; valid choices: terminate, continue"):
+        episode_ends("running", True, "stop")

@@ -384,6 +384,10 @@ def evaluate(
         an :class:`Evaluation`: records in the order of ``seeds`` and the run record.
     """
     env_config = resolve_env(env)
+    if env_config.kwargs.get("on_violation", "terminate") != "terminate":
+        # Records score the episode by its last outcome, which in cost mode labels only a step.
+        raise ValueError(f"evaluation follows the benchmark protocol, on_violation='terminate'; "
+                         f"got on_violation={env_config.kwargs['on_violation']!r}")
     if seeds is None:
         if env_config.domain is None or env_config.n_objects is None:
             raise ValueError(f"env {env_config.id!r} defines no cell (domain, n_objects); pass seeds explicitly")
