@@ -40,6 +40,9 @@ def _evaluate_parser() -> argparse.ArgumentParser:
     p.add_argument("--record-seed", type=int, help="seed of the recorded episode (default: the first seed)")
     p.add_argument("--record-steps", type=int, help="cut the recorded episode after this many steps")
     p.add_argument("--record-only", action="store_true", help="only write the video, no evaluation")
+    p.add_argument("--record-fps", type=float, default=20.0,
+                   help="playback frames per second (default 20; the env runs at 100 steps/s)")
+    p.add_argument("--record-camera", default="front", help="camera of the video: front (default) or side")
     p.add_argument("--no-progress", action="store_true")
     return p
 
@@ -91,11 +94,14 @@ def _cmd_evaluate(argv: list[str]) -> int:
     seeds = [int(s) for s in args.seeds.split(",")] if args.seeds else None
     if args.record:
         from vltsafe_bench.eval.seeds import eval_seeds
-        from vltsafe_bench.eval.video import record_rollout
+        from vltsafe_bench.eval.video import check_video_path, record_rollout
+
+        check_video_path(args.record, args.record_fps)  # before the policy loads and frames render
 
         seed = args.record_seed if args.record_seed is not None else \
             (seeds[0] if seeds else eval_seeds(env.domain, env.n_objects)[0])
-        path, record = record_rollout(spec, env, seed, args.record, max_steps=args.record_steps)
+        path, record = record_rollout(spec, env, seed, args.record, fps=args.record_fps,
+                                      max_steps=args.record_steps, camera_name=args.record_camera)
         print(f"wrote {path}: seed {seed}, {record.outcome} after {record.length} steps")
         if args.record_only:
             return 0
