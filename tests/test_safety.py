@@ -159,3 +159,19 @@ def test_example_trains_a_few_hundred_steps(tmp_path, algo, obs_mode):
     out = _run_example(tmp_path, "--steps", "300", "--algo", algo, "--obs-mode", obs_mode, "--eval-episodes", "2")
     assert out.returncode == 0, out.stderr
     assert out.stdout.count("violating steps") == 2 and "mean over 2" in out.stdout
+
+
+@pytest.mark.parametrize("obs_mode", ["tokens", "state"])
+def test_blow_up_after_violations_costs_nothing_and_keeps_the_count(obs_mode):
+    env = make(obs_mode=obs_mode)
+    env.reset(seed=3)
+    for _ in range(40):
+        obs, _, _, _, info = env.step(LIFT)
+    count = info["violation_steps"]
+    assert info["cost"] == 1.0 and count > 0
+    env.unwrapped.data.qvel[:] = 1e12
+    unstable_obs, reward, terminated, truncated, info = env.step(np.zeros(3))
+    assert terminated and info["outcome"] == "sim_unstable" and np.isfinite(reward)
+    assert info["cost"] == 0.0 and info["violation_stack"] == 0.0 and not info["violation_objects"].any()
+    assert info["violation_steps"] == count and violations(info) == {}
+    assert env.observation_space.contains(unstable_obs)

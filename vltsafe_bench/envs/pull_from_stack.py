@@ -44,7 +44,7 @@ tokens (`vltsafe_bench.core.observations`):
 |--------------------|------------------------------------------------------------------------|
 | "tokens" (default) | the Dict above                                                         |
 | "state"            | `Box(STATE_LOW, STATE_HIGH, (323,), float32)`: the tokens row by row, each feature clipped into finite bounds (position x ∈ [−1.5, 1.5], y ∈ [−0.8, 2.0], z ∈ [−1.0, 1.5] m; velocity ±5 m/s; half-extents [0, 0.25] m; one-hots [0, 1]), then `token_mask` |
-| "rgb"              | `Dict(image=Box(0, 255, (height, width, 3), uint8), one_hots=Box(0, 1, (17, 9), float32), token_mask)`: the `camera_name` picture, and features 9–17 (role / constraint and target one-hots) of every token row, so that a pixel policy is still told the constraints and the goal |
+| "rgb"              | `Dict(image=Box(0, 255, (height, width, 3), uint8), one_hots=Box(0, 1, (17, 9), float32), token_mask)`: the `camera_name` picture, and features 9–17 (role / constraint and target one-hots) of every token row, so that a pixel policy is still told the constraints and the goal (rendered every step and at reset: far slower than physics on a CPU) |
 
 ## Margins (metres, positive is good; `vltsafe_bench.core.margins`)
 
