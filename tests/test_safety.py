@@ -70,6 +70,7 @@ def test_continue_mode_names_violated_objects_with_their_amounts():
             break
     assert object_steps, "no object violation in 4 scripted AllFragileConst-14 episodes"
     for info in object_steps:
+        assert info["violation_objects"].dtype == np.float32 and info["violation_objects"].shape == (14,)
         named = violations(info)
         for slot, name in enumerate(info["object_names"]):
             amount = float(info["violation_objects"][slot])

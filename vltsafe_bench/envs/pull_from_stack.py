@@ -253,7 +253,7 @@ class PullFromStackEnv(gym.Env):
         self.camera_name = camera_name
         self.obs_mode = obs_mode
         self.on_violation = on_violation
-        self._tokens_mode = obs_mode == "tokens"  # the default path does no work for other modes
+        self._tokens_mode = obs_mode == "tokens"  # one test per step keeps the default path as it was
         self.domain = domain
         self.n_objects = int(n_objects)
         self.render_mode = render_mode
