@@ -29,7 +29,7 @@ __all__ = ["METHODS", "LEARNED_METHODS", "Policy", "PolicySpec", "load_policy", 
            "resolve_callable", "training_info"]
 
 LEARNED_METHODS: tuple[str, ...] = ("mlp", "nomask", "vltsafe")
-METHODS: tuple[str, ...] = ("scripted", *LEARNED_METHODS)
+METHODS: tuple[str, ...] = ("scripted", "planner", *LEARNED_METHODS)
 _POLICY_CLASS = {"mlp": "MlpPolicy", "nomask": "NoMaskPolicy", "vltsafe": "VLTSafePolicy"}
 
 
@@ -90,6 +90,12 @@ def load_policy(method: str, checkpoint: str | os.PathLike | None = None, device
         except ImportError as error:
             raise ImportError(f"method 'scripted' needs vltsafe_bench.scripted.ScriptedPullController: {error}") from error
         return ScriptedPullController()
+    if method == "planner":
+        if checkpoint is not None:
+            raise ValueError("method 'planner' takes no checkpoint")
+        from vltsafe_bench.planner import PlannerPolicy
+
+        return PlannerPolicy()
     path = resolve_checkpoint(checkpoint, method)
     try:
         from vltsafe_bench.algos import ReachAvoidDDPG
