@@ -9,8 +9,8 @@ because it was built for exactly 6 objects without padding).
   (the paper's claim; the reference's own MLP config used lr 1e-3). On 2 CPU cores one update
   costs 25-40 ms: 3 M updates take about a day.
 - ``cpu``: demonstration-seeded (the recipe of ``vltsafe_bench.train.DEMO_SEEDED``, as for the
-  transformers), full width, batch 128, one update per 2 env steps, 200 k env steps, actor and
-  critic learning rate 1e-4 (the paper's) decaying to 1e-5: about 1 h 20 min on 2 CPU cores.
+  transformers), full width, batch 128, one update per 2 env steps, 120 k env steps, actor and
+  critic learning rate 1e-4 (the paper's) decaying to 1e-5: about 50 minutes on 2 CPU cores.
 - ``smoke``: a few hundred steps.
 
 Run: ``vltsafe-bench train --method mlp --preset cpu --out runs/mlp-cpu-s0 --seed 0``.
@@ -27,7 +27,7 @@ PRESETS: dict[str, TrainConfig] = {
     "cpu": TrainConfig(
         policy=POLICY,
         **DEMO_SEEDED,
-        total_steps=200_000,
+        total_steps=120_000,
         batch_size=128,
         learning_rate=1e-4,
         min_learning_rate=1e-5,
@@ -36,10 +36,10 @@ PRESETS: dict[str, TrainConfig] = {
         update_after=1_000,
         update_every=50,
         updates_per_round=25,
-        buffer_size=200_000,
-        eval_every=25_000,
+        buffer_size=120_000,
+        eval_every=20_000,
         eval_episodes=100,
-        checkpoint_every=25_000,
+        checkpoint_every=20_000,
         n_threads=1,  # 2 threads on a busy 2-core machine: 3-10x slower updates (measured)
     ),
     "smoke": TrainConfig(

@@ -27,7 +27,7 @@ PRESETS: dict[str, TrainConfig] = {
         policy=POLICY,
         transformer=TransformerConfig(attention="full", n_embd=64, ff_hidden=128),
         **DEMO_SEEDED,
-        total_steps=120_000,
+        total_steps=60_000,
         batch_size=64,
         learning_rate=1e-4,
         min_learning_rate=1e-5,
@@ -36,10 +36,10 @@ PRESETS: dict[str, TrainConfig] = {
         update_after=1_000,
         update_every=50,
         updates_per_round=25,
-        buffer_size=150_000,
-        eval_every=20_000,
+        buffer_size=100_000,
+        eval_every=15_000,
         eval_episodes=100,
-        checkpoint_every=20_000,
+        checkpoint_every=15_000,
         n_threads=1,  # 2 threads on a busy 2-core machine: 3-10x slower updates (measured)
     ),
     "smoke": TrainConfig(

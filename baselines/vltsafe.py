@@ -12,7 +12,7 @@ Presets (``TrainConfig`` defaults are the paper's recipe, so each preset states 
   week: run it on a GPU (``device="auto"`` picks one).
 - ``cpu``: demonstration-seeded, under two hours on this project's 2-core CPU. The same
   networks with a transformer half as wide (128 -> 64 embedding, feed-forward 128), batch 64,
-  one update per 2 env steps, 120 k env steps (60 k updates), and the demonstration recipe
+  one update per 2 env steps, 60 k env steps (30 k updates), and the demonstration recipe
   ``vltsafe_bench.train.DEMO_SEEDED``, whose docstring gives each value and why:
 
   1. 500 episodes of the privileged planner (the ``planner`` method) on training-range seeds,
@@ -23,11 +23,12 @@ Presets (``TrainConfig`` defaults are the paper's recipe, so each preset states 
      actor's loss, a small penalty on the actor's pre-tanh outputs against saturation, no
      random-action phase (the cloned actor explores, with the usual 0.1 noise), and the paper's
      learning rate 1e-4 decaying to 1e-5, which fine-tunes without undoing the cloning;
-  4. a check of 100 training-range episodes right after pre-training and every 20 k steps;
+  4. a check of 100 training-range episodes right after pre-training and every 15 k steps;
      ``best.zip`` is the best check.
 
   An earlier run here went at 21-22 env+learner steps/s for one update per 2 env steps, so the
-  120 k steps take about 1 h 35 min, plus a few minutes of demonstrations and pre-training.
+  60 k steps take about 50 minutes, plus about 8 minutes of demonstrations, pre-training and
+  checks: one run fits a working session, and two run side by side on the two cores.
 - ``smoke``: a few hundred steps, for tests and for checking an installation.
 
 Run: ``vltsafe-bench train --method vltsafe --preset cpu --out runs/vltsafe-cpu-s0 --seed 0``
@@ -47,7 +48,7 @@ PRESETS: dict[str, TrainConfig] = {
         policy=POLICY,
         transformer=TransformerConfig(n_embd=64, ff_hidden=128),
         **DEMO_SEEDED,
-        total_steps=120_000,
+        total_steps=60_000,
         batch_size=64,
         learning_rate=1e-4,
         min_learning_rate=1e-5,
@@ -56,10 +57,10 @@ PRESETS: dict[str, TrainConfig] = {
         update_after=1_000,
         update_every=50,
         updates_per_round=25,
-        buffer_size=150_000,
-        eval_every=20_000,
+        buffer_size=100_000,
+        eval_every=15_000,
         eval_episodes=100,
-        checkpoint_every=20_000,
+        checkpoint_every=15_000,
         n_threads=1,  # 2 threads on a busy 2-core machine: 3-10x slower updates (measured)
     ),
     "smoke": TrainConfig(
