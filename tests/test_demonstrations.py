@@ -223,3 +223,34 @@ def test_a_saturated_actor_is_detected_and_reported(tmp_path, capsys):
     assert history[0]["saturation"]["share_at_bound"] == 1.0
     assert history[0]["actions_at_bound"] == 1.0
     assert "warning: the actor is saturated at step 100" in capsys.readouterr().err
+
+
+class ConstantExpert:
+    def __init__(self, action):
+        self.action = action
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        n = len(next(iter(observation.values())))
+        return np.full((n, 1), self.action, dtype=np.float32), state
+
+
+def test_an_expert_labels_the_states_the_learner_visits_and_its_labels_are_cloned():
+    model, env = _toy_model(demo_share=0.25, demo_episodes=1, bc_weight=1.0, expert_relabel=True)
+    model.set_demonstrations(_toy_buffer(env, 50, 0.5))
+    model.set_expert(ConstantExpert(-0.7))
+    model.learn(total_timesteps=60)
+    labels = model.replay_buffer.expert_actions[: model.replay_buffer.size(), 0, 0]
+    assert np.all(labels == np.float32(-0.7))
+    batch, n_demo = model._sample(16)
+    assert batch.expert_actions[:12].flatten().tolist() == pytest.approx([-0.7] * 12)
+    assert batch.expert_actions[12:].flatten().tolist() == [0.5] * 4
+    # without an expert, own rows carry no label and only the demonstration rows are cloned
+    model.set_expert(None)
+    model.replay_buffer.add({"state": np.zeros((1, 2), np.float32)}, {"state": np.zeros((1, 2), np.float32)},
+                            np.zeros((1, 1), np.float32), np.zeros(1), np.zeros(1), [{"l_x": -1.0, "g_x": 1.0}])
+    assert np.isnan(model.replay_buffer.expert_actions[model.replay_buffer.pos - 1]).all()
+
+
+def test_expert_relabelling_needs_the_cloning_term():
+    with pytest.raises(ValueError, match="expert_relabel needs bc_weight > 0"):
+        dataclasses.replace(TOY, demo_share=0.25, demo_episodes=1, expert_relabel=True)

@@ -138,6 +138,10 @@ class TrainConfig:
     """Learning rate of the pre-training steps (None: ``learning_rate``)."""
     preactivation_penalty: float = 0.0
     """Weight of ``mean(u²)`` on the actor's pre-tanh outputs ``u``: keeps it off the tanh plateau."""
+    expert_relabel: bool = False
+    """Label every state the run visits with ``demo_method``'s action (DAgger-style; the expert
+    runs only while collecting, never in the learned policy), so the Q-filtered cloning term
+    also covers the learner's own states. Needs ``bc_weight > 0``."""
     checkpoint_every: int = 50_000
     """Env steps between checkpoints for ``--resume`` (0: only at the end)."""
     seed: int = 0
@@ -171,6 +175,8 @@ class TrainConfig:
         if self.uses_demonstrations and self.demonstrations is None and self.demo_episodes == 0:
             raise ValueError("demo_share, bc_weight or pre-training steps need demonstrations: set "
                              "demo_episodes > 0 or give a demonstrations folder")
+        if self.expert_relabel and not self.bc_weight:
+            raise ValueError("expert_relabel needs bc_weight > 0: the labels only enter the cloning term")
         if not self.uses_demonstrations and (self.demonstrations is not None or self.demo_episodes):
             raise ValueError("demonstrations are given but this config does not learn from them (demo_share, "
                              "bc_weight and the pre-training steps are all 0); pick a preset that uses them")
@@ -669,6 +675,10 @@ def train(config: TrainConfig, out_dir: str | os.PathLike, resume: bool = False,
         model.set_demonstrations(demonstration_buffer(demos, env, model.device))
         demo_record = {"path": str(demos_path(config, out)), "episodes": len(demos.lengths),
                        "success_rate": success_rate(demos), "sha256": demos.meta["episodes_sha256"]}
+    if config.expert_relabel:
+        from vltsafe_bench.eval.policies import load_policy
+
+        model.set_expert(load_policy(config.demo_method))
     checker = PeriodicChecker(config.resolved_env_id(), config.eval_episodes, EVAL_SEED_BASE, config.eval_workers)
     callbacks = [ThreadsCallback(n_threads) if model.device.type == "cpu" else None,
                  DemonstrationCallback(config, out / CHECKPOINT_DIR, clock) if config.uses_demonstrations else None,

@@ -26,6 +26,7 @@ class ReachAvoidReplayBufferSamples(NamedTuple):
     rewards: th.Tensor
     l_next: th.Tensor  # target margin of s', (B, 1)
     g_next: th.Tensor  # safety margin of s', (B, 1)
+    expert_actions: th.Tensor  # an expert's action at s, (B, A); NaN where the row has no label
 
 
 def margins_from_infos(infos: list[dict[str, Any]]) -> np.ndarray:
@@ -53,8 +54,11 @@ class ReachAvoidReplayBuffer(DictReplayBuffer):
     def __init__(self, buffer_size: int, observation_space, action_space, *args, **kwargs):
         super().__init__(buffer_size, observation_space, action_space, *args, **kwargs)
         self.margins = np.zeros((self.buffer_size, self.n_envs, 2), dtype=np.float32)
+        self.expert_actions = np.full((self.buffer_size, self.n_envs, self.action_dim), np.nan, dtype=np.float32)
+        self.pending_expert_actions: np.ndarray | None = None
+        """Set just before :meth:`add` to label that transition's state with an expert's action."""
 
-    _ARRAYS = ("actions", "rewards", "dones", "timeouts", "margins")
+    _ARRAYS = ("actions", "rewards", "dones", "timeouts", "margins", "expert_actions")
     _DICTS = ("observations", "next_observations")
 
     def __getstate__(self) -> dict:
@@ -69,6 +73,9 @@ class ReachAvoidReplayBuffer(DictReplayBuffer):
         return state
 
     def __setstate__(self, state: dict) -> None:
+        if "expert_actions" not in state:  # a buffer saved before expert labels existed
+            state["expert_actions"] = np.full_like(state["actions"], np.nan)
+            state["pending_expert_actions"] = None
         if not state["full"]:
             def grow(a: np.ndarray) -> np.ndarray:
                 out = np.zeros((state["buffer_size"], *a.shape[1:]), dtype=a.dtype)
@@ -98,6 +105,7 @@ class ReachAvoidReplayBuffer(DictReplayBuffer):
             buffer.observations[key][:, 0] = observations[key]
             buffer.next_observations[key][:, 0] = next_observations[key]
         buffer.actions[:, 0] = actions
+        buffer.expert_actions[:, 0] = actions  # the demonstrator's actions are its own labels
         buffer.margins[:, 0, 0], buffer.margins[:, 0, 1] = l_next, g_next
         buffer.rewards[:, 0] = np.minimum(l_next, g_next)
         buffer.dones[:, 0] = terminated
@@ -107,6 +115,8 @@ class ReachAvoidReplayBuffer(DictReplayBuffer):
 
     def add(self, obs, next_obs, action, reward, done, infos) -> None:  # type: ignore[override]
         self.margins[self.pos] = margins_from_infos(infos)  # before super() moves pos on
+        labels, self.pending_expert_actions = self.pending_expert_actions, None
+        self.expert_actions[self.pos] = np.nan if labels is None else labels
         super().add(obs, next_obs, action, reward, done, infos)
 
     def _get_samples(  # type: ignore[override]
@@ -127,4 +137,5 @@ class ReachAvoidReplayBuffer(DictReplayBuffer):
             rewards=self.to_torch(self.rewards[batch_inds, env_indices]).reshape(-1, 1),
             l_next=self.to_torch(margins[:, 0]).reshape(-1, 1),
             g_next=self.to_torch(margins[:, 1]).reshape(-1, 1),
+            expert_actions=self.to_torch(self.expert_actions[batch_inds, env_indices]),
         )

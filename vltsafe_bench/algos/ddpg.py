@@ -115,6 +115,7 @@ class ReachAvoidDDPG(DDPG):
         self.bc_weight = float(bc_weight)
         self.preactivation_penalty = float(preactivation_penalty)
         self.demo_buffer: ReachAvoidReplayBuffer | None = None
+        self.expert = None
         if _init_setup_model:
             self._setup_model()
 
@@ -129,7 +130,7 @@ class ReachAvoidDDPG(DDPG):
 
     def _excluded_save_params(self) -> list[str]:
         # The demonstrations are data with their own file; a checkpoint must not copy them.
-        return [*super()._excluded_save_params(), "demo_buffer"]
+        return [*super()._excluded_save_params(), "demo_buffer", "expert"]
 
     def set_demonstrations(self, buffer: ReachAvoidReplayBuffer | None) -> None:
         """Use ``buffer`` (transitions of a demonstrator) for the demonstration share of each
@@ -137,6 +138,18 @@ class ReachAvoidDDPG(DDPG):
         if buffer is not None and buffer.size() == 0:
             raise ValueError("the demonstration buffer is empty")
         self.demo_buffer = buffer
+
+    def set_expert(self, expert) -> None:
+        """Label the state of every transition collected from now on with ``expert``'s action
+        (anything with SB3's ``predict``; DAgger-style), so that the Q-filtered cloning term also
+        covers the states the learner itself visits. ``None`` stops labelling."""
+        self.expert = expert
+
+    def _store_transition(self, replay_buffer, buffer_action, new_obs, reward, dones, infos) -> None:
+        if self.expert is not None:
+            labels, _ = self.expert.predict(self._last_obs, deterministic=True)
+            replay_buffer.pending_expert_actions = np.asarray(labels, dtype=np.float32).reshape(len(dones), -1)
+        super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
 
     def _demo_rows(self, batch_size: int) -> int:
         if self.demo_buffer is None or self.demo_share == 0.0:
@@ -186,8 +199,9 @@ class ReachAvoidDDPG(DDPG):
         return critic_loss.item(), target.mean().item()
 
     def _actor_step(self, data: ReachAvoidReplayBufferSamples, n_demo: int, q_weight: float = 1.0) -> dict[str, float]:
-        """One actor step: ``-q_weight·Q(s, mu(s))`` + Q-filtered cloning of the last ``n_demo``
-        rows + the pre-activation penalty. ``q_weight=0`` is pure behaviour cloning of all rows."""
+        """One actor step: ``-q_weight·Q(s, mu(s))`` + Q-filtered cloning of the rows that carry an
+        expert action (the ``n_demo`` demonstration rows, and own rows labelled by ``expert``) +
+        the pre-activation penalty. ``q_weight=0`` is pure behaviour cloning of those rows."""
         self.critic.requires_grad_(False)  # the actor step needs d/da only
         actions, pre_tanh = self.actor_outputs(data.observations)
         loss = self.preactivation_penalty * preactivation_penalty(pre_tanh)
@@ -195,22 +209,23 @@ class ReachAvoidDDPG(DDPG):
         if q_weight:
             q_policy = self.critic.q1_forward(data.observations, actions)
             q_term = q_policy.mean()
-            if n_demo and self.bc_weight:
+            if self.bc_weight and (n_demo or self.expert is not None):
                 # TD3+BC's normalisation: the Q term has magnitude ~1 whatever the critic's units,
                 # so bc_weight means the same thing for every margin scale and training stage.
                 q_term = q_term / q_policy.abs().mean().detach().clamp(min=1e-6)
             loss = loss - q_weight * q_term
             stats["actor_q"] = q_policy.mean().item()
-        if n_demo and (self.bc_weight or not q_weight):
-            demo_obs = {k: v[-n_demo:] for k, v in data.observations.items()}
-            demo_actions = data.actions[-n_demo:]
+        labelled = ~th.isnan(data.expert_actions).any(dim=1)  # demonstration rows, and expert-labelled own rows
+        if (self.bc_weight or not q_weight) and bool(labelled.any()):
+            obs = {k: v[labelled] for k, v in data.observations.items()}
+            expert = data.expert_actions[labelled]
             if q_weight:
                 with th.no_grad():
-                    keep = q_filter(self.critic.q1_forward(demo_obs, demo_actions), q_policy[-n_demo:].detach())
+                    keep = q_filter(self.critic.q1_forward(obs, expert), q_policy[labelled].detach())
                 weight = self.bc_weight
             else:
-                keep, weight = th.ones_like(demo_actions[:, :1]), 1.0
-            bc = behaviour_cloning_loss(actions[-n_demo:], demo_actions, keep)
+                keep, weight = th.ones_like(expert[:, :1]), 1.0
+            bc = behaviour_cloning_loss(actions[labelled], expert, keep)
             loss = loss + weight * bc
             stats.update(bc_loss=bc.item(), q_filter_kept=keep.mean().item())
         self.actor.optimizer.zero_grad()
