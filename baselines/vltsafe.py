@@ -19,10 +19,11 @@ Presets (``TrainConfig`` defaults are the paper's recipe, so each preset states 
      collected into ``<out>/demonstrations/`` on two worker processes;
   2. behaviour cloning of their successful episodes (8 k steps at lr 3e-4), then the critic
      pre-trained with the reach-avoid backup under the cloned actor (4 k steps);
-  3. DDPG with a quarter of every batch from the demonstrations, Q-filtered cloning in the
-     actor's loss, a small penalty on the actor's pre-tanh outputs against saturation, no
-     random-action phase (the cloned actor explores, with the usual 0.1 noise), and the paper's
-     learning rate 1e-4 decaying to 1e-5, which fine-tunes without undoing the cloning;
+  3. DDPG with a quarter of every batch from the demonstrations, every visited state labelled
+     with the planner's action and the cloning error of all labelled rows in the actor's loss
+     (DAgger-style, next to a Q term normalised as in TD3+BC), a small penalty on the actor's
+     pre-tanh outputs against saturation, no random-action phase (the cloned actor explores,
+     with the usual 0.1 noise), and the paper's learning rate 1e-4 decaying to 1e-5;
   4. a check of 100 training-range episodes right after pre-training and every 15 k steps;
      ``best.zip`` is the best check.
 

@@ -130,6 +130,10 @@ class TrainConfig:
     bc_weight: float = 0.0
     """Weight of the Q-filtered behaviour-cloning term in the actor loss (the Q term is then
     normalised by its mean magnitude, as in TD3+BC, so the weight does not depend on units)."""
+    q_filter: bool = True
+    """Clone a labelled action only where the critic values it above the actor's own; False
+    clones every labelled row (TD3+BC). A critic that over-values the actor's own actions
+    switches a Q-filter off almost everywhere."""
     bc_pretrain_steps: int = 0
     """Actor steps of pure behaviour cloning on the demonstrations before the first env step."""
     critic_pretrain_steps: int = 0
@@ -194,21 +198,26 @@ DEMO_SEEDED: dict[str, Any] = dict(
     demo_method="planner",
     demo_share=0.25,
     bc_weight=1.0,
+    q_filter=False,
+    expert_relabel=True,
     bc_pretrain_steps=8_000,
     critic_pretrain_steps=4_000,
     preactivation_penalty=1e-3,
 )
 """The demonstration-seeded recipe the ``cpu`` presets share (the ``paper`` presets stay pure).
 
-- 500 privileged-planner episodes on training-range seeds: a few CPU minutes on two worker
-  processes; their successful episodes (about 80 %) give some 60 k transitions.
+- 500 privileged-planner episodes on training-range seeds: about five minutes on two worker
+  processes; their successful episodes (82-84 % in N = 6) give some 40-60 k transitions.
 - A quarter of each batch from them: enough that the critic keeps valuing solved states while
   the run's own data is poor, little enough that three quarters of every batch is on-policy.
-- Behaviour cloning weighted 1 against a Q term normalised to magnitude 1 (TD3+BC), kept
-  only where the critic prefers the demonstrated action (Q-filter), so it fades as the critic
-  learns better actions instead of being annealed on a schedule.
-- 8 k cloning steps, then 4 k critic steps under the cloned actor: about 3 minutes at batch 64,
-  and the first env step is taken by an actor that already solves many scenes.
+- Every state the run visits is labelled with the planner's action (DAgger-style), and the
+  actor's loss adds the cloning error on all labelled rows, weighted 1 against a Q term
+  normalised to magnitude 1 (TD3+BC). Cloning only the demonstrator's own states compounds
+  errors: the cloned actor reached 6-11 % SafeSucc on the training-range checks of N = 6.
+- No Q-filter: with it, the critic (which over-values the actor's own actions) kept cloning on
+  only 5-12 % of the demonstration rows of a run, so cloning was all but switched off.
+- 8 k cloning steps, then 4 k critic steps under the cloned actor: about 3-4 minutes at batch
+  64, and the first env step is taken by an actor that already imitates the planner.
 - A pre-activation penalty of 1e-3 on ``mean(u²)``: negligible for ``|u|`` near 1, but about 1
   at the ``|u| ≈ 30`` of a saturated actor, so it pulls such an actor back where tanh has slope.
 """
@@ -293,6 +302,7 @@ def make_model(config: TrainConfig, env: gym.Env, tensorboard_log: str | None = 
         q_loss_scale=config.q_loss_scale,
         demo_share=config.demo_share,
         bc_weight=config.bc_weight,
+        use_q_filter=config.q_filter,
         preactivation_penalty=config.preactivation_penalty,
         max_grad_norm=config.max_grad_norm,
         policy_kwargs=policy_kwargs,

@@ -63,6 +63,8 @@ class ReachAvoidDDPG(DDPG):
         :meth:`set_demonstrations` gave them (0: none).
     :param bc_weight: weight of the Q-filtered behaviour-cloning term in the actor's loss; when
         it is used, the actor's Q term is divided by its batch mean magnitude (as in TD3+BC).
+    :param use_q_filter: clone an expert action only where the critic values it above the actor's
+        own (the Q-filter); ``False`` clones every labelled row (as TD3+BC does).
     :param preactivation_penalty: weight of ``mean(u²)`` on the actor's pre-tanh outputs ``u``.
     """
 
@@ -86,6 +88,7 @@ class ReachAvoidDDPG(DDPG):
         start_steps: int | None = None,
         demo_share: float = 0.0,
         bc_weight: float = 0.0,
+        use_q_filter: bool = True,
         preactivation_penalty: float = 0.0,
         replay_buffer_class: type[ReachAvoidReplayBuffer] = ReachAvoidReplayBuffer,
         _init_setup_model: bool = True,
@@ -113,6 +116,7 @@ class ReachAvoidDDPG(DDPG):
         self.start_steps = self.learning_starts if start_steps is None else int(start_steps)
         self.demo_share = float(demo_share)
         self.bc_weight = float(bc_weight)
+        self.use_q_filter = bool(use_q_filter)
         self.preactivation_penalty = float(preactivation_penalty)
         self.demo_buffer: ReachAvoidReplayBuffer | None = None
         self.expert = None
@@ -220,8 +224,11 @@ class ReachAvoidDDPG(DDPG):
             obs = {k: v[labelled] for k, v in data.observations.items()}
             expert = data.expert_actions[labelled]
             if q_weight:
-                with th.no_grad():
-                    keep = q_filter(self.critic.q1_forward(obs, expert), q_policy[labelled].detach())
+                if self.use_q_filter:
+                    with th.no_grad():
+                        keep = q_filter(self.critic.q1_forward(obs, expert), q_policy[labelled].detach())
+                else:
+                    keep = th.ones_like(expert[:, :1])
                 weight = self.bc_weight
             else:
                 keep, weight = th.ones_like(expert[:, :1]), 1.0
