@@ -46,7 +46,7 @@ import numpy as np
 
 from vltsafe_bench.demonstrations import check_metadata, read_metadata, success_rate
 from vltsafe_bench.eval.periodic import PeriodicChecker
-from vltsafe_bench.eval.records import software_versions, write_atomic, write_json_atomic
+from vltsafe_bench.eval.records import SWAP_SUFFIXES, replace_folder, software_versions, write_atomic, write_json_atomic
 from vltsafe_bench.policies.transformer import TransformerConfig
 
 METHODS = ("vltsafe", "nomask", "mlp")
@@ -577,38 +577,25 @@ class ProgressBarCallback(BaseCallback):
         self.bar.close()
 
 
-def _checkpoint_siblings(directory: Path) -> tuple[Path, Path]:
-    """(folder being written, previous folder kept during the swap) of checkpoint ``directory``."""
-    return directory.with_name(directory.name + ".new"), directory.with_name(directory.name + ".old")
-
-
 def save_checkpoint(model, directory: Path, wall_seconds: float = 0.0) -> None:
-    """Write everything ``--resume`` needs as one unit: model, replay buffer and ``state.json``
-    (last) go into ``<directory>.new``, which then replaces ``directory`` by renames; the previous
-    checkpoint is kept as ``<directory>.old`` until the new one is in place. A kill at any moment
-    leaves at least one complete checkpoint, which :func:`complete_checkpoint` finds."""
-    import shutil
+    """Write everything ``--resume`` needs as one unit (:func:`~vltsafe_bench.eval.records.replace_folder`):
+    model, replay buffer and ``state.json`` (last) go into ``<directory>.new``, which then replaces
+    ``directory``; the previous checkpoint is kept as ``<directory>.old`` until the new one is in
+    place. A kill at any moment leaves a complete checkpoint, which :func:`complete_checkpoint` finds."""
+    def fill(path: Path) -> None:
+        save_model(model, path / "model.zip")
+        write_atomic(path / "replay_buffer.pkl", lambda f: model.save_replay_buffer(f))
+        write_json_atomic(path / "state.json", {"num_timesteps": int(model.num_timesteps),
+                                                "n_updates": int(model._n_updates),
+                                                "buffer_transitions": int(model.replay_buffer.size()),
+                                                "wall_seconds": float(wall_seconds)})
 
-    new, old = _checkpoint_siblings(directory)
-    if new.exists():
-        shutil.rmtree(new)
-    save_model(model, new / "model.zip")
-    write_atomic(new / "replay_buffer.pkl", lambda f: model.save_replay_buffer(f))
-    write_json_atomic(new / "state.json", {"num_timesteps": int(model.num_timesteps),
-                                           "n_updates": int(model._n_updates),
-                                           "buffer_transitions": int(model.replay_buffer.size()),
-                                           "wall_seconds": float(wall_seconds)})
-    if old.exists():
-        shutil.rmtree(old)
-    if directory.exists():
-        os.replace(directory, old)
-    os.replace(new, directory)
-    shutil.rmtree(old, ignore_errors=True)
+    replace_folder(directory, fill)
 
 
 def complete_checkpoint(directory: Path) -> Path | None:
     """The newest complete checkpoint folder among ``directory`` and its swap siblings."""
-    new, old = _checkpoint_siblings(directory)
+    new, old = (directory.with_name(directory.name + suffix) for suffix in SWAP_SUFFIXES)
     for candidate in (directory, new, old):  # new is complete only if the swap was interrupted
         if (candidate / "state.json").is_file():
             return candidate

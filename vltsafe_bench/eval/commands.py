@@ -19,6 +19,7 @@ COMMANDS = ("evaluate", "table", "plot", "leaderboard", "sweep")
 
 def _evaluate_parser() -> argparse.ArgumentParser:
     from vltsafe_bench.eval.policies import METHODS
+    from vltsafe_bench.eval.results import USER_RESULTS
     from vltsafe_bench.eval.seeds import DOMAINS, SEEDS_PER_CELL
 
     p = argparse.ArgumentParser(prog="vltsafe-bench evaluate",
@@ -33,9 +34,11 @@ def _evaluate_parser() -> argparse.ArgumentParser:
                    help=f"first K published seeds of the cell (default all {SEEDS_PER_CELL})")
     p.add_argument("--seeds", help="explicit comma-separated reset seeds (the result is then not leaderboard-eligible)")
     p.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
-    p.add_argument("--results", default="results", help="results root (default results/)")
-    p.add_argument("--run-id", help="folder name under results/raw/ (default: from method and checkpoint)")
+    p.add_argument("--results", default=USER_RESULTS,
+                   help=f"results root (default {USER_RESULTS}/; name results to add to the committed results)")
+    p.add_argument("--run-id", help="folder name under <results>/raw/ (default: from method and checkpoint)")
     p.add_argument("--out", help="write episodes.csv and run.json into this folder instead")
+    p.add_argument("--force", action="store_true", help="replace a complete evaluation in the same folder")
     p.add_argument("--record", metavar="PATH", help="also write a rollout video (.gif or .mp4)")
     p.add_argument("--record-seed", type=int, help="seed of the recorded episode (default: the first seed)")
     p.add_argument("--record-steps", type=int, help="cut the recorded episode after this many steps")
@@ -78,7 +81,7 @@ def _env_choice(args) -> str:
 
 def _cmd_evaluate(argv: list[str]) -> int:
     from vltsafe_bench.eval.policies import PolicySpec
-    from vltsafe_bench.eval.results import evaluation_dir
+    from vltsafe_bench.eval.results import complete_evaluation, evaluation_dir
     from vltsafe_bench.eval.rollout import evaluate, resolve_env
     from vltsafe_bench.eval.sweep import checkpoint_run_id
 
@@ -92,6 +95,11 @@ def _cmd_evaluate(argv: list[str]) -> int:
         raise ValueError(f"method {args.method!r} needs --checkpoint PATH")
     env = resolve_env(_env_choice(args))
     seeds = [int(s) for s in args.seeds.split(",")] if args.seeds else None
+    run_id = args.run_id or checkpoint_run_id(args.method, args.checkpoint)
+    folder = Path(args.out) if args.out else evaluation_dir(args.results, run_id, env.domain, env.n_objects)
+    if complete_evaluation(folder) and not args.force and not args.record_only:
+        raise FileExistsError(f"{folder} already holds a complete evaluation; pass --force to replace it "
+                              f"(it is replaced only when the new one is complete), or choose --results/--out")
     if args.record:
         from vltsafe_bench.eval.seeds import eval_seeds
         from vltsafe_bench.eval.video import check_video_path, record_rollout
@@ -111,9 +119,7 @@ def _cmd_evaluate(argv: list[str]) -> int:
     evaluation = evaluate(spec, env, seeds, episodes=args.episodes, workers=args.workers,
                           progress=not args.no_progress, policy_info={"train": train} if train else None,
                           config={"command": "evaluate", "argv": argv})
-    run_id = args.run_id or checkpoint_run_id(args.method, args.checkpoint)
     evaluation.run["run_id"] = run_id
-    folder = Path(args.out) if args.out else evaluation_dir(args.results, run_id, env.domain, env.n_objects)
     evaluation.save(folder)
     from vltsafe_bench.eval.metrics import outcome_rates
 
@@ -156,10 +162,12 @@ def _cmd_leaderboard(argv: list[str]) -> int:
     p = argparse.ArgumentParser(prog="vltsafe-bench leaderboard",
                                 description="Regenerate leaderboards/ from results/ (validated entries only).")
     p.add_argument("--results", default="results")
-    p.add_argument("--out", default="leaderboards")
+    p.add_argument("--out", help="output folder (default: leaderboards/ for the committed results/, "
+                                 "else <results>/leaderboards)")
     p.add_argument("--skip-invalid", action="store_true", help="leave rejected entries out instead of failing")
     args = p.parse_args(argv)
-    for path in write_leaderboard(args.results, args.out, skip_invalid=args.skip_invalid):
+    out = args.out or ("leaderboards" if Path(args.results) == Path("results") else Path(args.results) / "leaderboards")
+    for path in write_leaderboard(args.results, out, skip_invalid=args.skip_invalid):
         print(f"wrote {path}")
     return 0
 
@@ -215,7 +223,7 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         return int(_HANDLERS[name](rest) or 0)
-    except (LeaderboardError, SweepError, ValueError, FileNotFoundError, ImportError) as error:
+    except (LeaderboardError, SweepError, ValueError, FileNotFoundError, FileExistsError, ImportError) as error:
         print(f"vltsafe-bench {name}: error: {error}", file=sys.stderr)
         return 2
 

@@ -215,6 +215,32 @@ def write_text_atomic(path: str | os.PathLike, text: str) -> Path:
     return write_bytes_atomic(path, text.encode("utf-8"))
 
 
+SWAP_SUFFIXES = (".new", ".old")
+"""Sibling folders of :func:`replace_folder`: the one being written and the one being replaced."""
+
+
+def replace_folder(folder: str | os.PathLike, fill: Callable[[Path], None]) -> Path:
+    """Create or replace ``folder`` as one unit: ``fill(path)`` writes the new content into
+    ``<folder>.new``, which then takes the place of ``folder`` by renames; the previous content
+    is kept as ``<folder>.old`` until the new one is in place, then removed. A kill at any
+    moment leaves ``folder`` complete (old or new), or a complete ``.old``/``.new`` beside it."""
+    import shutil
+
+    folder = Path(folder)
+    new, old = (folder.with_name(folder.name + suffix) for suffix in SWAP_SUFFIXES)
+    if new.exists():
+        shutil.rmtree(new)
+    new.mkdir(parents=True)
+    fill(new)
+    if old.exists():
+        shutil.rmtree(old)
+    if folder.exists():
+        os.replace(folder, old)
+    os.replace(new, folder)
+    shutil.rmtree(old, ignore_errors=True)
+    return folder
+
+
 def write_json_atomic(path: str | os.PathLike, payload: Any) -> Path:
     """Write ``payload`` as indented, key-sorted JSON, atomically."""
     return write_text_atomic(path, json.dumps(payload, indent=2, sort_keys=True, allow_nan=True) + "\n")

@@ -25,15 +25,34 @@ from typing import Any
 from vltsafe_bench.eval.records import (
     EPISODES_FILE,
     RUN_FILE,
+    SWAP_SUFFIXES,
     EpisodeRecord,
     read_episodes_csv,
     read_run_record,
 )
 from vltsafe_bench.eval.seeds import cell_name
 
-__all__ = ["RAW_DIR", "Evaluated", "evaluation_dir", "load_evaluations", "policy_key"]
+__all__ = ["RAW_DIR", "USER_RESULTS", "Evaluated", "evaluation_dir", "load_evaluations", "policy_key",
+           "policy_identity", "merge_duplicates", "complete_evaluation", "check_results_root"]
 
 RAW_DIR = "raw"
+USER_RESULTS = "runs/results"
+"""Where ``vltsafe-bench evaluate`` writes unless a results root is named: the committed
+``results/`` is written only when it is named."""
+
+
+def check_results_root(results_root: str | os.PathLike) -> Path:
+    """``results_root`` as a Path; a folder that does not exist is an error (a typo must not
+    regenerate tables or leaderboards from nothing)."""
+    root = Path(results_root)
+    if not root.is_dir():
+        raise FileNotFoundError(f"results folder {root} does not exist")
+    return root
+
+
+def complete_evaluation(folder: str | os.PathLike) -> bool:
+    """Whether ``folder`` holds a finished evaluation (its run record is written last)."""
+    return (Path(folder) / RUN_FILE).is_file() and (Path(folder) / EPISODES_FILE).is_file()
 
 
 def evaluation_dir(results_root: str | os.PathLike, run_id: str, domain: str, n_objects: int) -> Path:
@@ -84,17 +103,55 @@ def policy_key(entry: Evaluated) -> tuple[str, str, int | None, str]:
     return entry.method, str(train["domain"]), int(train["n_objects"]), str(train.get("preset", "—"))
 
 
+def policy_identity(entry: Evaluated) -> str:
+    """What makes two evaluations the same policy: the checkpoint's content (sha256) for a
+    learned policy, the method (and its loader, if any) for an untrained one."""
+    policy = entry.run["policy"]
+    digest = policy.get("checkpoint_sha256")
+    if digest:
+        return f"sha256:{digest}"
+    return f"method:{policy['method']}:{policy.get('loader') or ''}"
+
+
+def merge_duplicates(entries: list[Evaluated]) -> list[Evaluated]:
+    """Evaluations of one policy on one cell count each reset seed once.
+
+    Re-evaluating a checkpoint (say with 1 episode, into another folder) must not add a second
+    run or count a seed twice. For each (policy identity, env id) the evaluation with the most
+    episodes is kept whole (the first by path on a tie); the others keep only the seeds it does
+    not have, and are dropped when nothing is left.
+    """
+    groups: dict[tuple[str, str], list[Evaluated]] = {}
+    for entry in entries:
+        groups.setdefault((policy_identity(entry), str(entry.run["env"]["id"])), []).append(entry)
+    merged = []
+    for group in groups.values():
+        group = sorted(group, key=lambda e: (-len(e.records), str(e.path)))
+        seen: set[int] = set()
+        for entry in group:
+            records = tuple(r for r in entry.records if r.seed not in seen)
+            seen.update(r.seed for r in records)
+            if records:
+                merged.append(entry if len(records) == len(entry.records)
+                              else Evaluated(path=entry.path, run=entry.run, records=records))
+    return sorted(merged, key=lambda e: str(e.path))
+
+
 def load_evaluations(results_root: str | os.PathLike) -> list[Evaluated]:
-    """Every complete evaluation under ``results_root/raw`` (sorted by path).
+    """Every complete evaluation under ``results_root/raw`` (sorted by path), with duplicate
+    evaluations of one policy on one cell merged by reset seed (:func:`merge_duplicates`).
 
     Raises:
+        FileNotFoundError: ``results_root`` does not exist.
         ValueError: a ``run.json`` whose ``episodes.csv`` is missing or unreadable, or whose
             seeds disagree with the episodes (the folder names the bad evaluation).
     """
-    raw = Path(results_root) / RAW_DIR
+    raw = check_results_root(results_root) / RAW_DIR
     found = []
     for run_file in sorted(raw.glob(f"*/*/{RUN_FILE}")):
         folder = run_file.parent
+        if folder.name.endswith(SWAP_SUFFIXES):  # a folder being swapped in or out (replace_folder)
+            continue
         episodes = folder / EPISODES_FILE
         if not episodes.is_file():
             raise ValueError(f"{folder}: has {RUN_FILE} but no {EPISODES_FILE}")
@@ -104,4 +161,4 @@ def load_evaluations(results_root: str | os.PathLike) -> list[Evaluated]:
         if listed != [r.seed for r in records]:
             raise ValueError(f"{folder}: the seeds in {RUN_FILE} and {EPISODES_FILE} differ")
         found.append(Evaluated(path=folder, run=run, records=records))
-    return found
+    return merge_duplicates(found)

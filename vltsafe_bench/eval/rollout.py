@@ -327,14 +327,16 @@ class Evaluation:
     run: dict[str, Any]
 
     def save(self, directory: str | os.PathLike) -> Path:
-        """Write ``episodes.csv`` then ``run.json`` (each atomically) into ``directory``.
+        """Write ``episodes.csv`` and ``run.json`` into ``directory`` as one unit
+        (:func:`~vltsafe_bench.eval.records.replace_folder`): a folder never holds the episodes of
+        one evaluation beside the run record of another. ``run.json`` is written last."""
+        from vltsafe_bench.eval.records import replace_folder
 
-        ``run.json`` is written last: its presence marks a complete evaluation.
-        """
-        directory = Path(directory)
-        write_episodes_csv(directory / EPISODES_FILE, self.records)
-        write_json_atomic(directory / RUN_FILE, self.run)
-        return directory
+        def fill(path: Path) -> None:
+            write_episodes_csv(path / EPISODES_FILE, self.records)
+            write_json_atomic(path / RUN_FILE, self.run)
+
+        return replace_folder(directory, fill)
 
 
 def _picklable(policy: Policy | PolicySpec) -> bool:

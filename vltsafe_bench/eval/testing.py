@@ -128,7 +128,9 @@ def fake_train(request) -> tuple[str, dict]:
     out.mkdir(parents=True, exist_ok=True)
     action = (1.0, 0.0, 0.0) if request.method == "vltsafe" else (0.0, 0.0, 0.0)
     path = out / "model.pkl"
-    path.write_bytes(pickle.dumps(ConstantPolicy(action, method=request.method)))
+    policy = ConstantPolicy(action, method=request.method)
+    policy.training_seed = request.seed  # runs of different seeds are different checkpoints
+    path.write_bytes(pickle.dumps(policy))
     return str(path), {"preset": request.preset, "seed": request.seed, "fake": True}
 
 
