@@ -1,0 +1,83 @@
+"""Publish a finished training run: its small records into results/checkpoints/, then evaluations.
+
+    python scripts/publish_run.py runs/vltsafe-cpu-s0 --method vltsafe --cells RandomConst:6,8,10,12
+    python scripts/publish_run.py runs/vltsafe-afc-s0 --method vltsafe --cells AllFragileConst:2,4,6,8,10,12,14
+
+Copies ``best.zip``, ``train.json``, ``config.json``, ``evaluations.json`` and the
+demonstrations' ``dataset.json`` (never the replay buffer or the demonstration arrays) into
+``<results>/checkpoints/<run_id>/``, with ``run_id = <method>-<domain>-N<n>-s<seed>-<preset>``,
+then evaluates that ``best.zip`` on the published seeds of each cell into
+``<results>/raw/<run_id>/<cell>/``. Cells already evaluated are skipped, so a rerun resumes; a
+checkpoint folder that holds another ``best.zip`` is refused.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from vltsafe_bench.eval.commands import main as command
+from vltsafe_bench.eval.policies import LEARNED_METHODS, training_info
+from vltsafe_bench.eval.records import file_sha256, write_bytes_atomic
+from vltsafe_bench.eval.results import complete_evaluation, evaluation_dir
+
+SMALL_FILES = ("best.zip", "train.json", "config.json", "evaluations.json")
+
+
+def parse_cells(text: str) -> list[tuple[str, int]]:
+    """``"RandomConst:6,8;FixedConst:6"`` -> ``[("RandomConst", 6), ("RandomConst", 8), ("FixedConst", 6)]``."""
+    cells = []
+    for part in filter(None, text.split(";")):
+        domain, _, counts = part.partition(":")
+        if not counts:
+            raise ValueError(f"cell group {part!r} is not of the form Domain:n,n,...")
+        cells += [(domain, int(n)) for n in counts.split(",")]
+    return cells
+
+
+def publish(run_dir: Path, method: str, results: Path) -> tuple[str, Path]:
+    train = training_info(run_dir / "best.zip")
+    if train is None:
+        raise ValueError(f"{run_dir} has no train.json: only a finished run can be published")
+    run_id = f"{method}-{train['domain']}-N{train['n_objects']}-s{train['seed']}-{train['preset']}"
+    target = results / "checkpoints" / run_id
+    best = target / "best.zip"
+    if best.is_file() and file_sha256(best) != file_sha256(run_dir / "best.zip"):
+        raise ValueError(f"{target} already holds another best.zip; remove it first if it is to be replaced")
+    for name in SMALL_FILES:
+        write_bytes_atomic(target / name, (run_dir / name).read_bytes())
+    dataset = run_dir / "demonstrations" / "dataset.json"
+    if dataset.is_file():
+        write_bytes_atomic(target / "demonstrations.json", dataset.read_bytes())
+    return run_id, best
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("run_dir", type=Path)
+    parser.add_argument("--method", required=True, choices=LEARNED_METHODS)
+    parser.add_argument("--cells", required=True, help="e.g. 'RandomConst:6,8,10,12;FixedConst:6'")
+    parser.add_argument("--results", type=Path, default=Path("results"))
+    parser.add_argument("--workers", type=int, default=2)
+    args = parser.parse_args(argv)
+    try:
+        cells = parse_cells(args.cells)
+        run_id, best = publish(args.run_dir, args.method, args.results)
+    except (ValueError, FileNotFoundError) as error:
+        print(f"publish_run: {error}", file=sys.stderr)
+        return 2
+    print(f"published {args.run_dir} as {best.parent}")
+    for domain, n in cells:
+        if complete_evaluation(evaluation_dir(args.results, run_id, domain, n)):
+            print(f"{run_id} {domain}-N{n}: already evaluated")
+            continue
+        code = command(["evaluate", "--method", args.method, "--checkpoint", str(best), "--domain", domain,
+                        "--n-objects", str(n), "--results", str(args.results), "--run-id", run_id,
+                        "--workers", str(args.workers)])
+        if code:
+            return code
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
