@@ -52,6 +52,15 @@ def publish(run_dir: Path, method: str, results: Path) -> tuple[str, Path]:
     return run_id, best
 
 
+def learning_times(history: list[dict], level: float = 0.5) -> dict[str, float | None]:
+    """Run wall time (s) of the first check reaching SafeSucc ``level`` (None if none did) and of
+    the best check (the one ``best.zip`` holds: highest SafeSucc, the earlier on a tie)."""
+    reached = [h["wall_seconds"] for h in history if h["rates"].get("success", 0.0) >= level]
+    best = max(history, key=lambda h: (h["rates"].get("success", 0.0), -h["step"]))
+    return {"time_to_level": reached[0] if reached else None, "time_to_best": best["wall_seconds"],
+            "best_safe_succ": best["rates"].get("success", 0.0), "best_step": best["step"]}
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("run_dir", type=Path)
@@ -67,6 +76,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"publish_run: {error}", file=sys.stderr)
         return 2
     print(f"published {args.run_dir} as {best.parent}")
+    import json
+
+    times = learning_times(json.loads((best.parent / "evaluations.json").read_text()))
+    to_half = "not reached" if times["time_to_level"] is None else f"{times['time_to_level'] / 60:.0f} min"
+    print(f"checks: SafeSucc 50 % {to_half}; best {100 * times['best_safe_succ']:.0f} % at step "
+          f"{times['best_step']:,}, {times['time_to_best'] / 60:.0f} min of run wall time")
     for domain, n in cells:
         if complete_evaluation(evaluation_dir(args.results, run_id, domain, n)):
             print(f"{run_id} {domain}-N{n}: already evaluated")

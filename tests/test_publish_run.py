@@ -1,0 +1,31 @@
+"""scripts/publish_run.py: cell lists and the learning times read from evaluations.json."""
+import importlib.util
+from pathlib import Path
+
+import pytest
+
+_spec = importlib.util.spec_from_file_location("publish_run", Path(__file__).parents[1] / "scripts" / "publish_run.py")
+publish_run = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(publish_run)
+
+
+def test_cells_are_parsed_per_domain():
+    assert publish_run.parse_cells("RandomConst:6,8;FixedConst:6") == [
+        ("RandomConst", 6), ("RandomConst", 8), ("FixedConst", 6)]
+    with pytest.raises(ValueError, match="Domain:n"):
+        publish_run.parse_cells("RandomConst")
+
+
+def test_learning_times_take_the_first_check_at_the_level_and_the_earlier_best():
+    history = [{"step": 0, "wall_seconds": 500.0, "rates": {"success": 0.1}},
+               {"step": 15_000, "wall_seconds": 1000.0, "rates": {"success": 0.55}},
+               {"step": 30_000, "wall_seconds": 1500.0, "rates": {"success": 0.55}}]
+    assert publish_run.learning_times(history) == {"time_to_level": 1000.0, "time_to_best": 1000.0,
+                                                   "best_safe_succ": 0.55, "best_step": 15_000}
+    assert publish_run.learning_times(history[:1])["time_to_level"] is None
+
+
+def test_an_unfinished_run_is_not_published(tmp_path):
+    (tmp_path / "best.zip").write_bytes(b"x")
+    with pytest.raises(ValueError, match="no train.json"):
+        publish_run.publish(tmp_path, "vltsafe", tmp_path / "results")
