@@ -115,7 +115,7 @@ def test_interrupted_evaluation_resumes_from_its_partial_file(tmp_path):
     folder = evaluation_dir(tmp_path / "results", "scripted", "RandomConst", 6)
     done = evaluate(ConstantPolicy((1.0, 0.0, 0.0), method="scripted"), fake_cell_id("RandomConst", 6), episodes=4,
                     workers=1).records
-    writer = _PartialWriter(folder / PARTIAL_FILE)
+    writer = _PartialWriter(folder / PARTIAL_FILE, {"method": "scripted", "checkpoint_sha256": None, "loader": LOADER})
     for record in done[:3]:
         writer(record)
     writer.close()
@@ -208,3 +208,38 @@ def test_checkpoint_of_another_env_version_is_refused(tmp_path):
     status = run(tmp_path, spec, force=True)[0]
     assert status["status"] == "failed"
     assert "trained on env version v-old, the registered env version is v0" in status["error"]
+
+
+def test_a_checkpoint_replaced_mid_sweep_is_never_mixed_and_is_evaluated_again(tmp_path):
+    import pickle
+
+    checkpoint = tmp_path / "policy.pkl"
+    checkpoint.write_bytes(pickle.dumps(ConstantPolicy((1.0, 0.0, 0.0), method="vltsafe")))
+    spec = {"name": "swap", "env_id": FAKE_ENV, "grid": [
+        {"kind": "evaluate", "methods": ["vltsafe"], "checkpoint": str(checkpoint), "domains": ["RandomConst"],
+         "n_objects": [6], "episodes": 4}]}
+    sweep = expand(spec)
+    [run_spec] = sweep.runs
+    folder = evaluation_dir(tmp_path / "results", run_spec.run_id, "RandomConst", 6)
+    # policy A was interrupted after 3 episodes
+    first = evaluate(ConstantPolicy((1.0, 0.0, 0.0), method="vltsafe"), fake_cell_id("RandomConst", 6),
+                     episodes=4, workers=1).records
+    from vltsafe_bench.eval.records import file_sha256
+
+    writer = _PartialWriter(folder / PARTIAL_FILE, {"method": "vltsafe", "checkpoint_sha256": file_sha256(checkpoint),
+                                                    "loader": LOADER})
+    for record in first[:3]:
+        writer(record)
+    writer.close()
+    # ... then policy B took its place at the same path
+    checkpoint.write_bytes(pickle.dumps(ConstantPolicy((0.0, 0.0, 0.0), method="vltsafe")))
+    status = run(tmp_path, spec)[0]
+    assert status["status"] == "done", status["error"]
+    record = read_run_record(folder / "run.json")
+    assert record["resumed_episodes"] == 0  # nothing of policy A was kept
+    assert record["policy"]["checkpoint_sha256"] == file_sha256(checkpoint)
+    # restoring A makes the result stale: it is evaluated again, not reported complete
+    checkpoint.write_bytes(pickle.dumps(ConstantPolicy((1.0, 0.0, 0.0), method="vltsafe")))
+    again = run(tmp_path, spec)[0]
+    assert again["cells"] == {"RandomConst-N6": "done"}
+    assert read_run_record(folder / "run.json")["policy"]["checkpoint_sha256"] == file_sha256(checkpoint)

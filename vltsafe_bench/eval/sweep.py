@@ -317,7 +317,10 @@ def default_train(request: TrainRequest) -> tuple[str, dict[str, Any]]:
     return str(checkpoint), dict(config)
 
 
-def _evaluation_complete(folder: Path, seeds: list[int], env_version: str) -> bool:
+def _evaluation_complete(folder: Path, seeds: list[int], env_version: str,
+                         checkpoint_sha256: str | None = None) -> bool:
+    """A finished evaluation of these seeds on this env version, and (when the checkpoint's hash
+    is known) of this checkpoint's content: a checkpoint replaced at the same path is evaluated again."""
     run_file, episodes = folder / RUN_FILE, folder / EPISODES_FILE
     if not (run_file.is_file() and episodes.is_file()):
         return False
@@ -325,13 +328,51 @@ def _evaluation_complete(folder: Path, seeds: list[int], env_version: str) -> bo
         run = read_run_record(run_file)
     except (OSError, json.JSONDecodeError):
         return False
+    if checkpoint_sha256 is not None and run.get("policy", {}).get("checkpoint_sha256") != checkpoint_sha256:
+        return False
     return [int(s) for s in run.get("seeds", {}).get("list", [])] == seeds and \
         str(run.get("env", {}).get("version")) == env_version
 
 
-def _read_partial(path: Path, seeds: set[int], versions: Mapping[str, str], env_version: str) -> list[EpisodeRecord]:
-    """Episodes of an interrupted evaluation that can be kept: same seeds set, same software."""
+PARTIAL_POLICY_FILE = "episodes.partial.policy.json"
+"""Beside a partial file: the identity of the policy its episodes came from."""
+
+
+def _policy_identity(spec: PolicySpec) -> dict[str, Any]:
+    described = spec.describe()
+    return {"method": described["method"], "checkpoint_sha256": described["checkpoint_sha256"],
+            "loader": spec.loader}
+
+
+def _known_checkpoint_sha256(run: "Run", checkpoints_root: str) -> str | None:
+    """The content hash of the run's checkpoint where it is known before training or loading."""
+    if run.checkpoint is not None:
+        return file_sha256(run.checkpoint) if Path(run.checkpoint).is_file() else None
+    if run.train is not None:
+        marker = Path(checkpoints_root) / run.run_id / TRAIN_FILE
+        if marker.is_file():
+            try:
+                return read_run_record(marker).get("checkpoint_sha256")
+            except (OSError, json.JSONDecodeError):
+                return None
+    return None
+
+
+def _read_partial(path: Path, seeds: set[int], versions: Mapping[str, str], env_version: str,
+                  identity: Mapping[str, Any]) -> list[EpisodeRecord]:
+    """Episodes of an interrupted evaluation that can be kept: same policy content, same seeds
+    set, same software. Episodes of another policy (a checkpoint replaced at the same path) are
+    never mixed in: the partial file is then discarded."""
     if not path.is_file():
+        return []
+    sidecar = path.with_name(PARTIAL_POLICY_FILE)
+    try:
+        recorded = json.loads(sidecar.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        recorded = None
+    if recorded != dict(identity):
+        path.unlink()
+        sidecar.unlink(missing_ok=True)
         return []
     kept = {}
     with path.open(newline="", encoding="utf-8") as handle:
@@ -349,11 +390,14 @@ def _read_partial(path: Path, seeds: set[int], versions: Mapping[str, str], env_
 
 
 class _PartialWriter:
-    """Appends each finished episode to ``episodes.partial.csv`` (flushed per row)."""
+    """Appends each finished episode to ``episodes.partial.csv`` (flushed per row); a new file
+    first gets its policy's identity beside it (``episodes.partial.policy.json``)."""
 
-    def __init__(self, path: Path):
+    def __init__(self, path: Path, identity: Mapping[str, Any]):
         path.parent.mkdir(parents=True, exist_ok=True)
         new = not path.is_file() or path.stat().st_size == 0
+        if new:
+            write_json_atomic(path.with_name(PARTIAL_POLICY_FILE), dict(identity))
         self._handle = path.open("a", newline="", encoding="utf-8")
         self._writer = csv.DictWriter(self._handle, fieldnames=EPISODE_FIELDS, lineterminator="\n")
         if new:
@@ -416,10 +460,11 @@ def execute_run(run: Run, results_root: str, checkpoints_root: str, *, train_fn:
     try:
         versions = software_versions()
         todo = []
+        known_sha256 = _known_checkpoint_sha256(run, checkpoints_root)
         for domain, n in run.cells:
             folder = evaluation_dir(results_root, run.run_id, domain, n)
             seeds = eval_seeds(domain, n, run.episodes)
-            if not force and _evaluation_complete(folder, seeds, env_version(run.env_id(domain, n))):
+            if not force and _evaluation_complete(folder, seeds, env_version(run.env_id(domain, n)), known_sha256):
                 status["cells"][cell_name(domain, n)] = "skipped"
             else:
                 todo.append((domain, n, folder, seeds))
@@ -455,11 +500,14 @@ def execute_run(run: Run, results_root: str, checkpoints_root: str, *, train_fn:
 def _evaluate_cells(run, spec, todo, pool, versions, policy_info, force, progress, status) -> None:
     from vltsafe_bench.eval.rollout import env_version, evaluate
 
+    identity = _policy_identity(spec)
     for domain, n, folder, seeds in todo:
         env_id = run.env_id(domain, n)
         partial_path = folder / PARTIAL_FILE
-        skip = [] if force else _read_partial(partial_path, set(seeds), versions, env_version(env_id))
-        writer = _PartialWriter(partial_path)
+        if force:
+            partial_path.unlink(missing_ok=True)
+        skip = [] if force else _read_partial(partial_path, set(seeds), versions, env_version(env_id), identity)
+        writer = _PartialWriter(partial_path, identity)
         try:
             evaluation = evaluate(spec, env_id, seeds, workers=1, pool=pool, progress=progress,
                                   policy_info=policy_info, skip_records=skip, on_record=writer,
@@ -581,10 +629,11 @@ def describe_runs(sweep: SweepFile, results: str | None = None) -> str:
     results_root = results or sweep.results
     out = io.StringIO()
     for run in sweep.runs:
+        known_sha256 = _known_checkpoint_sha256(run, sweep.checkpoints)
         for domain, n in run.cells:
             folder = evaluation_dir(results_root, run.run_id, domain, n)
             seeds = eval_seeds(domain, n, run.episodes)
-            if _evaluation_complete(folder, seeds, env_version(run.env_id(domain, n))):
+            if _evaluation_complete(folder, seeds, env_version(run.env_id(domain, n)), known_sha256):
                 state = "complete"
             elif (folder / PARTIAL_FILE).is_file():
                 state = "partial"
