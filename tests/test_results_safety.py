@@ -20,7 +20,7 @@ def _stored(folder, seeds):
 
     records = list(_entry(folder, "", seeds).records)
     run = {"seeds": {"list": list(seeds)}, "marker": len(seeds), "policy": {"method": "scripted"},
-           "env": {"id": "VLTSafe/RandomConst-N6-v0"}}
+           "env": {"id": "VLTSafe/RandomConst-N6-v0", "domain": "RandomConst", "n_objects": 6, "version": "v0"}}
     Evaluation(records=records, run=run).save(folder)
     return folder / "run.json"
 
@@ -83,3 +83,31 @@ def test_loading_skips_folders_being_swapped(tmp_path):
     (cell.parent / (cell.name + ".old")).mkdir()
     (cell.parent / (cell.name + ".old") / "run.json").write_text("{")  # a half-removed previous result
     assert [e.path for e in load_evaluations(tmp_path)] == [cell]
+
+
+@pytest.mark.parametrize("damage, named", [
+    ("episodes", "episodes.csv, line"),
+    ("run", "run.json: not valid JSON"),
+])
+def test_a_damaged_result_is_named_and_skip_invalid_skips_it(tmp_path, capsys, damage, named):
+    good = tmp_path / "raw" / "good" / "RandomConst-N6"
+    bad = tmp_path / "raw" / "bad" / "RandomConst-N6"
+    _stored(good, [1, 2])
+    _stored(bad, [3, 4])
+    if damage == "episodes":
+        text = (bad / "episodes.csv").read_text()
+        (bad / "episodes.csv").write_text(text[: len(text) - 40])  # the last row cut short
+    else:
+        (bad / "run.json").write_text((bad / "run.json").read_text()[:25])
+    with pytest.raises(ValueError, match=named):
+        load_evaluations(tmp_path)
+    for command in ("table", "leaderboard"):
+        assert main([command, "--results", str(tmp_path), "--out", str(tmp_path / command)]) == 2
+        assert named in capsys.readouterr().err
+    skipped: list[str] = []
+    assert [e.path for e in load_evaluations(tmp_path, skipped)] == [good]
+    assert len(skipped) == 1 and str(bad) in skipped[0]
+    assert main(["table", "--results", str(tmp_path), "--out", str(tmp_path / "t"), "--skip-invalid"]) == 0
+    assert f"skipped: {bad}" in capsys.readouterr().err
+    assert main(["leaderboard", "--results", str(tmp_path), "--out", str(tmp_path / "l"), "--skip-invalid"]) == 0
+    assert str(bad) in (tmp_path / "l" / "leaderboard.md").read_text()

@@ -136,11 +136,19 @@ def _cmd_table(argv: list[str]) -> int:
 
     p = argparse.ArgumentParser(prog="vltsafe-bench table", description="Regenerate Table 1 from results/.")
     p.add_argument("--results", default="results")
-    p.add_argument("--out", help="output folder (default results/tables)")
+    p.add_argument("--out", help="output folder (default <results>/tables)")
+    p.add_argument("--skip-invalid", action="store_true", help="leave unreadable evaluations out, naming each")
     args = p.parse_args(argv)
-    for path in write_table1(args.results, args.out):
+    invalid: list[str] | None = [] if args.skip_invalid else None
+    for path in write_table1(args.results, args.out, invalid):
         print(f"wrote {path}")
+    _report_skipped(invalid)
     return 0
+
+
+def _report_skipped(invalid: list[str] | None) -> None:
+    for problem in invalid or ():
+        print(f"skipped: {problem}", file=sys.stderr)
 
 
 def _cmd_plot(argv: list[str]) -> int:
@@ -148,11 +156,14 @@ def _cmd_plot(argv: list[str]) -> int:
 
     p = argparse.ArgumentParser(prog="vltsafe-bench plot", description="Regenerate Fig. 3 and Fig. 4 from results/.")
     p.add_argument("--results", default="results")
-    p.add_argument("--out", help="output folder (default results/figures)")
+    p.add_argument("--out", help="output folder (default <results>/figures)")
     p.add_argument("--which", nargs="+", choices=("fig3", "fig4"), default=["fig3", "fig4"])
+    p.add_argument("--skip-invalid", action="store_true", help="leave unreadable evaluations out, naming each")
     args = p.parse_args(argv)
-    for path in write_figures(args.results, args.out, tuple(args.which)):
+    invalid: list[str] | None = [] if args.skip_invalid else None
+    for path in write_figures(args.results, args.out, tuple(args.which), invalid):
         print(f"wrote {path}")
+    _report_skipped(invalid)
     return 0
 
 

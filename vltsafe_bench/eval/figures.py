@@ -187,10 +187,11 @@ def plot_fig4(evaluations: list[Evaluated], out_dir: str | os.PathLike) -> list[
 
 
 def write_figures(results_root: str | os.PathLike, out_dir: str | os.PathLike | None = None,
-                  which: tuple[str, ...] = ("fig3", "fig4")) -> list[Path]:
-    """Write the requested figures (default folder ``<results_root>/figures``)."""
+                  which: tuple[str, ...] = ("fig3", "fig4"), invalid: list[str] | None = None) -> list[Path]:
+    """Write the requested figures (default folder ``<results_root>/figures``); with ``invalid``
+    a list, unreadable evaluations are left out and named there."""
     out = Path(out_dir) if out_dir is not None else Path(results_root) / "figures"
-    evaluations = load_evaluations(results_root)
+    evaluations = load_evaluations(results_root, invalid)
     written: list[Path] = []
     if "fig3" in which:
         written += plot_fig3(evaluations, out)

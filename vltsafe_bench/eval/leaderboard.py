@@ -210,12 +210,14 @@ def write_leaderboard(results_root: str | os.PathLike, out_dir: str | os.PathLik
     """
     registry = registry if registry is not None else benchmark_registry()
     accepted, rejected = [], []
-    for entry in load_evaluations(results_root):
+    unreadable: list[str] = []
+    for entry in load_evaluations(results_root, invalid=unreadable if skip_invalid else None):
         problems = check_entry(entry, registry)
         if problems:
             rejected.append(f"{entry.path}: " + "; ".join(problems))
         else:
             accepted.append(entry)
+    rejected += unreadable
     if rejected and not skip_invalid:
         raise LeaderboardError("rejected results (fix them, or pass --skip-invalid to leave them out):\n  "
                                + "\n  ".join(rejected))

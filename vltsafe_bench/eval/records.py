@@ -109,7 +109,7 @@ class EpisodeRecord:
 
     @classmethod
     def from_row(cls, row: Mapping[str, str]) -> "EpisodeRecord":
-        missing = [name for name in EPISODE_FIELDS if name not in row]
+        missing = [name for name in EPISODE_FIELDS if row.get(name) is None]  # csv gives None to cut rows
         if missing:
             raise ValueError(f"episode row lacks the columns {missing}; expected {list(EPISODE_FIELDS)}")
         step = row["violation_step"]
@@ -264,7 +264,12 @@ def read_episodes_csv(path: str | os.PathLike) -> list[EpisodeRecord]:
     """Read the records written by :func:`write_episodes_csv`; validates every outcome."""
     path = Path(path)
     with path.open(newline="", encoding="utf-8") as handle:
-        records = [EpisodeRecord.from_row(row) for row in csv.DictReader(handle)]
+        records = []
+        for line, row in enumerate(csv.DictReader(handle), start=2):
+            try:
+                records.append(EpisodeRecord.from_row(row))
+            except (ValueError, TypeError) as error:  # a truncated or edited row
+                raise ValueError(f"{path}, line {line}: not a valid episode row ({error})") from None
     for record in records:
         if record.outcome not in EPISODE_OUTCOMES:
             raise ValueError(
@@ -275,9 +280,15 @@ def read_episodes_csv(path: str | os.PathLike) -> list[EpisodeRecord]:
 
 
 def read_run_record(path: str | os.PathLike) -> dict[str, Any]:
-    """Read a ``run.json``."""
+    """Read a ``run.json``; a file that is not a JSON object is a ``ValueError`` naming it."""
     with Path(path).open(encoding="utf-8") as handle:
-        return json.load(handle)
+        try:
+            record = json.load(handle)
+        except json.JSONDecodeError as error:
+            raise ValueError(f"{path}: not valid JSON ({error})") from None
+    if not isinstance(record, dict):
+        raise ValueError(f"{path}: a run record must be a JSON object, got {type(record).__name__}")
+    return record
 
 
 def file_sha256(path: str | os.PathLike) -> str:

@@ -137,14 +137,34 @@ def merge_duplicates(entries: list[Evaluated]) -> list[Evaluated]:
     return sorted(merged, key=lambda e: str(e.path))
 
 
-def load_evaluations(results_root: str | os.PathLike) -> list[Evaluated]:
+def _read_evaluation(folder: Path) -> Evaluated:
+    episodes = folder / EPISODES_FILE
+    if not episodes.is_file():
+        raise ValueError(f"{folder}: has {RUN_FILE} but no {EPISODES_FILE}")
+    run = read_run_record(folder / RUN_FILE)
+    records = tuple(read_episodes_csv(episodes))
+    listed = [int(s) for s in run.get("seeds", {}).get("list", [])]
+    if listed != [r.seed for r in records]:
+        raise ValueError(f"{folder}: the seeds in {RUN_FILE} and {EPISODES_FILE} differ")
+    for key, fields in (("policy", ("method",)), ("env", ("id", "domain", "n_objects"))):
+        section = run.get(key)
+        lacking = [f for f in fields if not isinstance(section, dict) or f not in section]
+        if lacking:
+            raise ValueError(f"{folder / RUN_FILE}: its {key!r} record lacks {lacking}")
+    return Evaluated(path=folder, run=run, records=records)
+
+
+def load_evaluations(results_root: str | os.PathLike, invalid: list[str] | None = None) -> list[Evaluated]:
     """Every complete evaluation under ``results_root/raw`` (sorted by path), with duplicate
     evaluations of one policy on one cell merged by reset seed (:func:`merge_duplicates`).
+
+    With ``invalid`` (a list), unreadable evaluations are left out and described there, one
+    line each, naming the file; without it the first one raises.
 
     Raises:
         FileNotFoundError: ``results_root`` does not exist.
         ValueError: a ``run.json`` whose ``episodes.csv`` is missing or unreadable, or whose
-            seeds disagree with the episodes (the folder names the bad evaluation).
+            seeds disagree with the episodes (the message names the bad file).
     """
     raw = check_results_root(results_root) / RAW_DIR
     found = []
@@ -152,13 +172,11 @@ def load_evaluations(results_root: str | os.PathLike) -> list[Evaluated]:
         folder = run_file.parent
         if folder.name.endswith(SWAP_SUFFIXES):  # a folder being swapped in or out (replace_folder)
             continue
-        episodes = folder / EPISODES_FILE
-        if not episodes.is_file():
-            raise ValueError(f"{folder}: has {RUN_FILE} but no {EPISODES_FILE}")
-        run = read_run_record(run_file)
-        records = tuple(read_episodes_csv(episodes))
-        listed = [int(s) for s in run.get("seeds", {}).get("list", [])]
-        if listed != [r.seed for r in records]:
-            raise ValueError(f"{folder}: the seeds in {RUN_FILE} and {EPISODES_FILE} differ")
-        found.append(Evaluated(path=folder, run=run, records=records))
+        try:
+            found.append(_read_evaluation(folder))
+        except (ValueError, KeyError, TypeError) as error:
+            message = str(error) if str(folder) in str(error) else f"{folder}: {type(error).__name__}: {error}"
+            if invalid is None:
+                raise ValueError(message) from None
+            invalid.append(message)
     return merge_duplicates(found)

@@ -133,9 +133,11 @@ def rows_csv(rows: list[dict]) -> str:
     return buffer.getvalue()
 
 
-def write_table1(results_root: str | os.PathLike, out_dir: str | os.PathLike | None = None) -> list[Path]:
-    """Write ``table1.md`` and ``table1.csv`` (default folder ``<results_root>/tables``)."""
+def write_table1(results_root: str | os.PathLike, out_dir: str | os.PathLike | None = None,
+                 invalid: list[str] | None = None) -> list[Path]:
+    """Write ``table1.md`` and ``table1.csv`` (default folder ``<results_root>/tables``); with
+    ``invalid`` a list, unreadable evaluations are left out and named there."""
     out = Path(out_dir) if out_dir is not None else Path(results_root) / "tables"
-    rows = table1_rows(load_evaluations(results_root))
+    rows = table1_rows(load_evaluations(results_root, invalid))
     return [write_text_atomic(out / "table1.md", render_table1(rows)),
             write_text_atomic(out / "table1.csv", rows_csv(rows))]
