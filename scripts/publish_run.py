@@ -17,7 +17,7 @@ import sys
 from pathlib import Path
 
 from vltsafe_bench.eval.commands import main as command
-from vltsafe_bench.eval.policies import LEARNED_METHODS, training_info
+from vltsafe_bench.eval.policies import LEARNED_METHODS, SHIPPED_MANIFEST, training_info
 from vltsafe_bench.eval.records import file_sha256, write_bytes_atomic
 from vltsafe_bench.eval.results import complete_evaluation, evaluation_dir
 
@@ -49,7 +49,15 @@ def publish(run_dir: Path, method: str, results: Path) -> tuple[str, Path]:
     dataset = run_dir / "demonstrations" / "dataset.json"
     if dataset.is_file():
         write_bytes_atomic(target / "demonstrations.json", dataset.read_bytes())
+    update_manifest(target.parent)
     return run_id, best
+
+
+def update_manifest(checkpoints: Path) -> Path:
+    """Rewrite ``SHA256SUMS`` (sha256sum's format) for every ``*/best.zip`` in ``checkpoints``:
+    the list of shipped checkpoints that loading verifies."""
+    lines = [f"{file_sha256(path)}  {path.parent.name}/{path.name}" for path in sorted(checkpoints.glob("*/best.zip"))]
+    return write_bytes_atomic(checkpoints / SHIPPED_MANIFEST, ("\n".join(lines) + "\n").encode())
 
 
 def learning_times(history: list[dict], level: float = 0.5) -> dict[str, float | None]:

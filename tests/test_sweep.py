@@ -45,7 +45,9 @@ def test_toml_and_json_files_expand_alike(tmp_path):
         'presets = ["smoke"]\neval_n_objects = [2, 6]\nepisodes = 4\n')
     js = tmp_path / "s.json"
     js.write_text(json.dumps(SWEEP))
-    assert load_sweep(toml).runs == load_sweep(js).runs == expand(SWEEP).runs
+    assert load_sweep(toml, allow_imports=True).runs == load_sweep(js, allow_imports=True).runs == expand(SWEEP).runs
+    with pytest.raises(SweepError, match="imports the module 'vltsafe_bench.eval.testing'.*--allow-imports"):
+        load_sweep(toml)
 
 
 def test_shipped_sweep_files_are_valid():
@@ -147,10 +149,11 @@ def test_cli_sweep_dry_run_and_exit_codes(tmp_path, capsys):
     path = tmp_path / "s.json"
     path.write_text(json.dumps({**SWEEP, "grid": [SWEEP["grid"][0]]}))
     results = str(tmp_path / "results")
-    assert main(["sweep", str(path), "--results", results, "--dry-run"]) == 0
+    assert main(["sweep", str(path), "--results", results, "--dry-run", "--allow-imports"]) == 0
     assert capsys.readouterr().out.count("pending") == 2
-    assert main(["sweep", str(path), "--results", results, "--policy-loader", LOADER, "--no-progress"]) == 0
-    main(["sweep", str(path), "--results", results, "--dry-run"])
+    assert main(["sweep", str(path), "--results", results, "--policy-loader", LOADER, "--no-progress",
+                 "--allow-imports"]) == 0
+    main(["sweep", str(path), "--results", results, "--dry-run", "--allow-imports"])
     assert capsys.readouterr().out.count("complete") == 2
     bad = tmp_path / "bad.toml"
     bad.write_text('name = "x"\n[[grid]]\nmethods = ["ppo"]\n')

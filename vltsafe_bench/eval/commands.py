@@ -198,9 +198,11 @@ def _cmd_sweep(argv: list[str]) -> int:
     p.add_argument("--policy-loader", help="module:function used to load policies (default: by method)")
     p.add_argument("--force", action="store_true", help="re-run complete evaluations (replaced only on success)")
     p.add_argument("--dry-run", action="store_true", help="list the runs and their state, run nothing")
+    p.add_argument("--allow-imports", action="store_true",
+                   help="let the file's env_id name a module to import ('module:Id'), which runs its code")
     p.add_argument("--no-progress", action="store_true")
     args = p.parse_args(argv)
-    sweep = load_sweep(args.file)
+    sweep = load_sweep(args.file, allow_imports=args.allow_imports)
     if args.dry_run:
         print(describe_runs(sweep, args.results), end="")
         return 0

@@ -97,6 +97,7 @@ def load_policy(method: str, checkpoint: str | os.PathLike | None = None, device
 
         return PlannerPolicy()
     path = resolve_checkpoint(checkpoint, method)
+    check_trusted(path)
     try:
         from vltsafe_bench.algos import ReachAvoidDDPG
     except ImportError as error:
@@ -111,6 +112,47 @@ def load_policy(method: str, checkpoint: str | os.PathLike | None = None, device
         raise ValueError(f"checkpoint {path} holds a {found}, but method {method!r} expects a {expected}; "
                          f"pick the method that matches the checkpoint ({', '.join(LEARNED_METHODS)})")
     return model
+
+
+SHIPPED_MANIFEST = "SHA256SUMS"
+"""In a checkpoints folder (``results/checkpoints/``): ``<sha256>  <run_id>/best.zip`` per
+shipped checkpoint, written by ``scripts/publish_run.py``."""
+_WARNED: set[str] = set()
+
+
+def shipped_sha256(path: Path) -> str | None:
+    """The sha256 a shipped checkpoint must have: its line in the ``SHA256SUMS`` of the folder
+    two levels up (``<checkpoints>/<run_id>/best.zip``), or None for any other file."""
+    manifest = path.resolve().parent.parent / SHIPPED_MANIFEST
+    if not manifest.is_file():
+        return None
+    name = f"{path.resolve().parent.name}/{path.name}"
+    for line in manifest.read_text(encoding="utf-8").splitlines():
+        digest, _, listed = line.partition("  ")
+        if listed.strip() == name:
+            return digest.strip()
+    return None
+
+
+def check_trusted(path: Path) -> None:
+    """Before a checkpoint is unpickled: a shipped one must match its recorded sha256 (else
+    ``ValueError``); any other file gets a one-time warning that loading it can run code."""
+    from vltsafe_bench.eval.records import file_sha256
+
+    expected = shipped_sha256(path)
+    if expected is not None:
+        found = file_sha256(path)
+        if found != expected:
+            raise ValueError(f"checkpoint {path} does not match its sha256 in {SHIPPED_MANIFEST} "
+                             f"({found[:12]}… instead of {expected[:12]}…); it was changed after it was shipped")
+        return
+    key = str(path.resolve())
+    if key not in _WARNED:
+        _WARNED.add(key)
+        import sys
+
+        print(f"warning: {path} is not a shipped checkpoint; loading a checkpoint unpickles it, which can "
+              f"run any code: load only files you trust", file=sys.stderr)
 
 
 @dataclass(frozen=True)

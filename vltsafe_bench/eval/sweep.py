@@ -281,8 +281,12 @@ def _fields(run: Run) -> dict[str, Any]:
     return {f: getattr(run, f) for f in run.__dataclass_fields__}
 
 
-def load_sweep(path: str | os.PathLike) -> SweepFile:
-    """Read and expand a sweep file (``.toml`` or ``.json``)."""
+def load_sweep(path: str | os.PathLike, allow_imports: bool = False) -> SweepFile:
+    """Read and expand a sweep file (``.toml`` or ``.json``).
+
+    An ``env_id`` of the form ``"module:Id"`` makes gymnasium import ``module``, that is, run its
+    code: a file may do so only with ``allow_imports`` (``vltsafe-bench sweep --allow-imports``).
+    """
     path = Path(path)
     if not path.is_file():
         raise SweepError(f"sweep file not found: {path}")
@@ -292,6 +296,11 @@ def load_sweep(path: str | os.PathLike) -> SweepFile:
         if isinstance(error, SweepError):
             raise
         raise SweepError(f"{path}: cannot parse: {error}") from error
+    template = str(spec.get("env_id", DEFAULT_ENV_TEMPLATE)) if isinstance(spec, Mapping) else ""
+    if ":" in template and not allow_imports:
+        module = template.partition(":")[0]
+        raise SweepError(f"{path}: env_id {template!r} imports the module {module!r} (runs its code); "
+                         f"pass --allow-imports if you trust this file")
     return expand(spec, source=str(path))
 
 
