@@ -142,3 +142,113 @@ def test_bad_arguments_are_named():
         SlicedVectorEnv([make_env], n_processes=2)
     with pytest.raises(ValueError, match="autoreset_mode 'Disabled' is not supported; choose one of"):
         SlicedVectorEnv([make_env], n_processes=1, autoreset_mode=AutoresetMode.DISABLED)
+
+
+# ------------------------------------------------------------------------------------------------
+# errors leave the vector env consistent, or closed with a clear error; never stale
+
+
+class RaisesOnHalf(gym.Wrapper):
+    """An env fault the vector env cannot see coming: step raises on the action (0.5, 0.5, 0.5)."""
+
+    def step(self, action):
+        if np.all(np.asarray(action) == 0.5):
+            raise RuntimeError("injected env fault")
+        return self.env.step(action)
+
+
+def make_faulty_env():
+    return RaisesOnHalf(gym.make(ENV_ID))
+
+
+def random_actions(rng, n_envs):
+    return rng.uniform(-0.3, 0.3, (n_envs, 3)).astype(np.float32)
+
+
+@pytest.mark.parametrize("bad_env", [0, 1], ids=["local env", "worker env"])
+def test_a_non_finite_action_is_refused_before_any_env_steps(bad_env):
+    sliced = SlicedVectorEnv([make_env] * 2, n_processes=2)
+    sync = SyncVectorEnv([make_env] * 2)
+    try:
+        assert_same_tree(sliced.reset(seed=3), sync.reset(seed=3))
+        rng = np.random.default_rng(1)
+        actions = random_actions(rng, 2)
+        actions[bad_env, 1] = np.nan
+        with pytest.raises(ValueError, match=rf"actions of envs \[{bad_env}\] are not finite"):
+            sliced.step(actions)
+        for t in range(3):  # nothing was stepped: the results go on as if the bad call never was
+            actions = random_actions(rng, 2)
+            assert_same_tree(sliced.step(actions), sync.step(actions), f"step {t}")
+        assert_same_tree(sliced.reset(seed=4), sync.reset(seed=4), "reset")
+        with pytest.raises(ValueError, match=r"expected actions of shape \(2, 3\), got \(2, 4\)"):
+            sliced.step(np.zeros((2, 4), np.float32))
+        actions = random_actions(rng, 2)
+        assert_same_tree(sliced.step(actions), sync.step(actions), "after a wrong shape")
+    finally:
+        sliced.close()
+        sync.close()
+
+
+@pytest.mark.parametrize("bad_env", [0, 1], ids=["local env", "worker env"])
+def test_an_env_fault_in_step_requires_a_reset_then_results_are_fresh(bad_env):
+    sliced = SlicedVectorEnv([make_faulty_env] * 2, n_processes=2)
+    sync = SyncVectorEnv([make_env] * 2)
+    try:
+        sliced.reset(seed=3)
+        rng = np.random.default_rng(2)
+        actions = random_actions(rng, 2)
+        actions[bad_env] = 0.5
+        with pytest.raises(RuntimeError, match="injected env fault"):
+            sliced.step(actions)
+        # Some envs stepped, some did not: stepping on would mix episodes, so it is refused.
+        with pytest.raises(RuntimeError, match=r"step\(\) failed.*call reset\(\)"):
+            sliced.step(random_actions(rng, 2))
+        assert_same_tree(sliced.reset(seed=5), sync.reset(seed=5), "reset after the fault")
+        for t in range(3):
+            actions = random_actions(rng, 2)
+            assert_same_tree(sliced.step(actions), sync.step(actions), f"step {t}")
+    finally:
+        sliced.close()
+        sync.close()
+
+
+def test_a_bad_reset_option_fails_clearly_and_a_good_reset_recovers():
+    sliced = SlicedVectorEnv([make_env] * 2, n_processes=2)
+    sync = SyncVectorEnv([make_env] * 2)
+    try:
+        # (a first reset that succeeds: gymnasium 1.4's PassiveEnvChecker breaks the first step
+        # of an env whose very first reset raised, with or without a vector env)
+        assert_same_tree(sliced.reset(seed=0), sync.reset(seed=0))
+        with pytest.raises(ValueError, match="unknown reset option"):
+            sliced.reset(seed=1, options={"no_such_option": 1})
+        with pytest.raises(RuntimeError, match=r"reset\(\) failed.*call reset\(\)"):
+            sliced.step(np.zeros((2, 3), np.float32))
+        assert_same_tree(sliced.reset(seed=1), sync.reset(seed=1))
+        actions = np.full((2, 3), 0.1, np.float32)
+        assert_same_tree(sliced.step(actions), sync.step(actions))
+    finally:
+        sliced.close()
+        sync.close()
+
+
+def test_step_before_reset_is_refused():
+    sliced = SlicedVectorEnv([make_env] * 2, n_processes=2)
+    try:
+        with pytest.raises(RuntimeError, match=r"call reset\(\) before step\(\)"):
+            sliced.step(np.zeros((2, 3), np.float32))
+    finally:
+        sliced.close()
+
+
+def test_a_dead_worker_closes_the_vector_env_with_a_clear_error():
+    sliced = SlicedVectorEnv([make_env] * 2, n_processes=2)
+    sliced.reset(seed=0)
+    worker = sliced._processes[0]
+    worker.kill()
+    worker.join(timeout=5)
+    with pytest.raises(RuntimeError, match=r"worker for envs 1-1 .*died.*exit code -9"):
+        sliced.step(np.zeros((2, 3), np.float32))
+    for call in (lambda: sliced.step(np.zeros((2, 3), np.float32)), lambda: sliced.reset(seed=0)):
+        with pytest.raises(RuntimeError, match="SlicedVectorEnv is closed.*died"):
+            call()
+    sliced.close()

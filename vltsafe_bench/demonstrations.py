@@ -48,6 +48,7 @@ from typing import Any
 import numpy as np
 
 from vltsafe_bench.core import features as F
+from vltsafe_bench.processes import exit_with_parent
 
 __all__ = ["Demonstrations", "DemonstrationError", "collect_demonstrations", "save_demonstrations",
            "load_demonstrations", "DEMO_SEED_BASE", "FORMAT", "FORMAT_VERSION"]
@@ -118,6 +119,7 @@ _WORKER: dict[str, Any] = {}
 
 
 def _worker_init(method: str, env_id: str, sys_path: list[str]) -> None:
+    exit_with_parent()
     for entry in sys_path:
         if entry not in sys.path:
             sys.path.append(entry)

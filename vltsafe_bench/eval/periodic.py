@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from vltsafe_bench.eval.metrics import outcome_counts, wilson_interval
+from vltsafe_bench.processes import exit_with_parent
 
 __all__ = ["PeriodicChecker", "roll_batch", "summarise_outcomes"]
 
@@ -98,6 +99,7 @@ _WORKER: dict[str, Any] = {}
 
 
 def _worker_init(env_spec, sys_path: list[str]) -> None:
+    exit_with_parent()
     for entry in sys_path:
         if entry not in sys.path:
             sys.path.append(entry)

@@ -50,6 +50,7 @@ from vltsafe_bench.eval.records import (
     write_json_atomic,
 )
 from vltsafe_bench.eval.seeds import BANK_NAME, cell_name, eval_seeds, is_published_prefix
+from vltsafe_bench.processes import exit_with_parent
 
 __all__ = ["DEFAULT_ENV_ID", "EnvConfig", "Evaluation", "EvaluationPool", "evaluate", "run_episode",
            "resolve_env"]
@@ -241,6 +242,7 @@ _WORKER: dict[str, Any] = {}
 
 
 def _worker_init(policy_blob: bytes, sys_path: list[str]) -> None:
+    exit_with_parent()
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     for entry in sys_path:  # the parent's import path (tests, editable installs)
         if entry not in sys.path:
