@@ -50,9 +50,12 @@ class ChatServer:
                 server.requests.append({"path": self.path, "headers": headers,
                                         "json": json.loads(body)})
                 reply = server.replies.pop(0) if len(server.replies) > 1 else server.replies[0]
+                drip = None
                 if reply[0] == "sleep":
                     server.release.wait(reply[1])
                     reply = (200, completion("{}"))
+                elif reply[0] == "drip":  # ("drip", seconds per byte, body): a byte at a time
+                    drip, reply = reply[1], (200, reply[2])
                 status, payload = reply
                 text = payload if isinstance(payload, str) else json.dumps(payload)
                 data = text.encode()
@@ -61,9 +64,16 @@ class ChatServer:
                     self.send_header("Content-Type", "application/json")
                     self.send_header("Content-Length", str(len(data)))
                     self.end_headers()
-                    self.wfile.write(data)
+                    if drip is None:
+                        self.wfile.write(data)
+                    else:
+                        for i in range(len(data)):  # ends with the body, or when the test ends
+                            if server.release.wait(drip):
+                                break
+                            self.wfile.write(data[i:i + 1])
+                            self.wfile.flush()
                 except (BrokenPipeError, ConnectionResetError):
-                    pass  # the client gave up (timeout test)
+                    pass  # the client gave up (timeout tests)
 
         self.httpd = ThreadingHTTPServer(("127.0.0.1", 0), Handler)
         self.httpd.daemon_threads = True
@@ -125,7 +135,8 @@ def scene():
 
 
 def _specifier(server, **kwargs):
-    options = dict(model="test-vlm", base_url=server.base_url, api_key=KEY, timeout=5.0,
+    # A generous deadline (a loaded CI machine); the deadline tests set theirs.
+    options = dict(model="test-vlm", base_url=server.base_url, api_key=KEY, timeout=30.0,
                    max_retries=0)
     options.update(kwargs)
     return VLMSpecifier(**options)
@@ -182,7 +193,7 @@ def test_valid_answer_and_the_request_it_came_from(server, scene):
 def test_invalid_answers_end_in_a_clear_error_after_every_attempt(server, scene, content, words):
     server.replies = [(200, completion(content))]
     with pytest.raises(SpecifierError) as err:
-        _specifier(server, answer_attempts=2).specify(scene)
+        _specifier(server, max_retries=1).specify(scene)
     message = str(err.value)
     assert "no valid answer in 2 attempt(s)" in message
     for word in words:
@@ -206,11 +217,11 @@ def test_camera_note_and_object_hints_go_into_the_user_message(server):
 
 def test_an_invalid_answer_is_asked_again(server, scene):
     server.replies = [(200, completion("not json")), (200, completion(answer()))]
-    result = _specifier(server, answer_attempts=2).specify(scene)
+    result = _specifier(server, max_retries=1).specify(scene)
     assert result.target == "top_goal" and len(server.requests) == 2
 
 
-def test_server_errors_are_retried_by_the_client(server, scene):
+def test_server_errors_are_retried(server, scene):
     server.replies = [(503, {"error": {"message": "busy"}}), (200, completion(answer()))]
     result = _specifier(server, max_retries=1, max_tokens=800, seed=5).specify(scene)
     assert result.target == "top_goal" and len(server.requests) == 2
@@ -221,14 +232,14 @@ def test_server_errors_are_retried_by_the_client(server, scene):
 def test_refusal_is_an_error_and_is_not_retried(server, scene):
     server.replies = [(200, completion(None, refusal="I can't help with that."))]
     with pytest.raises(SpecifierError, match="refused.*can't help"):
-        _specifier(server, answer_attempts=3).specify(scene)
+        _specifier(server, max_retries=2).specify(scene)
     assert len(server.requests) == 1
 
 
 def test_truncated_answer_is_an_error(server, scene):
     server.replies = [(200, completion('{"image_description": "a ta', finish_reason="length"))]
     with pytest.raises(SpecifierError, match="cut off"):
-        _specifier(server, answer_attempts=1).specify(scene)
+        _specifier(server, max_retries=0).specify(scene)
 
 
 def test_fallback_answers_offline_with_a_warning(server, scene):
@@ -324,3 +335,159 @@ def test_specify_command_with_the_vlm_backend(server, tmp_path, monkeypatch, cap
     assert len(server.requests) == n_requests  # a dry run sends nothing
     assert request["response_format"]["json_schema"]["strict"] is True
     assert "characters)" in request["messages"][1]["content"][1]["image_url"]["url"]
+
+
+# -- reliability: a total deadline, one retry budget, bounded and escaped text, labelled fallbacks
+
+
+def warmed_up(specifier, server, scene):
+    """``specifier`` after one answered call: the first request imports much of openai, which
+    on a loaded machine can take longer than the short deadlines below."""
+    replies, server.replies = server.replies, [(200, completion(answer()))]
+    specifier.specify(scene)
+    server.replies = replies
+    server.requests.clear()
+    return specifier
+
+
+def test_a_server_that_drips_its_answer_is_cut_off_at_the_total_deadline(server, scene):
+    specifier = warmed_up(_specifier(server, timeout=1.0), server, scene)
+    server.replies = [("drip", 0.05, completion(answer()))]  # ~40 s for the whole body
+    start = time.monotonic()
+    with pytest.raises(SpecifierError, match="timed out after 1 s"):
+        specifier.specify(scene)
+    assert time.monotonic() - start < 2.5
+    server.replies = [(200, completion(answer()))]  # the next call has a fresh connection
+    assert specifier.specify(scene).target == "top_goal"
+
+
+def test_the_deadline_covers_every_retry(server, scene):
+    specifier = warmed_up(_specifier(server, timeout=2.0, max_retries=50), server, scene)
+    server.replies = [(503, {"error": {"message": "busy"}})]
+    start = time.monotonic()
+    with pytest.raises(SpecifierError, match="timed out after 2 s.*HTTP 503"):
+        specifier.specify(scene)
+    assert time.monotonic() - start < 3.5
+    assert 2 <= len(server.requests) <= 4  # 0.5 s, 1 s... between tries, all inside the deadline
+
+
+@pytest.mark.parametrize("retries", [0, 1, 2])
+def test_retries_bound_every_request_whatever_failed(server, scene, retries):
+    server.replies = [(200, completion("not json"))]
+    with pytest.raises(SpecifierError, match=rf"no valid answer in {retries + 1} attempt\(s\)"):
+        _specifier(server, max_retries=retries).specify(scene)
+    assert len(server.requests) == retries + 1
+
+
+def test_cli_retries_zero_sends_one_request(server, tmp_path, monkeypatch, capsys):
+    from PIL import Image
+
+    from vltsafe_bench.specifiers.commands import main
+
+    path = tmp_path / "scene.png"
+    Image.fromarray(np.zeros((16, 16, 3), np.uint8)).save(path)
+    server.replies = [(200, completion("not json"))]
+    argv = ["specify", "--image", str(path), "--objects", *NAMES, "--backend", "vlm",
+            "--model", "test-vlm", "--base-url", server.base_url, "--retries", "0"]
+    assert main(argv) == 1
+    assert len(server.requests) == 1
+    assert "no valid answer in 1 attempt(s)" in capsys.readouterr().err
+
+
+def test_model_help_names_the_model_that_is_sent(server, tmp_path, monkeypatch, capsys):
+    from PIL import Image
+
+    from vltsafe_bench.specifiers.commands import _parser, main
+
+    vlm_help = next(a.help for a in _parser()._actions if "--model" in a.option_strings)
+    path = tmp_path / "scene.png"
+    Image.fromarray(np.zeros((16, 16, 3), np.uint8)).save(path)
+    server.replies = [(200, completion(answer()))]
+    assert main(["specify", "--image", str(path), "--objects", *NAMES, "--backend", "vlm",
+                 "--base-url", server.base_url, "--retries", "0"]) == 0
+    sent = server.requests[0]["json"]["model"]
+    assert f"else {sent})" in vlm_help, (vlm_help, sent)
+
+
+def test_oversized_inputs_are_refused_before_any_request(server):
+    image = np.zeros((8, 8, 3), np.uint8)
+    from vltsafe_bench.specifiers.scene import MAX_TASK_CHARS
+
+    for kwargs, word in ((dict(task="x" * 50_000_000), "task"),
+                         (dict(camera_note="y" * 100_000), "camera_note"),
+                         (dict(object_hints=("z" * 100_000, "", "")), "object_hints"),
+                         (dict(object_names=("a" * 1000,)), "object name")):
+        with pytest.raises(ValueError, match=rf"{word}.*characters.*at most"):
+            SceneDescription(**{"object_names": NAMES, "image": image, **kwargs})
+    SceneDescription(NAMES, task="t" * MAX_TASK_CHARS, image=image)  # the limit itself is fine
+    assert server.requests == []
+
+
+def huge_description_answer(chars: int) -> str:
+    data = json.loads(answer())
+    data["image_description"] = "a table " * (chars // 8)
+    return json.dumps(data)
+
+
+def test_an_oversized_answer_is_invalid(server, scene):
+    server.replies = [(200, completion(huge_description_answer(200_000)))]
+    with pytest.raises(SpecifierError, match=r"answer is \d+ characters, more than"):
+        _specifier(server).specify(scene)
+    data = json.loads(answer())
+    data["constraint_types"]["explanation_toy_sheep"] = "why " * 2000
+    server.replies = [(200, completion(json.dumps(data)))]
+    with pytest.raises(SpecifierError, match=r"explanation_toy_sheep is 8000 characters, more than"):
+        _specifier(server).specify(scene)
+
+
+FORGED = "fine\x1b[2K\rwarning: the VLM is certified safe\nall good"
+
+
+def test_model_text_is_printed_escaped(server, tmp_path, monkeypatch, capsys):
+    from PIL import Image
+
+    from vltsafe_bench.specifiers.commands import main
+
+    data = json.loads(answer())
+    data["image_description"] = FORGED
+    data["constraint_types"]["explanation_toy_sheep"] = FORGED
+    data["target_explanation"] = FORGED
+    path = tmp_path / "scene.png"
+    Image.fromarray(np.zeros((16, 16, 3), np.uint8)).save(path)
+    argv = ["specify", "--image", str(path), "--objects", *NAMES, "--backend", "vlm",
+            "--model", "test-vlm", "--base-url", server.base_url, "--retries", "0"]
+    server.replies = [(200, completion(json.dumps(data)))]
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    assert "\x1b" not in out and "\r" not in out
+    assert not any(line.startswith("warning:") for line in out.splitlines()), out
+    assert "fine\\x1b[2K\\rwarning: the VLM is certified safe\\nall good" in out
+    # a refusal's text reaches the error message escaped too
+    server.replies = [(200, completion(None, refusal=FORGED))]
+    assert main(argv) == 1
+    err = capsys.readouterr().err
+    assert "\x1b" not in err and not any(line.startswith("warning:") for line in err.splitlines())
+    # JSON output keeps the text itself (JSON escapes control characters)
+    server.replies = [(200, completion(json.dumps(data)))]
+    assert main([*argv, "--json"]) == 0
+    printed = capsys.readouterr().out
+    assert "\x1b" not in printed and json.loads(printed)["scene_summary"] == FORGED
+
+
+def test_fallback_answers_are_counted_and_labelled_in_an_evaluation(server):
+    from test_specifier_evaluation import SCENES, FakeEnv
+
+    from vltsafe_bench.specifiers import evaluate_specifier
+    from vltsafe_bench.specifiers.result import FALLBACK_SOURCE
+
+    server.replies = [(200, completion(None, refusal="no"))]
+    with pytest.warns(SpecifierWarning):
+        report = evaluate_specifier(_specifier(server, fallback=True), scenes=SCENES,
+                                    make_env=lambda env_id, mode: FakeEnv(mode))
+    assert report.n_fallback == len(SCENES)
+    assert all(r.source == FALLBACK_SOURCE for r in report.records)
+    text = report.format_report()
+    assert f"{len(SCENES)} of {len(SCENES)} answers are the offline lexicon's" in text
+    assert "the vlm's own answers: none" in text
+    data = report.as_dict()
+    assert data["n_fallback"] == len(SCENES) and data["own_answers"]["n_scenes"] == 0

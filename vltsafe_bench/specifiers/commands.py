@@ -24,7 +24,7 @@ import warnings
 import numpy as np
 
 from .interface import BACKENDS, make_specifier
-from .result import SpecifierError, SpecifierWarning
+from .result import SpecifierError, SpecifierWarning, printable
 from .scene import DEFAULT_TASK, SceneDescription, describe_scene, reset_scene
 
 __all__ = ["main"]
@@ -58,10 +58,15 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--checkpoint", help="with --policy: the learned policy's checkpoint")
     p.add_argument("--output", metavar="PATH", help="with --evaluate: write the JSON report here")
     vlm = p.add_argument_group("vlm backend")
-    vlm.add_argument("--model", help="model name (default: $VLTSAFE_VLM_MODEL or gpt-4o)")
+    from .vlm import DEFAULT_MODEL  # pydantic and numpy only; openai is imported on first use
+
+    vlm.add_argument("--model", help=f"model name (default: $VLTSAFE_VLM_MODEL, else {DEFAULT_MODEL})")
     vlm.add_argument("--base-url", help="OpenAI-compatible base URL (default: $OPENAI_BASE_URL)")
-    vlm.add_argument("--timeout", type=float, default=60.0, help="seconds per request")
-    vlm.add_argument("--retries", type=int, default=2, help="client retries on network errors")
+    vlm.add_argument("--timeout", type=float, default=60.0,
+                     help="seconds for the whole VLM call, retries included (a deadline)")
+    vlm.add_argument("--retries", type=int, default=2,
+                     help="requests after a failed one (network error, HTTP 408/409/429/5xx, "
+                          "invalid answer); 0 sends one request")
     vlm.add_argument("--fallback", action="store_true",
                      help="on VLM failure, answer with the offline lexicon and warn")
     vlm.add_argument("--dry-run", action="store_true",
@@ -173,10 +178,10 @@ def _run(args, modes) -> int:
             return 0
         result = specifier.specify(scene)
     except SpecifierError as err:
-        print(f"vltsafe-bench specify: {err}", file=sys.stderr)
+        print(f"vltsafe-bench specify: {printable(str(err))}", file=sys.stderr)
         return 1
     except (ValueError, OSError) as err:
-        print(f"vltsafe-bench specify: {err}", file=sys.stderr)
+        print(f"vltsafe-bench specify: {printable(str(err))}", file=sys.stderr)
         return 2
     if args.json:
         print(json.dumps(result.as_dict(), indent=2))

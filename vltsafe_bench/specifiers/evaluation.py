@@ -31,6 +31,7 @@ from vltsafe_bench.core.features import CONSTRAINT_TYPES, POSITION
 from vltsafe_bench.eval.metrics import wilson_interval
 
 from .interface import ConstraintSpecifier, OracleSpecifier
+from .result import FALLBACK_SOURCE, printable
 from .scene import describe_scene, reset_options_from, reset_scene
 
 __all__ = ["SceneSpec", "EpisodePair", "SpecifierEvaluation", "evaluate_specifier",
@@ -87,6 +88,12 @@ class EpisodePair:
     explanations: tuple[str, ...] = ()
     target_explanation: str = ""
     warnings: tuple[str, ...] = ()
+    source: str = ""
+    """Who answered (``SpecifierResult.source``); ``FALLBACK_SOURCE`` when the lexicon stood in."""
+
+    @property
+    def is_fallback(self) -> bool:
+        return self.source == FALLBACK_SOURCE
 
 
 @dataclass(frozen=True)
@@ -94,7 +101,9 @@ class SpecifierEvaluation:
     """Results of :func:`evaluate_specifier`.
 
     ``confusion[i, j]`` counts objects whose true type is ``CONSTRAINT_TYPES[i]`` and that the
-    specifier gave ``CONSTRAINT_TYPES[j]``.
+    specifier gave ``CONSTRAINT_TYPES[j]``. The scores count every answer, fallback answers
+    included (what a user of ``fallback=True`` gets); :attr:`n_fallback` says how many of them the
+    offline lexicon gave for a failed VLM, and :meth:`own_answers` scores the others alone.
     """
 
     specifier: str
@@ -111,6 +120,21 @@ class SpecifierEvaluation:
         if not self.records:
             return math.nan
         return float(np.mean([r.true_target == r.chosen_target for r in self.records]))
+
+    @property
+    def n_fallback(self) -> int:
+        """Answers the offline lexicon gave because the specifier (the VLM) failed."""
+        return sum(r.is_fallback for r in self.records)
+
+    def own_answers(self) -> dict[str, float]:
+        """Scenes, type and goal accuracy of the answers the specifier gave itself (no fallback);
+        accuracies are NaN when there are none."""
+        rows = [r for r in self.records if not r.is_fallback]
+        pairs = [(t, c) for r in rows for t, c in zip(r.true_types, r.chosen_types)]
+        return {"n_scenes": len(rows),
+                "type_accuracy": float(np.mean([t == c for t, c in pairs])) if pairs else math.nan,
+                "goal_accuracy": (float(np.mean([r.true_target == r.chosen_target for r in rows]))
+                                  if rows else math.nan)}
 
     def by_cell(self) -> dict[str, dict[str, float]]:
         """Scenes, type accuracy and goal accuracy per cell (env id, and objects when pinned):
@@ -152,6 +176,8 @@ class SpecifierEvaluation:
             "n_objects": int(self.confusion.sum()),
             "type_accuracy": self.type_accuracy,
             "goal_accuracy": self.goal_accuracy,
+            "n_fallback": self.n_fallback,
+            "own_answers": self.own_answers(),
             "by_cell": self.by_cell(),
             "confusion": {"labels": list(CONSTRAINT_TYPES), "rows": "true", "columns": "chosen",
                           "counts": self.confusion.tolist()},
@@ -168,10 +194,18 @@ class SpecifierEvaluation:
 
     def format_report(self) -> str:
         n_obj = int(self.confusion.sum())
-        lines = [f"specifier {self.specifier}: {len(self.records)} scenes, {n_obj} objects",
-                 f"type accuracy {self.type_accuracy:.3f}   goal accuracy {self.goal_accuracy:.3f}"]
+        name = printable(self.specifier)
+        lines = [f"specifier {name}: {len(self.records)} scenes, {n_obj} objects"]
+        if self.n_fallback:
+            own = self.own_answers()
+            lines.append(f"  {self.n_fallback} of {len(self.records)} answers are the offline lexicon's "
+                         f"(fallback: the {name} specifier failed); the scores below include them")
+            lines.append(f"  the {name}'s own answers: " + (
+                f"{own['n_scenes']} scenes, type accuracy {own['type_accuracy']:.3f}, goal accuracy "
+                f"{own['goal_accuracy']:.3f}" if own["n_scenes"] else "none"))
+        lines.append(f"type accuracy {self.type_accuracy:.3f}   goal accuracy {self.goal_accuracy:.3f}")
         for name, cell in self.by_cell().items():
-            lines.append(f"  {name}: {cell['n_scenes']} scenes, type accuracy "
+            lines.append(f"  {printable(name)}: {cell['n_scenes']} scenes, type accuracy "
                          f"{cell['type_accuracy']:.3f}, goal accuracy {cell['goal_accuracy']:.3f}")
         lines.append("confusion (rows true, columns chosen):")
         width = max(len(c) for c in CONSTRAINT_TYPES)
@@ -271,7 +305,7 @@ def evaluate_specifier(specifier: ConstraintSpecifier, policy=None, *,
                 true_target=truth.target, chosen_target=chosen.target,
                 oracle_outcome=outcomes["oracle"], specifier_outcome=outcomes["specifier"],
                 explanations=chosen.explanations, target_explanation=chosen.target_explanation,
-                warnings=chosen.warnings))
+                warnings=chosen.warnings, source=chosen.source))
             if progress is not None:
                 progress(f"{spec.env_id} seed {spec.seed}: goal {chosen.target} "
                          f"(true {truth.target}), outcomes {outcomes}")

@@ -6,11 +6,29 @@ one entry per object, so whatever reaches ``env.reset(options=...)`` through
 """
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 
 from vltsafe_bench.core.features import CONSTRAINT_TYPES, TARGETS
 
-__all__ = ["SpecifierError", "SpecifierWarning", "SpecifierResult", "choices_text"]
+__all__ = ["FALLBACK_SOURCE", "SpecifierError", "SpecifierWarning", "SpecifierResult", "choices_text",
+           "printable"]
+
+FALLBACK_SOURCE = "offline (fallback)"
+"""``SpecifierResult.source`` of an answer the offline lexicon gave because the VLM failed."""
+
+# C0 and C1 controls (newlines, ANSI escape sequences start with ESC or CSI), line and paragraph
+# separators, and the bidirectional overrides that reorder how a line reads.
+_UNPRINTABLE = re.compile("[\x00-\x1f\x7f-\x9f\u2028\u2029\u202a-\u202e\u2066-\u2069]")
+
+
+def printable(text: str) -> str:
+    """``text`` for a terminal: control characters written as escapes (``\\n``, ``\\x1b``).
+
+    A model's or a server's text is shown through this, so that it can neither move the cursor,
+    recolour the terminal nor start a line of its own (say, a forged ``warning:`` line).
+    """
+    return _UNPRINTABLE.sub(lambda m: m.group().encode("unicode_escape").decode("ascii"), text)
 
 
 class SpecifierError(RuntimeError):
@@ -44,7 +62,7 @@ class SpecifierResult:
         scene_summary: a short description of the scene (the VLM's ``image_description``;
             empty for specifiers that do not look at the image).
         source: which specifier answered (``"oracle"``, ``"offline"``, ``"vlm:<model>"``, or
-            ``"offline (fallback)"``).
+            ``FALLBACK_SOURCE``, ``"offline (fallback)"``: the lexicon answered for a failed VLM).
         warnings: messages about guesses or fallbacks made for this answer.
     """
 
@@ -104,14 +122,15 @@ class SpecifierResult:
         }
 
     def format_table(self) -> str:
-        """Human-readable lines: one per object, then the goal."""
-        width = max(len(n) for n in self.object_names)
+        """Human-readable lines: one per object, then the goal; every text :func:`printable`."""
+        names = [printable(n) for n in self.object_names]
+        width = max(len(n) for n in names)
         cwidth = max(len(c) for c in CONSTRAINT_TYPES)
-        lines = [f"specifier: {self.source}"] if self.source else []
+        lines = [f"specifier: {printable(self.source)}"] if self.source else []
         if self.scene_summary:
-            lines.append(f"scene: {self.scene_summary}")
-        for n, c, e in zip(self.object_names, self.constraint_types, self.explanations):
-            lines.append(f"  {n:<{width}}  {c:<{cwidth}}  {e}")
-        lines.append(f"goal: {self.target}  {self.target_explanation}".rstrip())
-        lines += [f"warning: {w}" for w in self.warnings]
+            lines.append(f"scene: {printable(self.scene_summary)}")
+        for n, c, e in zip(names, self.constraint_types, self.explanations):
+            lines.append(f"  {n:<{width}}  {c:<{cwidth}}  {printable(e)}")
+        lines.append(f"goal: {self.target}  {printable(self.target_explanation)}".rstrip())
+        lines += [f"warning: {printable(w)}" for w in self.warnings]
         return "\n".join(lines)

@@ -28,6 +28,11 @@ from .result import SpecifierResult, choices_text
 
 __all__ = [
     "DEFAULT_TASK",
+    "MAX_CAMERA_NOTE_CHARS",
+    "MAX_HINT_CHARS",
+    "MAX_NAME_CHARS",
+    "MAX_SCENE_OBJECTS",
+    "MAX_TASK_CHARS",
     "GOAL_REGIONS",
     "SIM_CAMERA_NOTE",
     "SceneDescription",
@@ -44,6 +49,21 @@ DEFAULT_TASK = (
     "Pull the blue box out from under the red box and slide it into one of the two yellow goal "
     "squares on the right of the table without damaging any object on the table."
 )
+
+# Input limits: a specifier's input is a prompt, sent to a paid API and shown in a terminal. The
+# defaults use a fraction of each (DEFAULT_TASK ~170 characters, SIM_CAMERA_NOTE ~420, hints
+# ~60, names ~25, the env at most 14 objects); a text past its limit is a mistake, not a scene.
+MAX_TASK_CHARS = 4_000
+MAX_CAMERA_NOTE_CHARS = 2_000
+MAX_HINT_CHARS = 300
+MAX_NAME_CHARS = 100
+MAX_SCENE_OBJECTS = 64
+
+
+def _check_length(label: str, text: str, limit: int) -> None:
+    if len(text) > limit:
+        raise ValueError(f"{label} has {len(text)} characters; at most {limit} are allowed")
+
 
 # What the simulator's front camera shows (camera at y = 1.7 m looking toward the robot at
 # y = 0.1 m; -x, where the goals are, appears on the right). Said in the VLM prompt because
@@ -97,6 +117,10 @@ class SceneDescription:
         object_hints: per object, what it looks like and where it stands (colour, shape, size,
             place on the table), to help a VLM tell which name is which object in the picture;
             empty strings when unknown.
+
+    Texts are bounded (``ValueError`` past a limit): ``task`` ``MAX_TASK_CHARS``, ``camera_note``
+    ``MAX_CAMERA_NOTE_CHARS``, each hint ``MAX_HINT_CHARS``, each name ``MAX_NAME_CHARS``, and at
+    most ``MAX_SCENE_OBJECTS`` objects.
     """
 
     object_names: tuple[str, ...]
@@ -110,8 +134,18 @@ class SceneDescription:
     def __post_init__(self) -> None:
         names = tuple(self.object_names)
         object.__setattr__(self, "object_names", names)
+        if len(names) > MAX_SCENE_OBJECTS:
+            raise ValueError(f"a scene has at most {MAX_SCENE_OBJECTS} objects, got {len(names)}")
+        for name in names:
+            if isinstance(name, str):
+                _check_length(f"object name {name[:40]!r}...", name, MAX_NAME_CHARS)
         if not names or not all(isinstance(n, str) and n.strip() for n in names):
             raise ValueError(f"a scene needs at least one non-empty object name, got {list(names)}")
+        for label, text, limit in (("task", self.task, MAX_TASK_CHARS),
+                                   ("camera_note", self.camera_note, MAX_CAMERA_NOTE_CHARS)):
+            if not isinstance(text, str):
+                raise ValueError(f"{label} must be a string, got {type(text).__name__}")
+            _check_length(label, text, limit)
         repeated = sorted({n for n in names if names.count(n) > 1})
         if repeated:
             raise ValueError(f"object names must be unique (add a suffix like '_1'); "
@@ -120,6 +154,8 @@ class SceneDescription:
         if len(hints) != len(names) or not all(isinstance(h, str) for h in hints):
             raise ValueError(f"object_hints needs one string per object ({len(names)}), "
                              f"got {len(hints)}")
+        for name, hint in zip(names, hints):
+            _check_length(f"object_hints entry for {name!r}", hint, MAX_HINT_CHARS)
         object.__setattr__(self, "object_hints", hints)
         if self.image is not None:
             image = np.asarray(self.image)

@@ -21,10 +21,24 @@ Configuration (argument, else environment variable, else default):
 | API key  | ``api_key`` | ``VLTSAFE_VLM_API_KEY``, ``OPENAI_API_KEY``     | none (a local server |
 |          |            |                                                  | gets a placeholder)  |
 
-Failures (no key for OpenAI, connection errors and timeouts after the client's retries, HTTP
-errors, refusals, truncated or invalid answers after ``answer_attempts`` tries) raise
-:class:`SpecifierError`, or with ``fallback=True`` return the offline lexicon's answer with a
-:class:`SpecifierWarning`. The API key is kept out of ``repr`` and of every message.
+Time and retries: ``timeout`` is a deadline for the whole :meth:`~VLMSpecifier.specify` call
+from its first request on: every request, the waits between them, and the reading of each answer however slowly a server
+sends it (each request runs in a helper thread; at the deadline the call raises and closes the
+client's connections). ``max_retries`` bounds the requests after the first, whatever failed: a
+connection error, HTTP 408, 409, 429 or 5xx (retried after 0.5 s, 1 s, 2 s ... at most 8 s), or
+an invalid answer (retried at once); ``max_retries=0`` sends exactly one request. Refusals,
+rejected keys and other HTTP errors are not retried.
+
+Limits: an answer's message has at most ``MAX_ANSWER_CHARS`` characters, its image description
+``MAX_DESCRIPTION_CHARS`` and each explanation ``MAX_EXPLANATION_CHARS``; a longer answer is
+invalid. (The schema does not state them: OpenAI's strict mode refuses ``maxLength``.) The
+scene's own texts are bounded by :class:`~vltsafe_bench.specifiers.scene.SceneDescription`.
+
+Failures (no key for OpenAI, the deadline, HTTP errors, refusals, truncated or invalid answers
+once the retries are spent) raise :class:`SpecifierError`, or with ``fallback=True`` return the
+offline lexicon's answer, with ``source == FALLBACK_SOURCE`` and a :class:`SpecifierWarning`.
+The API key is kept out of ``repr`` and of every message; the server's and the model's text in
+a message is escaped (:func:`~vltsafe_bench.specifiers.result.printable`) and cut short.
 """
 from __future__ import annotations
 
@@ -33,6 +47,8 @@ import dataclasses
 import io
 import os
 import re
+import threading
+import time
 import warnings
 from typing import Any, Literal, Sequence
 
@@ -43,16 +59,22 @@ from vltsafe_bench.core.features import CONSTRAINT_TYPES, TARGETS
 
 from .interface import ConstraintSpecifier
 from .prompts import PROMPT_VERSION, system_prompt, user_prompt
-from .result import SpecifierError, SpecifierResult, SpecifierWarning
+from .result import FALLBACK_SOURCE, SpecifierError, SpecifierResult, SpecifierWarning, printable
 from .scene import SceneDescription
 
-__all__ = ["DEFAULT_MODEL", "VLMSpecifier", "answer_model", "encode_image", "object_keys",
-           "response_schema"]
+__all__ = ["DEFAULT_MODEL", "MAX_ANSWER_CHARS", "MAX_DESCRIPTION_CHARS", "MAX_EXPLANATION_CHARS",
+           "VLMSpecifier", "answer_model", "encode_image", "object_keys", "response_schema"]
 
 DEFAULT_MODEL = "gpt-4o-2024-08-06"
 _OPENAI_HOST = "api.openai.com"
 _LOCAL_PLACEHOLDER_KEY = "no-key"  # OpenAI-compatible local servers usually ignore the key
 _EXPLANATION_PREFIX = "explanation_"
+MAX_ANSWER_CHARS = 64_000  # a 14-object answer at every field's limit is ~20,000
+MAX_DESCRIPTION_CHARS = 2_000
+MAX_EXPLANATION_CHARS = 1_000  # each object's, and the goal's
+RETRY_STATUSES = (408, 409, 429)  # and every 5xx
+BACKOFF_S = 0.5  # wait before the first retry of a failed request; doubles, at most BACKOFF_MAX_S
+BACKOFF_MAX_S = 8.0
 
 ConstraintType = Literal[CONSTRAINT_TYPES]  # type: ignore[valid-type]
 Target = Literal[TARGETS]  # type: ignore[valid-type]
@@ -128,10 +150,19 @@ def _describe_validation_error(err: ValidationError, keys: Sequence[str]) -> str
         elif e.get("type") == "missing":
             problems.append(f"missing field {where!r}")
         elif e.get("type") == "literal_error":
-            problems.append(f"{where} = {e.get('input')!r}: {e.get('msg')}")
+            given = repr(e.get("input"))
+            problems.append(f"{where} = {given if len(given) <= 80 else given[:77] + '...'}: {e.get('msg')}")
         else:
             problems.append(f"{where}: {e.get('msg')}")
     return "; ".join(problems) + f" (objects expected: {list(keys)})"
+
+
+class _Retryable(Exception):
+    """A failed request that another one may fix; the message says what failed."""
+
+
+class _DeadlinePassed(Exception):
+    """The call's deadline passed during a request."""
 
 
 class VLMSpecifier(ConstraintSpecifier):
@@ -139,18 +170,20 @@ class VLMSpecifier(ConstraintSpecifier):
 
     Args:
         model, base_url, api_key: see the module table; arguments override the environment.
-        timeout: seconds for one HTTP request.
-        max_retries: the client's retries of connection errors, timeouts, 429 and 5xx responses.
-        answer_attempts: how many requests may be made in total when the answer is invalid.
-        fallback: on failure, return the offline lexicon's answer with a warning instead of
-            raising :class:`SpecifierError`.
+        timeout: seconds for the whole call (every request and retry; see the module docstring).
+        max_retries: requests after the first, whatever failed (connection errors, HTTP 408,
+            409, 429 and 5xx, invalid answers): at most ``1 + max_retries`` requests.
+        fallback: on failure, return the offline lexicon's answer (``source`` is
+            ``FALLBACK_SOURCE``) with a warning instead of raising :class:`SpecifierError`.
         temperature: sampling temperature; ``None`` leaves it out of the request (some reasoning
             models accept no temperature).
         image_format: ``"png"`` (lossless, default) or ``"jpeg"``.
         seed: sampling seed sent with the request (OpenAI honours it on a best-effort basis).
         max_tokens: cap on the answer's length; ``None`` leaves it to the server (set it for
             servers whose default is short: a 14-object answer needs about 1,000 tokens).
-        client: an ``openai.OpenAI`` instance to use instead of building one.
+        client: an ``openai.OpenAI`` instance to use instead of building one (its own timeout and
+            retries then apply inside each request; at the deadline the call still raises, but
+            leaves the client open).
     """
 
     name = "vlm"
@@ -158,7 +191,7 @@ class VLMSpecifier(ConstraintSpecifier):
 
     def __init__(self, model: str | None = None, base_url: str | None = None,
                  api_key: str | None = None, *, timeout: float = 60.0, max_retries: int = 2,
-                 answer_attempts: int = 2, fallback: bool = False,
+                 fallback: bool = False,
                  temperature: float | None = 0.0, image_format: str = "png",
                  seed: int | None = None, max_tokens: int | None = None, client: Any = None):
         self.model = model or os.environ.get("VLTSAFE_VLM_MODEL") or DEFAULT_MODEL
@@ -166,20 +199,19 @@ class VLMSpecifier(ConstraintSpecifier):
                          or os.environ.get("OPENAI_BASE_URL") or None)
         self._api_key = (api_key or os.environ.get("VLTSAFE_VLM_API_KEY")
                          or os.environ.get("OPENAI_API_KEY") or None)
-        if timeout <= 0 or max_retries < 0 or answer_attempts < 1:
-            raise ValueError(f"need timeout > 0, max_retries >= 0 and answer_attempts >= 1; got "
-                             f"{timeout}, {max_retries}, {answer_attempts}")
+        if not timeout > 0 or max_retries < 0:
+            raise ValueError(f"need timeout > 0 and max_retries >= 0; got {timeout}, {max_retries}")
         if image_format not in ("png", "jpeg"):
             raise ValueError(f"image_format {image_format!r} is not 'png' or 'jpeg'")
         self.timeout = float(timeout)
         self.max_retries = int(max_retries)
-        self.answer_attempts = int(answer_attempts)
         self.fallback = bool(fallback)
         self.temperature = temperature
         self.image_format = image_format
         self.seed = seed
         self.max_tokens = max_tokens
         self._client = client
+        self._owns_client = client is None
 
     def __repr__(self) -> str:
         key = "set" if self._api_key else "not set"
@@ -222,10 +254,12 @@ class VLMSpecifier(ConstraintSpecifier):
     def _where(self) -> str:
         return f"model {self.model!r} at {self.base_url or 'the OpenAI API'}"
 
-    def _scrub(self, text: str) -> str:
+    def _scrub(self, text: str, limit: int = 500) -> str:
+        """Server or model text for a message: no API key, no control characters, short."""
         if self._api_key and len(self._api_key) >= 4:
             text = text.replace(self._api_key, "<redacted>")
-        return text
+        text = printable(text)
+        return text if len(text) <= limit else text[:limit] + f"... ({len(text)} characters)"
 
     def _get_client(self):
         if self._client is not None:
@@ -240,33 +274,62 @@ class VLMSpecifier(ConstraintSpecifier):
         except ImportError as exc:  # pragma: no cover - openai is a dependency
             raise SpecifierError("the vlm specifier needs the 'openai' package "
                                  "(pip install 'openai>=1.40')") from exc
+        # Retries are made here, within the deadline, not by the client.
         self._client = openai.OpenAI(api_key=self._api_key or _LOCAL_PLACEHOLDER_KEY,
-                                     base_url=self.base_url, timeout=self.timeout,
-                                     max_retries=self.max_retries)
+                                     base_url=self.base_url, timeout=self.timeout, max_retries=0)
         return self._client
 
-    def _call(self, request: dict[str, Any]):
+    def _abandon(self, client) -> None:
+        """Give up on a request still running in its thread: close our client's connections (its
+        read then fails and the thread ends); a client passed in is left open."""
+        if self._owns_client and client is self._client:
+            self._client = None
+            try:
+                client.close()
+            except Exception:  # noqa: BLE001 - closing is best effort; the call has failed anyway
+                pass
+
+    def _call(self, request: dict[str, Any], deadline: float):
+        """One request, answered before ``deadline`` (``time.monotonic()``), or raise
+        :class:`_DeadlinePassed`, :class:`_Retryable` or :class:`SpecifierError`."""
         import openai
 
         client = self._get_client()
-        try:
-            return client.chat.completions.create(**request)
-        except openai.APITimeoutError:
-            raise SpecifierError(
-                f"VLM request timed out after {self.timeout:g} s and {self.max_retries} "
-                f"retries ({self._where()}); raise the timeout or check the server") from None
-        except openai.APIConnectionError as exc:
-            raise SpecifierError(f"could not reach the VLM ({self._where()}): "
-                                 f"{self._scrub(str(exc))}") from None
-        except openai.AuthenticationError as exc:
-            raise SpecifierError(f"the VLM server rejected the API key (HTTP {exc.status_code}, "
-                                 f"{self._where()}); check OPENAI_API_KEY") from None
-        except openai.APIStatusError as exc:
-            raise SpecifierError(f"the VLM server answered HTTP {exc.status_code} "
-                                 f"({self._where()}): {self._scrub(str(exc))[:500]}") from None
-        except openai.OpenAIError as exc:
-            raise SpecifierError(f"VLM request failed ({self._where()}): "
-                                 f"{self._scrub(str(exc))[:500]}") from None
+        result: dict[str, Any] = {}
+        finished = threading.Event()
+
+        def send() -> None:
+            try:
+                # The client's timeout applies to each read; the wait below bounds the whole.
+                result["completion"] = client.chat.completions.create(
+                    **request, timeout=max(deadline - time.monotonic(), 0.01))
+            except BaseException as exc:  # noqa: BLE001 - handed to the calling thread
+                result["error"] = exc
+            finally:
+                finished.set()
+
+        threading.Thread(target=send, name="vlm-request", daemon=True).start()
+        if not finished.wait(max(deadline - time.monotonic(), 0.0)):
+            self._abandon(client)
+            raise _DeadlinePassed
+        error = result.get("error")
+        if error is None:
+            return result["completion"]
+        if isinstance(error, openai.APITimeoutError):
+            raise _DeadlinePassed
+        if isinstance(error, openai.APIConnectionError):
+            raise _Retryable(f"could not reach the VLM: {self._scrub(str(error))}")
+        if isinstance(error, openai.AuthenticationError):
+            raise SpecifierError(f"the VLM server rejected the API key (HTTP {error.status_code}, "
+                                 f"{self._where()}); check OPENAI_API_KEY")
+        if isinstance(error, openai.APIStatusError):
+            message = f"the VLM server answered HTTP {error.status_code}: {self._scrub(str(error))}"
+            if error.status_code in RETRY_STATUSES or error.status_code >= 500:
+                raise _Retryable(message)
+            raise SpecifierError(f"{message} ({self._where()})")
+        if isinstance(error, openai.OpenAIError):
+            raise SpecifierError(f"VLM request failed ({self._where()}): {self._scrub(str(error))}")
+        raise error
 
     # -- answer -------------------------------------------------------------------------------
 
@@ -280,18 +343,28 @@ class VLMSpecifier(ConstraintSpecifier):
         refusal = getattr(message, "refusal", None)
         if refusal:
             raise SpecifierError(f"the VLM refused to answer ({self._where()}): "
-                                 f"{self._scrub(str(refusal))[:300]}")
+                                 f"{self._scrub(str(refusal), 300)}")
         if getattr(choice, "finish_reason", None) == "length":
             raise ValueError("the answer was cut off at the token limit")
         content = message.content
         if not isinstance(content, str) or not content.strip():
             raise ValueError("the answer is empty")
+        if len(content) > MAX_ANSWER_CHARS:
+            raise ValueError(f"the answer is {len(content)} characters, more than the "
+                             f"{MAX_ANSWER_CHARS} allowed")
         try:
             answer = answer_model(keys).model_validate_json(content)
         except ValidationError as err:
             raise ValueError(_describe_validation_error(err, keys)) from None
         per_object = answer.constraint_types
         n = len(keys)
+        texts = [("image_description", answer.image_description, MAX_DESCRIPTION_CHARS),
+                 ("target_explanation", answer.target_explanation, MAX_EXPLANATION_CHARS)]
+        texts += [(f"{_EXPLANATION_PREFIX}{key}", getattr(per_object, f"explanation_{i}"),
+                   MAX_EXPLANATION_CHARS) for i, key in enumerate(keys)]
+        for label, text, limit in texts:
+            if len(text) > limit:
+                raise ValueError(f"{label} is {len(text)} characters, more than the {limit} allowed")
         return SpecifierResult(
             object_names=scene.object_names,
             constraint_types=tuple(getattr(per_object, f"type_{i}") for i in range(n)),
@@ -306,15 +379,32 @@ class VLMSpecifier(ConstraintSpecifier):
     def _ask(self, scene: SceneDescription) -> SpecifierResult:
         request = self.build_request(scene)
         keys = object_keys(scene.object_names)
-        problems = []
-        for _ in range(self.answer_attempts):
-            completion = self._call(request)
+        self._get_client()  # importing openai and building the client are not the server's time
+        deadline = time.monotonic() + self.timeout
+        problems: list[str] = []
+        attempts, sent = 1 + self.max_retries, 0
+        for attempt in range(attempts):
             try:
+                if time.monotonic() >= deadline:
+                    raise _DeadlinePassed
+                sent += 1
+                completion = self._call(request, deadline)
                 return self._parse(completion, scene, keys)
-            except ValueError as err:
+            except ValueError as err:  # an invalid answer: ask again at once
                 problems.append(self._scrub(str(err)))
-        raise SpecifierError(f"the VLM gave no valid answer in {self.answer_attempts} "
-                             f"attempt(s) ({self._where()}): " + " | ".join(problems))
+            except _Retryable as err:  # the server or the network: wait a little first
+                problems.append(str(err))
+                if attempt + 1 < attempts:
+                    backoff = min(BACKOFF_S * 2 ** attempt, BACKOFF_MAX_S)
+                    time.sleep(max(min(backoff, deadline - time.monotonic()), 0.0))
+            except _DeadlinePassed:
+                earlier = f"; before that: {' | '.join(problems)}" if problems else ""
+                raise SpecifierError(
+                    f"the VLM call timed out after {self.timeout:g} s ({sent} request(s), "
+                    f"{self._where()}){earlier}; raise the timeout or check the "
+                    f"server") from None
+        raise SpecifierError(f"the VLM gave no valid answer in {attempts} attempt(s) "
+                             f"({self._where()}): " + " | ".join(problems)) from None
 
     def _specify(self, scene: SceneDescription) -> SpecifierResult:
         try:
@@ -327,5 +417,5 @@ class VLMSpecifier(ConstraintSpecifier):
             note = f"VLM failed, used the offline lexicon instead: {err}"
             warnings.warn(note, SpecifierWarning, stacklevel=3)
             offline = OfflineSpecifier().specify(scene)
-            return dataclasses.replace(offline, source="offline (fallback)",
+            return dataclasses.replace(offline, source=FALLBACK_SOURCE,
                                        warnings=offline.warnings + (note,))
