@@ -27,9 +27,9 @@ Presets (``TrainConfig`` defaults are the paper's recipe, so each preset states 
   4. a check of 100 training-range episodes right after pre-training and every 15 k steps;
      ``best.zip`` is the best check.
 
-  An earlier run here went at 21-22 env+learner steps/s for one update per 2 env steps, so the
-  60 k steps take about 50 minutes, plus about 8 minutes of demonstrations, pre-training and
-  checks: one run fits a working session, and two run side by side on the two cores.
+  Two runs side by side (one per core, one torch thread each) went at 28 env+learner steps/s
+  each and took 44-45 minutes, of which about 9 went to the demonstrations (5 min) and the
+  pre-training (4 min), and 5 to the five checks.
 - ``smoke``: a few hundred steps, for tests and for checking an installation.
 
 Run: ``vltsafe-bench train --method vltsafe --preset cpu --out runs/vltsafe-cpu-s0 --seed 0``

@@ -76,6 +76,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--cells", required=True, help="e.g. 'RandomConst:6,8,10,12;FixedConst:6'")
     parser.add_argument("--results", type=Path, default=Path("results"))
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args(argv)
     try:
         cells = parse_cells(args.cells)
@@ -96,7 +97,7 @@ def main(argv: list[str] | None = None) -> int:
             continue
         code = command(["evaluate", "--method", args.method, "--checkpoint", str(best), "--domain", domain,
                         "--n-objects", str(n), "--results", str(args.results), "--run-id", run_id,
-                        "--workers", str(args.workers)])
+                        "--workers", str(args.workers), *(["--no-progress"] if args.no_progress else [])])
         if code:
             return code
     return 0

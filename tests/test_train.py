@@ -112,7 +112,10 @@ def test_stop_at_ends_a_run_early_records_it_and_resumes_to_the_planned_total(tm
     path = train(TOY, run, progress_bar=False, stop_at=200, method="mlp", preset_name="toy")
     record = json.loads((run / "train.json").read_text())
     assert (record["num_timesteps"], record["planned_steps"], record["stopped_at"]) == (200, 400, 200)
-    assert training_info(path)["preset"] == "toy@200-of-400"  # never mistaken for the full preset
+    from vltsafe_bench.eval.policies import recipe_fingerprint
+
+    label = f"toy-{recipe_fingerprint(record['config'])}@200-of-400"
+    assert training_info(path)["preset"] == label  # never mistaken for the full preset
     # the learning rate followed the 400-step schedule, not a 200-step one
     halfway = CosineSchedule(TOY.learning_rate, TOY.min_learning_rate)(0.5)  # the end would be min_learning_rate
     assert record["final_learning_rate"] == pytest.approx(halfway, rel=0.05)
@@ -181,3 +184,13 @@ def test_an_interrupted_checkpoint_swap_still_resumes_from_a_complete_checkpoint
     train(TOY, tmp_path, resume=True, progress_bar=False)
     assert _state(tmp_path)["num_timesteps"] == TOY.total_steps > saved
     assert not (tmp_path / "checkpoint.new").exists() and not (tmp_path / "checkpoint.old").exists()
+
+
+def test_a_recipe_fingerprint_changes_with_the_recipe_not_with_the_seed_or_cell():
+    from vltsafe_bench.eval.policies import recipe_fingerprint
+
+    base = dataclasses.asdict(TOY)
+    same = dataclasses.asdict(dataclasses.replace(TOY, seed=7, domain="AllFragileConst", n_objects=10))
+    other = dataclasses.asdict(dataclasses.replace(TOY, learning_rate=5e-4))
+    assert recipe_fingerprint(base) == recipe_fingerprint(same) != recipe_fingerprint(other)
+    assert len(recipe_fingerprint(base)) == 6

@@ -186,11 +186,29 @@ class PolicySpec:
         return info
 
 
+RECIPE_FIELDS_IGNORED = ("seed", "domain", "n_objects", "env_id", "device", "n_threads", "eval_workers",
+                         "demonstrations")
+"""Config fields that do not make another recipe: what a run is trained on, where, and with
+which files; everything else (steps, sizes, rates, the demonstration recipe) does."""
+
+
+def recipe_fingerprint(config: dict[str, Any]) -> str:
+    """Six hex digits that name a training recipe: the sha256 of the config without
+    :data:`RECIPE_FIELDS_IGNORED`. Two runs of one preset name but different recipes (a preset
+    changed between them) get different fingerprints, so they are never pooled into one row."""
+    import hashlib
+    import json
+
+    kept = {k: v for k, v in config.items() if k not in RECIPE_FIELDS_IGNORED}
+    return hashlib.sha256(json.dumps(kept, sort_keys=True, default=str).encode()).hexdigest()[:6]
+
+
 def training_info(checkpoint: str | os.PathLike) -> dict[str, Any] | None:
     """What a checkpoint was trained on, from the ``train.json`` that ``vltsafe_bench.train``
     writes beside ``model.zip``: ``{"domain", "n_objects", "seed", "preset"}``, or ``None`` when
     there is no such record (the evaluation then counts as trained on an unknown setting and
-    stays out of Table 1 and the figures)."""
+    stays out of Table 1 and the figures). ``preset`` is the preset's name and its recipe's
+    fingerprint, ``cpu-1a2b3c`` (:func:`recipe_fingerprint`)."""
     import json
 
     record_path = Path(checkpoint).parent / "train.json"
@@ -199,7 +217,7 @@ def training_info(checkpoint: str | os.PathLike) -> dict[str, Any] | None:
     try:
         record = json.loads(record_path.read_text(encoding="utf-8"))
         config = record["config"]
-        preset = str(record.get("preset") or "unknown")
+        preset = f"{record.get('preset') or 'unknown'}-{recipe_fingerprint(config)}"
         if record.get("stopped_at"):  # a shortened run is its own row, never the full preset's
             preset = f"{preset}@{int(record['num_timesteps'])}-of-{int(record['planned_steps'])}"
         return {"domain": str(config["domain"]), "n_objects": int(config["n_objects"]),
