@@ -242,30 +242,34 @@ def layer_margins(config: PlannerConfig = DEFAULT_CONFIG) -> np.ndarray:
     return np.array([0.0, config.hover_margin, config.cruise_margin])
 
 
-def _grid_edges() -> tuple[np.ndarray, ...]:
-    """Edges of the layered grid graph, sorted by source: 8 neighbours per layer, and up/down.
+_MOVES = tuple((0, di, dj) for di in (-1, 0, 1) for dj in (-1, 0, 1) if (di, dj) != (0, 0)) + ((1, 0, 0), (-1, 0, 0))
+"""Neighbour offsets ``(layer, i, j)`` of a grid node: 8 in its layer, then up and down."""
+_GRID_SHAPE = (N_LAYERS, len(GRID_X), len(GRID_Y))
+_N_NODES = int(np.prod(_GRID_SHAPE))
 
-    Returns ``src, dst, length (m, horizontal edges; 0 for vertical), step`` where ``step`` is
-    the layer change (0, +1 or -1).
+
+def _neighbour_table() -> tuple[np.ndarray, np.ndarray]:
+    """``(N_NODES, len(_MOVES))`` neighbour node of every node per move, and whether it exists.
+
+    Every node gets one slot per move, so the graph's structure is fixed and only its weights
+    change from scene to scene (a missing neighbour is a self-loop of infinite weight).
     """
-    shape = (N_LAYERS, len(GRID_X), len(GRID_Y))
-    layer, i, j = np.indices(shape)
-    node = np.arange(np.prod(shape)).reshape(shape)
-    moves = [(0, di, dj) for di in (-1, 0, 1) for dj in (-1, 0, 1) if (di, dj) != (0, 0)] + [(1, 0, 0), (-1, 0, 0)]
-    src, dst, length, step = [], [], [], []
-    for dl, di, dj in moves:
+    layer, i, j = np.indices(_GRID_SHAPE)
+    node = np.arange(_N_NODES).reshape(_GRID_SHAPE)
+    neighbour = np.empty(_GRID_SHAPE + (len(_MOVES),), dtype=np.int32)
+    exists = np.empty(_GRID_SHAPE + (len(_MOVES),), dtype=bool)
+    for m, (dl, di, dj) in enumerate(_MOVES):
         l2, i2, j2 = layer + dl, i + di, j + dj
-        ok = (l2 >= 0) & (l2 < shape[0]) & (i2 >= 0) & (i2 < shape[1]) & (j2 >= 0) & (j2 < shape[2])
-        src.append(node[ok])
-        dst.append(node[l2[ok], i2[ok], j2[ok]])
-        length.append(np.full(ok.sum(), GRID_STEP * np.hypot(di, dj)))
-        step.append(np.full(ok.sum(), dl))
-    order = np.argsort(np.concatenate(src), kind="stable")
-    return tuple(np.concatenate(a)[order] for a in (src, dst, length, step))
+        ok = (l2 >= 0) & (l2 < _GRID_SHAPE[0]) & (i2 >= 0) & (i2 < _GRID_SHAPE[1]) & (j2 >= 0) & (j2 < _GRID_SHAPE[2])
+        neighbour[..., m] = np.where(ok, node[np.clip(l2, 0, _GRID_SHAPE[0] - 1), np.clip(i2, 0, _GRID_SHAPE[1] - 1),
+                                              np.clip(j2, 0, _GRID_SHAPE[2] - 1)], node)
+        exists[..., m] = ok
+    return neighbour.reshape(_N_NODES, -1), exists.reshape(_N_NODES, -1)
 
 
-_SRC, _DST, _LENGTH, _STEP = _grid_edges()
-_N_NODES = N_LAYERS * len(GRID_X) * len(GRID_Y)
+_NEIGHBOUR, _NEIGHBOUR_EXISTS = _neighbour_table()
+_INDPTR = np.arange(0, _N_NODES * len(_MOVES) + 1, len(_MOVES))
+_HORIZONTAL_LENGTH = np.array([GRID_STEP * np.hypot(di, dj) for _, di, dj in _MOVES[:8]])
 
 
 class Field(NamedTuple):
@@ -296,8 +300,9 @@ def cost_to_go(obstacles: Obstacles, table_height: float, target: str,
     """Shortest-path cost from every grid node to the goal region (Dijkstra from the goal cells).
 
     Horizontal edges cost their length, times up to ``1 + near_weight`` near a blocking
-    obstacle; vertical edges cost ``vertical_weight`` times the height change, plus
-    ``lift_penalty`` when they leave or reach the table. Goal cells lie ``goal_inset`` inside the
+    obstacle (and ``tight_weight`` more inside the comfort margin); vertical edges cost
+    ``vertical_weight`` times the height change, plus ``lift_penalty`` when they leave or reach
+    the table. Goal cells lie ``goal_inset`` inside the
     goal region, in the layers low enough to count as inside it (table and hover).
     """
     heights = layer_heights(obstacles, table_height, config)
@@ -311,18 +316,19 @@ def cost_to_go(obstacles: Obstacles, table_height: float, target: str,
     free = (clearance > 0.0).ravel()
     penalty = (config.near_weight * np.clip(1.0 - clearance / config.near_range, 0.0, 1.0)
                + config.tight_weight * (clearance < config.comfort_margin)).ravel()
-    layer_of = np.repeat(np.arange(N_LAYERS), len(GRID_X) * len(GRID_Y))
-
-    usable = free[_SRC] & free[_DST]
-    src, dst, length, step = _SRC[usable], _DST[usable], _LENGTH[usable], _STEP[usable]
-    horizontal = length * (1.0 + 0.5 * (penalty[src] + penalty[dst]))
-    dz = np.abs(heights[layer_of[dst]] - heights[layer_of[src]])
-    touches_table = (layer_of[src] == TABLE) | (layer_of[dst] == TABLE)
-    vertical = config.vertical_weight * dz + config.lift_penalty * touches_table
-    weight = np.where(step == 0, horizontal, vertical)
-    weight = np.maximum(weight, 1e-6)  # csgraph drops explicit zeros (equal layer heights)
-    indptr = np.concatenate([[0], np.cumsum(np.bincount(src, minlength=_N_NODES))])
-    graph = csr_matrix((weight, dst, indptr), shape=(_N_NODES, _N_NODES))
+    weight = np.empty((_N_NODES, len(_MOVES)))
+    # horizontal moves: length times the mean penalty factor of the two ends
+    weight[:, :8] = _HORIZONTAL_LENGTH * (1.0 + 0.5 * (penalty[:, None] + penalty[_NEIGHBOUR[:, :8]]))
+    # vertical moves: the height change, plus the lift penalty between the table and the hover layer
+    steps = np.abs(np.diff(heights)) * config.vertical_weight + np.array([config.lift_penalty, 0.0])
+    per_layer_up = np.append(steps, np.inf)  # from layer l up to l + 1
+    per_layer_down = np.insert(steps, 0, np.inf)  # from layer l down to l - 1
+    weight[:, 8] = np.repeat(per_layer_up, len(GRID_X) * len(GRID_Y))
+    weight[:, 9] = np.repeat(per_layer_down, len(GRID_X) * len(GRID_Y))
+    usable = _NEIGHBOUR_EXISTS & free[:, None] & free[_NEIGHBOUR]
+    weight[~usable] = np.inf
+    np.maximum(weight, 1e-6, out=weight)  # csgraph drops explicit zeros (equal layer heights)
+    graph = csr_matrix((weight.ravel(), _NEIGHBOUR.ravel(), _INDPTR), shape=(_N_NODES, _N_NODES))
 
     goal = np.zeros((N_LAYERS, len(GRID_X), len(GRID_Y)), dtype=bool)
     low_enough = heights + config.height_lead < _GOAL_TOP[target] - 0.002
@@ -336,30 +342,59 @@ def cost_to_go(obstacles: Obstacles, table_height: float, target: str,
     return Field(heights, cost.reshape(shape), successor, clearance)
 
 
-_QUANTUM = 0.002  # m: obstacle coordinates are rounded to this before the field is computed
+# Quanta (m) the field's inputs are rounded to, so that jitter of a millimetre or less (a box
+# rocking, the top box settling) maps to the same memoised field. The hard margin covers the
+# rounding: half a quantum at most, and the top box may be touched anyway.
+_OBJECT_QUANTUM = 0.002
+_BOX_HALF_QUANTUM = 0.005
+_TOP_BOX_QUANTUM = 0.01
 
 
-def _field_key(obstacles: Obstacles, table_height: float, target: str) -> tuple:
-    """Hashable, quantised description of everything the field depends on."""
-    finite = np.where(np.isfinite(obstacles.pass_height), obstacles.pass_height, -1.0)
-    values = np.concatenate([obstacles.centre.ravel(), obstacles.reach.ravel(), finite, [table_height]])
-    return (len(obstacles.pass_height), np.round(values / _QUANTUM).astype(np.int64).tobytes(), target)
+def _rounded(values: np.ndarray, quantum: float) -> np.ndarray:
+    return np.rint(np.asarray(values) / quantum).astype(np.int64)
+
+
+class _FieldRequest:
+    """What a field is computed from, hashed by its integer (quantised) form only."""
+
+    __slots__ = ("key", "obstacles", "table_height", "target")
+
+    def __init__(self, scene: Scene, include_top_box: bool, config: PlannerConfig):
+        parts = [_rounded(scene.box_half, _BOX_HALF_QUANTUM), _rounded(scene.objects, _OBJECT_QUANTUM),
+                 _rounded(scene.object_half, _OBJECT_QUANTUM), scene.object_type.astype(np.int64)]
+        if include_top_box:
+            parts += [_rounded(scene.top, _TOP_BOX_QUANTUM), _rounded(scene.top_half, _TOP_BOX_QUANTUM)]
+        self.key = (scene.target, include_top_box, len(scene.objects), np.concatenate([p.ravel() for p in parts]).tobytes())
+        quantised = scene._replace(
+            box_half=parts[0] * _BOX_HALF_QUANTUM, objects=parts[1] * _OBJECT_QUANTUM,
+            object_half=parts[2] * _OBJECT_QUANTUM,
+            top=_rounded(scene.top, _TOP_BOX_QUANTUM) * _TOP_BOX_QUANTUM,
+            top_half=_rounded(scene.top_half, _TOP_BOX_QUANTUM) * _TOP_BOX_QUANTUM)
+        self.obstacles = obstacles_of(quantised, include_top_box, config)
+        self.table_height = float(quantised.box_half[2])
+        self.target = scene.target
+
+    def __hash__(self) -> int:
+        return hash(self.key)
+
+    def __eq__(self, other) -> bool:
+        return isinstance(other, _FieldRequest) and self.key == other.key
 
 
 @lru_cache(maxsize=FIELD_CACHE)
-def _cached_field(key: tuple, config: PlannerConfig) -> Field:
-    count, packed, target = key
-    values = np.frombuffer(packed, dtype=np.int64) * _QUANTUM
-    centre, reach = values[: 2 * count].reshape(-1, 2), values[2 * count: 4 * count].reshape(-1, 2)
-    pass_height = values[4 * count: 5 * count]
-    pass_height = np.where(pass_height < 0, np.inf, pass_height)
-    return cost_to_go(Obstacles(centre, reach, pass_height), float(values[5 * count]), target, config)
+def _cached_field(request: _FieldRequest, config: PlannerConfig) -> Field:
+    return cost_to_go(request.obstacles, request.table_height, request.target, config)
 
 
-def scene_field(scene: Scene, include_top_box: bool, config: PlannerConfig = DEFAULT_CONFIG) -> Field:
-    """The (memoised) cost-to-go field of ``scene``, computed from its quantised obstacles."""
-    obstacles = obstacles_of(scene, include_top_box, config)
-    return _cached_field(_field_key(obstacles, float(scene.box_half[2]), scene.target), config)
+def scene_field(scene: Scene, include_top_box: bool,
+                config: PlannerConfig = DEFAULT_CONFIG) -> tuple[Field, Obstacles]:
+    """The (memoised) cost-to-go field of ``scene`` and the obstacles it was computed from.
+
+    Both come from the scene's quantised box sizes, clutter and top box (see ``_FieldRequest``),
+    so equal requests give identical fields whether or not the cache holds them.
+    """
+    request = _FieldRequest(scene, include_top_box, config)
+    return _cached_field(request, config), request.obstacles
 
 
 # --- following the field ---------------------------------------------------------------------
@@ -565,13 +600,12 @@ def planner_action(tokens: np.ndarray, token_mask: np.ndarray | None = None,
     """The planner's action (float32 (3,) in [−1, 1]) for one token matrix ``(N_TOKENS, N_FEATURES)``."""
     scene = scene_from_tokens(tokens, token_mask)
     if under_top_box(scene, config.pull_clearance):
-        field = scene_field(scene, include_top_box=False, config=config)
+        field, _ = scene_field(scene, include_top_box=False, config=config)
         direction = pull_direction(scene, field, config)
         if direction is None:  # every pull would hit something: stay put (safe timeout)
             return np.array([0.0, 0.0, -1.0], dtype=np.float32)
         return np.array([*(config.pull_speed * direction), -1.0], dtype=np.float32)
-    obstacles = obstacles_of(scene, include_top_box=True, config=config)
-    field = scene_field(scene, include_top_box=True, config=config)
+    field, obstacles = scene_field(scene, include_top_box=True, config=config)
     velocity, press = _transfer_velocity(scene, field, obstacles, config)
     return action_for_velocity(velocity, scene.ee_velocity, press)
 
