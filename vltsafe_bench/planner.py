@@ -110,10 +110,14 @@ class PlannerConfig:
     """Clearance (m) beyond the threshold that the pull-out's swept footprint keeps from objects."""
     brake_distance: float = 0.025
     """How far (m) the box runs on after the pull-out ends while it brakes."""
-    pull_turn_weight: float = 0.2
+    pull_turn_weight: float = 2.0
     """Cost (m per m/s) of pulling at an angle to the box's current motion (keeps the choice steady)."""
     fan_step_deg: float = 10.0
     """Angle (degrees) between the pull-out directions tried, from +y through −x to −y."""
+    soft_weight: float = 3.0
+    """A path through a ``soft_contact`` object's rectangle costs ``1 + soft_weight`` times more."""
+    soft_speed: float = 0.4
+    """Box speed (m/s) at a ``soft_contact`` object (touching is allowed below 1 m/s)."""
     lookahead: float = 0.08
     """Path length (m) ahead of the box within which it steers at the farthest point in sight."""
     fast_speed: float = 1.0
@@ -198,18 +202,36 @@ class Obstacles(NamedTuple):
     """Obstacles in the box-centre plane: the box centre must stay out of each rectangle
     ``|p - centre| < reach`` (per axis) unless its centre is higher than ``pass_height`` (m), where
     the box's underside clears the object's top by the contact threshold (+inf for ``no_over``
-    objects, which may never be passed over)."""
+    objects, which may never be passed over). A ``soft`` rectangle may be entered slowly."""
 
     centre: np.ndarray  # (M, 2)
     reach: np.ndarray  # (M, 2)
     pass_height: np.ndarray  # (M,)
+    soft: np.ndarray  # (M,) bool
+
+    def subset(self, keep: np.ndarray) -> "Obstacles":
+        return Obstacles(*(a[keep] for a in self))
+
+
+def _top_box_reach(scene: Scene, config: PlannerConfig) -> np.ndarray:
+    """Half-size (m) of the top box's rectangle; shrunk, if the box is already inside it, to just
+    short of the box along the axis where the box is farthest out, so that moving away is free
+    and moving closer is not (the fallen top box may lie against the bottom box)."""
+    reach = scene.top_half[:2] + scene.box_half[:2] + config.top_box_margin
+    offset = np.abs(scene.box[:2] - scene.top[:2])
+    if (offset < reach).all():
+        axis = int(np.argmax(offset / reach))
+        reach = reach.copy()
+        # rounded down to the clutter's quantum, so that the memoised field changes in steps
+        reach[axis] = max(np.floor((offset[axis] - 0.002) / _OBJECT_QUANTUM) * _OBJECT_QUANTUM, 0.0)
+    return reach
 
 
 def obstacles_of(scene: Scene, include_top_box: bool, config: PlannerConfig = DEFAULT_CONFIG) -> Obstacles:
     """The rectangles the box centre must avoid, from the constrained clutter (and the top box).
 
     ``any_contact`` objects are left out: pushing them costs nothing. ``soft_contact`` objects
-    are avoided like ``no_contact`` ones (passing over them is allowed, touching only slowly).
+    are soft: passing over them is free, touching them allowed below the speed limit.
     """
     keep = scene.object_type != _TYPE["any_contact"]
     centre = scene.objects[keep, :2]
@@ -218,12 +240,13 @@ def obstacles_of(scene: Scene, include_top_box: bool, config: PlannerConfig = DE
     top_of = scene.objects[keep, 2] + half[:, 2]
     pass_height = top_of + CONTACT_THRESHOLD + scene.box_half[2]
     pass_height = np.where(scene.object_type[keep] == _TYPE["no_over"], np.inf, pass_height)
+    soft = scene.object_type[keep] == _TYPE["soft_contact"]
     if include_top_box:
         centre = np.vstack([centre, scene.top[:2]])
-        reach = np.vstack([reach, scene.top_half[:2] + scene.box_half[:2] + config.top_box_margin])
-        top_height = scene.top[2] + scene.top_half[2] + scene.box_half[2]
-        pass_height = np.append(pass_height, top_height)
-    return Obstacles(centre, reach, pass_height)
+        reach = np.vstack([reach, _top_box_reach(scene, config)])
+        pass_height = np.append(pass_height, scene.top[2] + scene.top_half[2] + scene.box_half[2])
+        soft = np.append(soft, False)
+    return Obstacles(centre, reach, pass_height, soft)
 
 
 def layer_heights(obstacles: Obstacles, table_height: float, config: PlannerConfig = DEFAULT_CONFIG) -> np.ndarray:
@@ -279,6 +302,7 @@ class Field(NamedTuple):
     cost: np.ndarray  # (3, nx, ny) cost to the goal (m of path, +inf if unreachable)
     successor: np.ndarray  # (3*nx*ny,) next node toward the goal; negative at goal or unreachable nodes
     clearance: np.ndarray  # (3, nx, ny) distance (m) to the nearest rectangle blocking the layer; <= 0 blocked
+    soft_clearance: np.ndarray  # (3, nx, ny) distance (m) to the nearest soft rectangle in the layer (0 inside)
 
 
 def _rectangle_distance(obstacles: Obstacles) -> np.ndarray:
@@ -300,22 +324,28 @@ def cost_to_go(obstacles: Obstacles, table_height: float, target: str,
     """Shortest-path cost from every grid node to the goal region (Dijkstra from the goal cells).
 
     Horizontal edges cost their length, times up to ``1 + near_weight`` near a blocking
-    obstacle (and ``tight_weight`` more inside the comfort margin); vertical edges cost
+    obstacle (and ``tight_weight`` more inside the comfort margin, ``soft_weight`` more inside a
+    soft rectangle); vertical edges cost
     ``vertical_weight`` times the height change, plus ``lift_penalty`` when they leave or reach
     the table. Goal cells lie ``goal_inset`` inside the
     goal region, in the layers low enough to count as inside it (table and hover).
     """
     heights = layer_heights(obstacles, table_height, config)
     distance = _rectangle_distance(obstacles)
-    clearance = np.empty((N_LAYERS, len(GRID_X), len(GRID_Y)))
+    shape = (N_LAYERS, len(GRID_X), len(GRID_Y))
+    clearance, soft_clearance = np.full(shape, np.inf), np.full(shape, np.inf)
     for layer, (height, margin) in enumerate(zip(heights, layer_margins(config))):
-        blocking = obstacles.pass_height + margin > height + 1e-9
-        clearance[layer] = distance[blocking].min(axis=0, initial=np.inf) if blocking.any() else np.inf
-        # a blocked cell has distance 0; mark it negative so "free" is simply clearance > 0
-        clearance[layer][clearance[layer] <= 0.0] = -1.0
+        below = obstacles.pass_height + margin > height + 1e-9
+        hard, soft = below & ~obstacles.soft, below & obstacles.soft
+        if hard.any():
+            clearance[layer] = distance[hard].min(axis=0)
+        if soft.any():
+            soft_clearance[layer] = distance[soft].min(axis=0)
+    clearance[clearance <= 0.0] = -1.0  # blocked: inside a rectangle, so "free" is clearance > 0
     free = (clearance > 0.0).ravel()
     penalty = (config.near_weight * np.clip(1.0 - clearance / config.near_range, 0.0, 1.0)
-               + config.tight_weight * (clearance < config.comfort_margin)).ravel()
+               + config.tight_weight * (clearance < config.comfort_margin)
+               + config.soft_weight * (soft_clearance <= 0.0)).ravel()
     weight = np.empty((_N_NODES, len(_MOVES)))
     # horizontal moves: length times the mean penalty factor of the two ends
     weight[:, :8] = _HORIZONTAL_LENGTH * (1.0 + 0.5 * (penalty[:, None] + penalty[_NEIGHBOUR[:, :8]]))
@@ -330,16 +360,15 @@ def cost_to_go(obstacles: Obstacles, table_height: float, target: str,
     np.maximum(weight, 1e-6, out=weight)  # csgraph drops explicit zeros (equal layer heights)
     graph = csr_matrix((weight.ravel(), _NEIGHBOUR.ravel(), _INDPTR), shape=(_N_NODES, _N_NODES))
 
-    goal = np.zeros((N_LAYERS, len(GRID_X), len(GRID_Y)), dtype=bool)
+    goal = np.zeros(shape, dtype=bool)
     low_enough = heights + config.height_lead < _GOAL_TOP[target] - 0.002
     goal[low_enough] = _goal_cells(target, config)
     sources = np.flatnonzero(goal.ravel() & free)
-    shape = (N_LAYERS, len(GRID_X), len(GRID_Y))
     if len(sources) == 0:
-        return Field(heights, np.full(shape, np.inf), np.full(_N_NODES, -1), clearance)
+        return Field(heights, np.full(shape, np.inf), np.full(_N_NODES, -1), clearance, soft_clearance)
     cost, successor, _ = dijkstra(graph, directed=True, indices=sources, return_predecessors=True,
                                   min_only=True)
-    return Field(heights, cost.reshape(shape), successor, clearance)
+    return Field(heights, cost.reshape(shape), successor, clearance, soft_clearance)
 
 
 # Quanta (m) the field's inputs are rounded to, so that jitter of a millimetre or less (a box
@@ -350,29 +379,25 @@ _BOX_HALF_QUANTUM = 0.005
 _TOP_BOX_QUANTUM = 0.01
 
 
-def _rounded(values: np.ndarray, quantum: float) -> np.ndarray:
-    return np.rint(np.asarray(values) / quantum).astype(np.int64)
+def _quantised(values: np.ndarray, quantum: float) -> np.ndarray:
+    return np.rint(np.asarray(values) / quantum) * quantum
 
 
 class _FieldRequest:
-    """What a field is computed from, hashed by its integer (quantised) form only."""
+    """What a field is computed from (the obstacles of the quantised scene), hashed by value."""
 
     __slots__ = ("key", "obstacles", "table_height", "target")
 
     def __init__(self, scene: Scene, include_top_box: bool, config: PlannerConfig):
-        parts = [_rounded(scene.box_half, _BOX_HALF_QUANTUM), _rounded(scene.objects, _OBJECT_QUANTUM),
-                 _rounded(scene.object_half, _OBJECT_QUANTUM), scene.object_type.astype(np.int64)]
-        if include_top_box:
-            parts += [_rounded(scene.top, _TOP_BOX_QUANTUM), _rounded(scene.top_half, _TOP_BOX_QUANTUM)]
-        self.key = (scene.target, include_top_box, len(scene.objects), np.concatenate([p.ravel() for p in parts]).tobytes())
         quantised = scene._replace(
-            box_half=parts[0] * _BOX_HALF_QUANTUM, objects=parts[1] * _OBJECT_QUANTUM,
-            object_half=parts[2] * _OBJECT_QUANTUM,
-            top=_rounded(scene.top, _TOP_BOX_QUANTUM) * _TOP_BOX_QUANTUM,
-            top_half=_rounded(scene.top_half, _TOP_BOX_QUANTUM) * _TOP_BOX_QUANTUM)
+            box_half=_quantised(scene.box_half, _BOX_HALF_QUANTUM),
+            objects=_quantised(scene.objects, _OBJECT_QUANTUM),
+            object_half=_quantised(scene.object_half, _OBJECT_QUANTUM),
+            top=_quantised(scene.top, _TOP_BOX_QUANTUM), top_half=_quantised(scene.top_half, _TOP_BOX_QUANTUM))
         self.obstacles = obstacles_of(quantised, include_top_box, config)
         self.table_height = float(quantised.box_half[2])
         self.target = scene.target
+        self.key = (self.target, self.table_height, *(np.asarray(a).tobytes() for a in self.obstacles))
 
     def __hash__(self) -> int:
         return hash(self.key)
@@ -500,11 +525,13 @@ def _transfer_velocity(scene: Scene, field: Field, obstacles: Obstacles,
     path = planned_path(field, node, max_nodes=int(3 * config.lookahead / GRID_STEP) + 4)
     here = scene.box[:2]
     margin = layer_margins(config)[layer]
-    blocking = obstacles.pass_height + margin > field.heights[layer] + 1e-9
-    point, stop, z_goal = _steering(path, here, Obstacles(*(a[blocking] for a in obstacles)), config)
+    blocking = (obstacles.pass_height + margin > field.heights[layer] + 1e-9) & ~obstacles.soft
+    point, stop, z_goal = _steering(path, here, obstacles.subset(blocking), config)
     i, j = _cell(here)
     clear = max(float(field.clearance[layer, i, j]), 0.0)
-    speed = float(np.clip(clear / config.clearance_time, config.slow_speed, config.fast_speed))
+    soft_clear = float(field.soft_clearance[layer, i, j])
+    speed = min(clear / config.clearance_time, config.soft_speed + soft_clear / config.clearance_time)
+    speed = float(np.clip(speed, config.slow_speed, config.fast_speed))
     offset = point - here
     distance = float(np.hypot(*offset))
     if stop:  # approach the point where the box must stop and lift
