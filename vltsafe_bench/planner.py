@@ -132,7 +132,9 @@ class PlannerConfig:
     height_lead: float = 0.004
     """Commanded height (m) above a layer, so that the box settles inside it."""
     layer_tolerance: float = 0.002
-    """The box counts as in a layer from this far (m) below the layer's height."""
+    """The box counts as in the hover layer from this far (m) below its height; in the cruise
+    layer from ``cruise_margin - 0.005`` below (so it stays there while the layer's height moves
+    with the quantised box size)."""
     vertical_speed: float = 1.0
     """Largest vertical speed (m/s) commanded."""
     vertical_time: float = 0.05
@@ -383,6 +385,13 @@ def _quantised(values: np.ndarray, quantum: float) -> np.ndarray:
     return np.rint(np.asarray(values) / quantum) * quantum
 
 
+def _box_size(half: np.ndarray) -> np.ndarray:
+    """The bottom box's half-extents on the ``_BOX_HALF_QUANTUM`` grid, rounded up unless within
+    3 mm of the grid value below: the box rocks by up to 3 mm about its resting size (0.105,
+    0.07, 0.03), and all of that must map to one size."""
+    return np.ceil(np.asarray(half) / _BOX_HALF_QUANTUM - 0.6) * _BOX_HALF_QUANTUM
+
+
 class _FieldRequest:
     """What a field is computed from (the obstacles of the quantised scene), hashed by value."""
 
@@ -390,7 +399,7 @@ class _FieldRequest:
 
     def __init__(self, scene: Scene, include_top_box: bool, config: PlannerConfig):
         quantised = scene._replace(
-            box_half=_quantised(scene.box_half, _BOX_HALF_QUANTUM),
+            box_half=_box_size(scene.box_half),
             objects=_quantised(scene.objects, _OBJECT_QUANTUM),
             object_half=_quantised(scene.object_half, _OBJECT_QUANTUM),
             top=_quantised(scene.top, _TOP_BOX_QUANTUM), top_half=_quantised(scene.top_half, _TOP_BOX_QUANTUM))
@@ -438,7 +447,8 @@ def _node_position(field: Field, node: int) -> np.ndarray:
 
 def current_layer(field: Field, height: float, config: PlannerConfig = DEFAULT_CONFIG) -> int:
     """The highest layer the box has reached (its height is at least the layer's, less a tolerance)."""
-    reached = np.flatnonzero(field.heights[1:] <= height + config.layer_tolerance)
+    tolerance = np.array([config.layer_tolerance, config.cruise_margin - 0.005])
+    reached = np.flatnonzero(field.heights[1:] <= height + tolerance)
     return int(reached[-1]) + 1 if len(reached) else TABLE
 
 
@@ -524,6 +534,7 @@ def _transfer_velocity(scene: Scene, field: Field, obstacles: Obstacles,
         return np.zeros(3), layer == TABLE
     path = planned_path(field, node, max_nodes=int(3 * config.lookahead / GRID_STEP) + 4)
     here = scene.box[:2]
+    escaping = node != int(np.ravel_multi_index((layer, *_cell(here)), field.cost.shape))
     margin = layer_margins(config)[layer]
     blocking = (obstacles.pass_height + margin > field.heights[layer] + 1e-9) & ~obstacles.soft
     point, stop, z_goal = _steering(path, here, obstacles.subset(blocking), config)
@@ -540,6 +551,8 @@ def _transfer_velocity(scene: Scene, field: Field, obstacles: Obstacles,
         horizontal *= min(1.0, speed / max(norm, 1e-9))
     else:
         horizontal = offset / max(distance, 1e-9) * speed if distance > 1e-6 else np.zeros(2)
+    if escaping:  # leaving a blocked cell sideways: never downward, something may be below
+        z_goal = max(z_goal, float(scene.box[2]))
     press = z_goal <= field.heights[TABLE] + 1e-9
     vertical = np.clip((z_goal + config.height_lead - scene.box[2]) / config.vertical_time,
                        -config.vertical_speed, config.vertical_speed)
