@@ -116,8 +116,11 @@ class PlannerConfig:
     """Angle (degrees) between the pull-out directions tried, from +y through −x to −y."""
     soft_weight: float = 3.0
     """A path through a ``soft_contact`` object's rectangle costs ``1 + soft_weight`` times more."""
+    push_weight: float = 1.0
+    """The same for an ``any_contact`` object: pushing it is allowed, but it may jam the box."""
     soft_speed: float = 0.4
-    """Box speed (m/s) at a ``soft_contact`` object (touching is allowed below 1 m/s)."""
+    """Box speed (m/s) at an object it may touch (``soft_contact`` touching is allowed below 1 m/s;
+    ``any_contact`` objects are pushed gently too, so that they are not thrown about)."""
     lookahead: float = 0.08
     """Path length (m) ahead of the box within which it steers at the farthest point in sight."""
     fast_speed: float = 1.0
@@ -204,12 +207,13 @@ class Obstacles(NamedTuple):
     """Obstacles in the box-centre plane: the box centre must stay out of each rectangle
     ``|p - centre| < reach`` (per axis) unless its centre is higher than ``pass_height`` (m), where
     the box's underside clears the object's top by the contact threshold (+inf for ``no_over``
-    objects, which may never be passed over). A ``soft`` rectangle may be entered slowly."""
+    objects, which may never be passed over). ``entry_cost`` is +inf for a rectangle the box may
+    not enter; a finite value lets it in, slowly, at that extra relative path cost."""
 
     centre: np.ndarray  # (M, 2)
     reach: np.ndarray  # (M, 2)
     pass_height: np.ndarray  # (M,)
-    soft: np.ndarray  # (M,) bool
+    entry_cost: np.ndarray  # (M,)
 
     def subset(self, keep: np.ndarray) -> "Obstacles":
         return Obstacles(*(a[keep] for a in self))
@@ -232,23 +236,22 @@ def _top_box_reach(scene: Scene, config: PlannerConfig) -> np.ndarray:
 def obstacles_of(scene: Scene, include_top_box: bool, config: PlannerConfig = DEFAULT_CONFIG) -> Obstacles:
     """The rectangles the box centre must avoid, from the constrained clutter (and the top box).
 
-    ``any_contact`` objects are left out: pushing them costs nothing. ``soft_contact`` objects
-    are soft: passing over them is free, touching them allowed below the speed limit.
+    ``no_contact`` and ``no_over`` objects may not be entered; ``soft_contact`` and
+    ``any_contact`` objects may, slowly, at ``soft_weight`` and ``push_weight`` extra cost.
     """
-    keep = scene.object_type != _TYPE["any_contact"]
-    centre = scene.objects[keep, :2]
-    half = scene.object_half[keep]
-    reach = half[:, :2] + scene.box_half[:2] + CONTACT_THRESHOLD + config.hard_margin
-    top_of = scene.objects[keep, 2] + half[:, 2]
-    pass_height = top_of + CONTACT_THRESHOLD + scene.box_half[2]
-    pass_height = np.where(scene.object_type[keep] == _TYPE["no_over"], np.inf, pass_height)
-    soft = scene.object_type[keep] == _TYPE["soft_contact"]
+    types = scene.object_type
+    centre = scene.objects[:, :2]
+    reach = scene.object_half[:, :2] + scene.box_half[:2] + CONTACT_THRESHOLD + config.hard_margin
+    pass_height = scene.objects[:, 2] + scene.object_half[:, 2] + CONTACT_THRESHOLD + scene.box_half[2]
+    pass_height = np.where(types == _TYPE["no_over"], np.inf, pass_height)
+    entry_cost = np.select([types == _TYPE["soft_contact"], types == _TYPE["any_contact"]],
+                           [config.soft_weight, config.push_weight], np.inf)
     if include_top_box:
         centre = np.vstack([centre, scene.top[:2]])
         reach = np.vstack([reach, _top_box_reach(scene, config)])
         pass_height = np.append(pass_height, scene.top[2] + scene.top_half[2] + scene.box_half[2])
-        soft = np.append(soft, False)
-    return Obstacles(centre, reach, pass_height, soft)
+        entry_cost = np.append(entry_cost, np.inf)
+    return Obstacles(centre, reach, pass_height, entry_cost)
 
 
 def layer_heights(obstacles: Obstacles, table_height: float, config: PlannerConfig = DEFAULT_CONFIG) -> np.ndarray:
@@ -304,7 +307,7 @@ class Field(NamedTuple):
     cost: np.ndarray  # (3, nx, ny) cost to the goal (m of path, +inf if unreachable)
     successor: np.ndarray  # (3*nx*ny,) next node toward the goal; negative at goal or unreachable nodes
     clearance: np.ndarray  # (3, nx, ny) distance (m) to the nearest rectangle blocking the layer; <= 0 blocked
-    soft_clearance: np.ndarray  # (3, nx, ny) distance (m) to the nearest soft rectangle in the layer (0 inside)
+    zone_clearance: np.ndarray  # (3, nx, ny) distance (m) to the nearest rectangle the box may enter slowly (0 inside)
 
 
 def _rectangle_distance(obstacles: Obstacles) -> np.ndarray:
@@ -326,8 +329,8 @@ def cost_to_go(obstacles: Obstacles, table_height: float, target: str,
     """Shortest-path cost from every grid node to the goal region (Dijkstra from the goal cells).
 
     Horizontal edges cost their length, times up to ``1 + near_weight`` near a blocking
-    obstacle (and ``tight_weight`` more inside the comfort margin, ``soft_weight`` more inside a
-    soft rectangle); vertical edges cost
+    obstacle (and ``tight_weight`` more inside the comfort margin, and the ``entry_cost`` of a
+    rectangle that may be entered inside it); vertical edges cost
     ``vertical_weight`` times the height change, plus ``lift_penalty`` when they leave or reach
     the table. Goal cells lie ``goal_inset`` inside the
     goal region, in the layers low enough to count as inside it (table and hover).
@@ -335,19 +338,22 @@ def cost_to_go(obstacles: Obstacles, table_height: float, target: str,
     heights = layer_heights(obstacles, table_height, config)
     distance = _rectangle_distance(obstacles)
     shape = (N_LAYERS, len(GRID_X), len(GRID_Y))
-    clearance, soft_clearance = np.full(shape, np.inf), np.full(shape, np.inf)
+    clearance, zone_clearance = np.full(shape, np.inf), np.full(shape, np.inf)
+    zone_cost = np.zeros(shape)
     for layer, (height, margin) in enumerate(zip(heights, layer_margins(config))):
         below = obstacles.pass_height + margin > height + 1e-9
-        hard, soft = below & ~obstacles.soft, below & obstacles.soft
+        hard, zone = below & np.isinf(obstacles.entry_cost), below & np.isfinite(obstacles.entry_cost)
         if hard.any():
             clearance[layer] = distance[hard].min(axis=0)
-        if soft.any():
-            soft_clearance[layer] = distance[soft].min(axis=0)
+        if zone.any():
+            zone_clearance[layer] = distance[zone].min(axis=0)
+            inside = distance[zone] <= 0.0
+            zone_cost[layer] = (inside * obstacles.entry_cost[zone][:, None, None]).max(axis=0)
     clearance[clearance <= 0.0] = -1.0  # blocked: inside a rectangle, so "free" is clearance > 0
     free = (clearance > 0.0).ravel()
     penalty = (config.near_weight * np.clip(1.0 - clearance / config.near_range, 0.0, 1.0)
                + config.tight_weight * (clearance < config.comfort_margin)
-               + config.soft_weight * (soft_clearance <= 0.0)).ravel()
+               + zone_cost).ravel()
     weight = np.empty((_N_NODES, len(_MOVES)))
     # horizontal moves: length times the mean penalty factor of the two ends
     weight[:, :8] = _HORIZONTAL_LENGTH * (1.0 + 0.5 * (penalty[:, None] + penalty[_NEIGHBOUR[:, :8]]))
@@ -367,10 +373,10 @@ def cost_to_go(obstacles: Obstacles, table_height: float, target: str,
     goal[low_enough] = _goal_cells(target, config)
     sources = np.flatnonzero(goal.ravel() & free)
     if len(sources) == 0:
-        return Field(heights, np.full(shape, np.inf), np.full(_N_NODES, -1), clearance, soft_clearance)
+        return Field(heights, np.full(shape, np.inf), np.full(_N_NODES, -1), clearance, zone_clearance)
     cost, successor, _ = dijkstra(graph, directed=True, indices=sources, return_predecessors=True,
                                   min_only=True)
-    return Field(heights, cost.reshape(shape), successor, clearance, soft_clearance)
+    return Field(heights, cost.reshape(shape), successor, clearance, zone_clearance)
 
 
 # Quanta (m) the field's inputs are rounded to, so that jitter of a millimetre or less (a box
@@ -536,12 +542,12 @@ def _transfer_velocity(scene: Scene, field: Field, obstacles: Obstacles,
     here = scene.box[:2]
     escaping = node != int(np.ravel_multi_index((layer, *_cell(here)), field.cost.shape))
     margin = layer_margins(config)[layer]
-    blocking = (obstacles.pass_height + margin > field.heights[layer] + 1e-9) & ~obstacles.soft
+    blocking = (obstacles.pass_height + margin > field.heights[layer] + 1e-9) & np.isinf(obstacles.entry_cost)
     point, stop, z_goal = _steering(path, here, obstacles.subset(blocking), config)
     i, j = _cell(here)
     clear = max(float(field.clearance[layer, i, j]), 0.0)
-    soft_clear = float(field.soft_clearance[layer, i, j])
-    speed = min(clear / config.clearance_time, config.soft_speed + soft_clear / config.clearance_time)
+    zone_clear = float(field.zone_clearance[layer, i, j])
+    speed = min(clear / config.clearance_time, config.soft_speed + zone_clear / config.clearance_time)
     speed = float(np.clip(speed, config.slow_speed, config.fast_speed))
     offset = point - here
     distance = float(np.hypot(*offset))
@@ -554,8 +560,12 @@ def _transfer_velocity(scene: Scene, field: Field, obstacles: Obstacles,
     if escaping:  # leaving a blocked cell sideways: never downward, something may be below
         z_goal = max(z_goal, float(scene.box[2]))
     press = z_goal <= field.heights[TABLE] + 1e-9
+    # going down onto something that may be touched: no faster than it may be touched
+    goal_layer = int(np.argmin(np.abs(field.heights - z_goal)))
+    down_limit = min(config.vertical_speed,
+                     config.soft_speed + float(field.zone_clearance[goal_layer, i, j]) / config.clearance_time)
     vertical = np.clip((z_goal + config.height_lead - scene.box[2]) / config.vertical_time,
-                       -config.vertical_speed, config.vertical_speed)
+                       -down_limit, config.vertical_speed)
     return np.array([*horizontal, 0.0 if press else vertical]), press
 
 
