@@ -74,18 +74,18 @@ def _env_choice(args) -> str:
 
 
 def _cmd_evaluate(argv: list[str]) -> int:
-    from vltsafe_bench.eval.policies import PolicySpec
+    from vltsafe_bench.eval.policies import UNTRAINED_METHODS, PolicySpec
     from vltsafe_bench.eval.results import evaluation_dir
     from vltsafe_bench.eval.rollout import evaluate, resolve_env
     from vltsafe_bench.eval.sweep import checkpoint_run_id
 
     args = _evaluate_parser().parse_args(argv)
     spec = PolicySpec(method=args.method, checkpoint=args.checkpoint)
-    if args.method == "scripted" and args.checkpoint is not None:
-        raise ValueError("method 'scripted' takes no checkpoint")
+    if args.method in UNTRAINED_METHODS and args.checkpoint is not None:
+        raise ValueError(f"method {args.method!r} takes no checkpoint")
     if args.checkpoint is not None:
         spec.describe()  # fails early, with the path, if the checkpoint is missing
-    elif args.method != "scripted":
+    elif args.method not in UNTRAINED_METHODS:
         raise ValueError(f"method {args.method!r} needs --checkpoint PATH")
     env = resolve_env(_env_choice(args))
     seeds = [int(s) for s in args.seeds.split(",")] if args.seeds else None

@@ -7,6 +7,9 @@
   VLTsafe policies trained in FixedConst and in RandomConst (6 objects); a star marks each
   policy's result in its own training domain with 6 objects.
 
+Both figures also draw our untrained methods (``UNTRAINED_METHODS``: the scripted controller and
+the privileged planner) as reference lines, in grey and red.
+
 Our points are percentages of episodes pooled over training seeds with Wilson 95 % intervals
 (error bars); the paper's values (REFERENCE.md §9.6) are drawn beside them as dashed lines with
 hollow markers. Missing results are left out of the plot, never interpolated; a series with no
@@ -21,13 +24,15 @@ from pathlib import Path
 
 from vltsafe_bench.eval.metrics import outcome_rates
 from vltsafe_bench.eval.paper import METHOD_LABELS, paper_numbers
+from vltsafe_bench.eval.policies import UNTRAINED_METHODS
 from vltsafe_bench.eval.results import Evaluated, load_evaluations, policy_key
 from vltsafe_bench.eval.seeds import N_OBJECTS
 
-__all__ = ["fig3_series", "fig4_series", "plot_fig3", "plot_fig4", "write_figures"]
+__all__ = ["fig3_series", "fig4_series", "fig4_reference_series", "plot_fig3", "plot_fig4", "write_figures"]
 
 FIG3_METRICS = ("SafeSucc", "StackFail", "ObjFail")
 _COLOURS = {"vltsafe": "tab:blue", "nomask": "tab:orange", "mlp": "tab:green", "scripted": "tab:gray",
+            "planner": "tab:red",
             "FixedConst": "tab:purple", "RandomConst": "tab:blue"}
 
 
@@ -52,7 +57,7 @@ def _series(by_n: dict[int, list], metric: str) -> dict[str, list]:
 
 def fig3_series(evaluations: list[Evaluated]) -> dict[tuple[str, str], dict[str, dict]]:
     """``{(method, preset): {metric: series}}`` for policies trained in AllFragileConst-N6
-    (and the untrained scripted controller), tested in AllFragileConst."""
+    (and the untrained methods), tested in AllFragileConst."""
     spec = paper_numbers()["fig3"]
     groups: dict[tuple[str, str], list[Evaluated]] = defaultdict(list)
     for entry in evaluations:
@@ -60,7 +65,7 @@ def fig3_series(evaluations: list[Evaluated]) -> dict[tuple[str, str], dict[str,
             continue
         method, train_domain, train_n, preset = policy_key(entry)
         trained_here = train_domain == spec["train"]["domain"] and train_n == spec["train"]["n_objects"]
-        if method == "scripted" or trained_here:
+        if method in UNTRAINED_METHODS or trained_here:
             groups[(method, preset)].append(entry)
     return {key: {m: _series(_pooled_by_n(entries), m) for m in FIG3_METRICS} for key, entries in groups.items()}
 
@@ -84,6 +89,16 @@ def fig4_series(evaluations: list[Evaluated]) -> dict[tuple[str, str], dict]:
         star = outcome_rates(stars[key])["SafeSucc"] if stars.get(key) else None
         out[key] = {"curve": _series(_pooled_by_n(curves.get(key, [])), "SafeSucc"), "star": star}
     return out
+
+
+def fig4_reference_series(evaluations: list[Evaluated]) -> dict[str, dict]:
+    """``{method: SafeSucc series}`` of the untrained methods tested in Fig. 4's domain."""
+    spec = paper_numbers()["fig4"]
+    groups: dict[str, list[Evaluated]] = defaultdict(list)
+    for entry in evaluations:
+        if entry.method in UNTRAINED_METHODS and entry.domain == spec["eval_domain"] and not entry.train:
+            groups[entry.method].append(entry)
+    return {method: _series(_pooled_by_n(entries), "SafeSucc") for method, entries in groups.items()}
 
 
 def _pyplot():
@@ -170,6 +185,8 @@ def plot_fig4(evaluations: list[Evaluated], out_dir: str | os.PathLike) -> list[
                 color=colour, alpha=0.7, label=f"{train_domain}-trained, paper")
         ax.plot([spec["train_n_objects"]], [values["training_domain_point"]], marker="*", markersize=14,
                 markerfacecolor="none", color=colour, linestyle="none")
+    for method, series in sorted(fig4_reference_series(evaluations).items()):
+        _errorbar(ax, series, color=_COLOURS.get(method), label=f"{METHOD_LABELS[method]}, ours")
     missing = [d for d in spec["policies"] if not any(k[0] == d for k in ours)]
     title = "Fig. 4: VLTsafe tested in RandomConst (star: own training domain, 6 objects)"
     if missing:

@@ -16,8 +16,10 @@ METHOD_LABELS: dict[str, str] = {
     "nomask": "VLTsafe-NoMask",
     "vltsafe": "VLTsafe",
     "scripted": "Scripted controller",
+    "planner": "Planner (privileged)",
 }
-"""Display names, as the paper writes them (the scripted controller is ours, not the paper's)."""
+"""Display names, as the paper writes them (the scripted controller and the planner are ours, not
+the paper's)."""
 
 
 @lru_cache(maxsize=1)

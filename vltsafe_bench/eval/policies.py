@@ -7,12 +7,14 @@ state)``. :func:`load_policy` builds one from a method name:
 method      what is loaded
 ==========  ======================================================================
 scripted    ``vltsafe_bench.scripted.ScriptedPullController()`` (no checkpoint)
+planner     ``vltsafe_bench.planner.PlannerPolicy()`` (no checkpoint; privileged)
 mlp         ``vltsafe_bench.algos.ReachAvoidDDPG.load(checkpoint)`` (MLP policy)
 nomask      the same, object transformer without the attention mask
 vltsafe     the same, object transformer with the k-nearest-neighbour mask
 ==========  ======================================================================
 
-The three learned methods share one loader because the checkpoint knows its own policy class;
+The untrained methods (``UNTRAINED_METHODS``) are built from code and take no checkpoint. The
+three learned methods share one loader because the checkpoint knows its own policy class;
 the method name is what the records and tables group by. Imports are lazy, so evaluation tools
 work (e.g. on a fake env in tests) without torch or the algorithms being importable.
 
@@ -25,11 +27,15 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
 
-__all__ = ["METHODS", "LEARNED_METHODS", "Policy", "PolicySpec", "load_policy", "resolve_checkpoint",
+__all__ = ["METHODS", "LEARNED_METHODS", "UNTRAINED_METHODS", "Policy", "PolicySpec", "load_policy", "resolve_checkpoint",
            "resolve_callable", "training_info"]
 
 LEARNED_METHODS: tuple[str, ...] = ("mlp", "nomask", "vltsafe")
-METHODS: tuple[str, ...] = ("scripted", *LEARNED_METHODS)
+UNTRAINED_METHODS: tuple[str, ...] = ("scripted", "planner")
+"""Methods built from code, with no checkpoint and no training record (reference rows and lines)."""
+METHODS: tuple[str, ...] = (*UNTRAINED_METHODS, *LEARNED_METHODS)
+_UNTRAINED_POLICY = {"scripted": "vltsafe_bench.scripted:ScriptedPullController",
+                     "planner": "vltsafe_bench.planner:PlannerPolicy"}
 _POLICY_CLASS = {"mlp": "MlpPolicy", "nomask": "NoMaskPolicy", "vltsafe": "VLTSafePolicy"}
 
 
@@ -77,19 +83,20 @@ def load_policy(method: str, checkpoint: str | os.PathLike | None = None, device
 
     Raises:
         ValueError: unknown method, or a learned method without a checkpoint, or a checkpoint
-            given to ``scripted``.
+            given to an untrained method (``scripted``, ``planner``).
         FileNotFoundError: the checkpoint does not exist.
         ImportError: the module that provides the method is not available.
     """
     check_method(method)
-    if method == "scripted":
+    if method in UNTRAINED_METHODS:
         if checkpoint is not None:
-            raise ValueError("method 'scripted' takes no checkpoint")
+            raise ValueError(f"method {method!r} takes no checkpoint")
+        reference = _UNTRAINED_POLICY[method]
         try:
-            from vltsafe_bench.scripted import ScriptedPullController
-        except ImportError as error:
-            raise ImportError(f"method 'scripted' needs vltsafe_bench.scripted.ScriptedPullController: {error}") from error
-        return ScriptedPullController()
+            policy_class = resolve_callable(reference)
+        except ValueError as error:
+            raise ImportError(f"method {method!r} needs {reference}: {error}") from error
+        return policy_class()
     path = resolve_checkpoint(checkpoint, method)
     try:
         from vltsafe_bench.algos import ReachAvoidDDPG

@@ -22,11 +22,11 @@ Sweep file (TOML or JSON, same keys)::
 A ``train+evaluate`` grid expands into ``methods x domains x n_objects x seeds x presets``
 runs; each run trains once (through ``train_fn``) and is then evaluated on
 ``eval_domains x eval_n_objects``. An ``evaluate`` grid has no training: ``methods`` are
-``scripted`` or learned methods with a ``checkpoint = "path"``, and ``domains x n_objects`` are
+untrained (``scripted``, ``planner``) or learned methods with a ``checkpoint = "path"``, and ``domains x n_objects`` are
 the evaluated cells directly.
 
 Run ids are deterministic: ``<method>-<domain>-N<n>-s<seed>-<preset>`` for a trained policy,
-``scripted`` for the scripted controller, ``<method>-ckpt-<8 hex of sha256(path)>`` for a given
+the method's name for an untrained method (``scripted``, ``planner``), ``<method>-ckpt-<8 hex of sha256(path)>`` for a given
 checkpoint. Results go to ``results/raw/<run_id>/<Domain>-N<n>/`` (see :mod:`.results`).
 
 Resumption, at three levels:
@@ -65,7 +65,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-from vltsafe_bench.eval.policies import LEARNED_METHODS, METHODS, PolicySpec, resolve_callable
+from vltsafe_bench.eval.policies import LEARNED_METHODS, METHODS, UNTRAINED_METHODS, PolicySpec, resolve_callable
 from vltsafe_bench.eval.records import (
     EPISODE_FIELDS,
     EPISODES_FILE,
@@ -214,7 +214,7 @@ def expand(spec: Mapping, source: str = "<sweep>") -> SweepFile:
             learned = [m for m in methods if m in LEARNED_METHODS]
             if learned and checkpoint is None:
                 raise SweepError(f"{where}: methods {learned} in an 'evaluate' grid need a 'checkpoint'")
-            if checkpoint is not None and (len(methods) != 1 or methods[0] == "scripted"):
+            if checkpoint is not None and (len(methods) != 1 or methods[0] in UNTRAINED_METHODS):
                 raise SweepError(f"{where}: 'checkpoint' needs exactly one learned method, got {methods}")
             cells = tuple((d, int(n)) for d in domains for n in ns)
             for method in methods:
@@ -222,8 +222,11 @@ def expand(spec: Mapping, source: str = "<sweep>") -> SweepFile:
                 _merge(runs, Run(run_id=run_id, kind=kind, method=method, cells=cells, episodes=episodes,
                                  env_template=template, checkpoint=checkpoint), where)
             continue
-        if "scripted" in methods:
-            raise SweepError(f"{where}: 'scripted' is not trained; put it in a grid with kind = 'evaluate'")
+        untrained = [m for m in methods if m in UNTRAINED_METHODS]
+        if untrained:
+            raise SweepError(f"{where}: {', '.join(repr(m) for m in untrained)} "
+                             f"{'is' if len(untrained) == 1 else 'are'} not trained; "
+                             "put it in a grid with kind = 'evaluate'")
         if "checkpoint" in grid:
             raise SweepError(f"{where}: 'checkpoint' applies to kind 'evaluate' only")
         seeds = _list(grid, "seeds", where)
@@ -257,7 +260,7 @@ def expand(spec: Mapping, source: str = "<sweep>") -> SweepFile:
 
 
 def checkpoint_run_id(method: str, checkpoint: str | None) -> str:
-    """Run id of an untrained (``scripted``) or given-checkpoint policy; stable across machines
+    """Run id of an untrained (``scripted``, ``planner``) or given-checkpoint policy; stable across machines
     for the same path string."""
     if checkpoint is None:
         return method

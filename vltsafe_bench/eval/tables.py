@@ -4,7 +4,8 @@ Layout as in the paper: rows MLP, VLTsafe-NoMask, VLTsafe; for each of the two t
 (AllFragileConst, RandomConst) the columns SafeSucc ↑, StackFail ↓, ObjFail ↓, with 6 objects,
 trained and tested in the same domain. Each method has a row with our numbers (percent and Wilson
 95 % interval, episodes pooled over training seeds) and, beside it, the row the paper printed.
-Our scripted controller is added as a reference row when it has results (the paper has none).
+Our untrained methods (the scripted controller, the privileged planner) are added as reference
+rows when they have results (the paper has none).
 
 A cell with no stored evaluation reads "—"; nothing is filled in. When one method has results
 from several training presets, each preset gets its own row (they are never pooled).
@@ -19,6 +20,7 @@ from pathlib import Path
 
 from vltsafe_bench.eval.metrics import outcome_rates
 from vltsafe_bench.eval.paper import METHOD_LABELS, paper_numbers
+from vltsafe_bench.eval.policies import UNTRAINED_METHODS
 from vltsafe_bench.eval.records import write_text_atomic
 from vltsafe_bench.eval.results import Evaluated, load_evaluations, policy_key
 
@@ -37,7 +39,7 @@ def _in_table1(entry: Evaluated, n_objects: int) -> bool:
         return False
     train = entry.train
     if train is None:
-        return entry.method == "scripted"
+        return entry.method in UNTRAINED_METHODS
     return train["domain"] == entry.domain and int(train["n_objects"]) == n_objects
 
 
@@ -53,7 +55,7 @@ def table1_rows(evaluations: list[Evaluated]) -> list[dict]:
         pooled[(method, preset, entry.domain)].extend(entry.records)
         runs[(method, preset, entry.domain)].add(entry.run_id)
 
-    methods = list(TABLE1_METHODS) + (["scripted"] if any(k[0] == "scripted" for k in pooled) else [])
+    methods = list(TABLE1_METHODS) + [m for m in UNTRAINED_METHODS if any(k[0] == m for k in pooled)]
     rows: list[dict] = []
     paper = paper_numbers()["table1"]["methods"]
     for method in methods:

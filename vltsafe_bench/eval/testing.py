@@ -138,11 +138,13 @@ def failing_train(request) -> tuple[str, dict]:
 
 
 def load_fake_policy(method: str, checkpoint: str | None, device: str = "cpu"):
-    """A policy loader for the fake env: ``scripted`` is a constant good action; learned methods
-    unpickle the checkpoint written by :func:`fake_train`."""
+    """A policy loader for the fake env: the untrained methods are a constant good action;
+    learned methods unpickle the checkpoint written by :func:`fake_train`."""
     import pickle
     from pathlib import Path
 
-    if method == "scripted":
-        return ConstantPolicy((1.0, 0.0, 0.0), method="scripted")
+    from vltsafe_bench.eval.policies import UNTRAINED_METHODS
+
+    if method in UNTRAINED_METHODS:
+        return ConstantPolicy((1.0, 0.0, 0.0), method=method)
     return pickle.loads(Path(checkpoint).read_bytes())

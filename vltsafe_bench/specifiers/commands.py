@@ -54,7 +54,7 @@ def _parser() -> argparse.ArgumentParser:
                    help="with --evaluate: only the scenes of these env ids")
     p.add_argument("--policy", metavar="METHOD",
                    help="with --evaluate: also run paired episodes with this policy "
-                        "(scripted, mlp, nomask, vltsafe; see vltsafe_bench.eval.policies)")
+                        "(scripted, planner, mlp, nomask, vltsafe; see vltsafe_bench.eval.policies)")
     p.add_argument("--checkpoint", help="with --policy: the learned policy's checkpoint")
     p.add_argument("--output", metavar="PATH", help="with --evaluate: write the JSON report here")
     vlm = p.add_argument_group("vlm backend")
