@@ -1,0 +1,248 @@
+"""The privileged planner: its pure planning pieces on hand-made scenes, its policy interface, and
+(slow) a few real training-range episodes."""
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from vltsafe_bench import planner as P
+from vltsafe_bench.core.margins import GOAL_REGIONS, no_contact_margin, no_over_margin
+from vltsafe_bench.core.tokens import build_tokens
+
+BOX_HALF = np.array([0.105, 0.07, 0.03])
+TOP_HALF = np.array([0.082, 0.067, 0.03])
+MUG = np.array([0.054, 0.054, 0.07])  # the red mug: tall and narrow
+WIDE = np.array([0.08, 0.08, 0.05])  # the blue mug
+REPO = Path(__file__).resolve().parents[1]
+
+
+def obj(x, y, half, kind):
+    half = np.asarray(half, float)
+    return np.array([x, y, half[2]]), half, kind
+
+
+def scene_tokens(box_xy, objects=(), target="bottom_goal", pulled_out_top=None, box_z=0.03,
+                 velocity=(0.0, 0.0, 0.0)):
+    """Tokens of a scene: the top box on the bottom box, or (``pulled_out_top`` = its x-y) lying
+    on the table after the pull-out; the end-effector at the suction point."""
+    box = np.array([*box_xy, box_z])
+    top = box + [0.035, 0.0, 0.06] if pulled_out_top is None else np.array([*pulled_out_top, 0.03])
+    ee = box + [-0.08, 0.0, 0.038]
+    centres = np.array([o[0] for o in objects]).reshape(-1, 3)
+    halves = np.array([o[1] for o in objects]).reshape(-1, 3)
+    v = np.asarray(velocity, float)
+    return build_tokens(ee, v, np.stack([box, top]), np.stack([v, np.zeros(3)]), np.stack([BOX_HALF, TOP_HALF]),
+                        centres, np.zeros_like(centres), halves, [o[2] for o in objects], target)
+
+
+def path_of(tokens, mask):
+    scene = P.scene_from_tokens(tokens, mask)
+    field, _ = P.scene_field(scene, include_top_box=not P.under_top_box(scene, 0.01))
+    node = P.start_node(field, scene.box)
+    assert node is not None
+    return P.planned_path(field, node)
+
+
+def in_goal(point, target):
+    low, high = GOAL_REGIONS[target]
+    return bool(np.all(point > low) and np.all(point < high))
+
+
+# --- pull-out ---------------------------------------------------------------------------------
+
+
+def test_a_clear_scene_is_pulled_out_fast_and_low_toward_minus_x():
+    tokens, mask = scene_tokens((0.25, 0.6), [obj(0.6, 0.35, WIDE, "no_contact")])
+    action = P.planner_action(tokens, mask)
+    assert action[2] == -1.0  # pressed onto the table: a lift would raise the top box
+    assert np.hypot(*action[:2]) == pytest.approx(P.DEFAULT_CONFIG.pull_speed, rel=1e-6)
+    assert action[0] < -0.5  # mostly along −x, toward the goals
+
+
+def test_a_blocked_straight_pull_turns_and_its_sweep_stays_clear():
+    # a tall mug 3 cm ahead of the box's −x face, in line with it: the straight pull hits it
+    mug = obj(0.25 - 0.105 - 0.054 - 0.03, 0.6, MUG, "no_contact")
+    tokens, mask = scene_tokens((0.25, 0.6), [mug])
+    scene = P.scene_from_tokens(tokens, mask)
+    field, _ = P.scene_field(scene, include_top_box=False)
+    direction = P.pull_direction(scene, field)
+    assert direction is not None and abs(direction[1]) > 0.3
+    along = np.arange(0.0, 0.25, 0.005)[:, None]
+    sweep = np.column_stack([scene.box[:2] + along * direction, np.full(len(along), 0.03)])
+    assert (no_contact_margin(sweep, BOX_HALF, mug[0], mug[1]) > 0).all()
+    straight = np.column_stack([scene.box[:2] + along * [-1.0, 0.0], np.full(len(along), 0.03)])
+    assert (no_contact_margin(straight, BOX_HALF, mug[0], mug[1]) < 0).any()  # the test can fail
+
+
+def test_no_safe_pull_means_standing_still():
+    # no_contact objects hugging the box on the −x side and both y sides
+    objects = [obj(0.25 - 0.105 - 0.054 - 0.012, 0.6, MUG, "no_contact"),
+               obj(0.2, 0.6 + 0.07 + 0.054 + 0.012, MUG, "no_contact"),
+               obj(0.2, 0.6 - 0.07 - 0.054 - 0.012, MUG, "no_contact")]
+    tokens, mask = scene_tokens((0.25, 0.6), objects)
+    assert P.planner_action(tokens, mask).tolist() == [0.0, 0.0, -1.0]
+
+
+# --- transfer ---------------------------------------------------------------------------------
+
+
+def test_a_no_contact_object_on_the_straight_route_gets_a_table_level_detour():
+    mug = obj(-0.2, 0.45, MUG, "no_contact")
+    tokens, mask = scene_tokens((0.05, 0.45), [mug], pulled_out_top=(0.3, 0.45))
+    path = path_of(tokens, mask)
+    assert in_goal(path[-1], "bottom_goal")
+    assert np.allclose(path[:, 2], path[0, 2])  # a detour on the table beats a lift here
+    assert (no_contact_margin(path, BOX_HALF, mug[0], mug[1]) > 0).all()
+    assert np.abs(path[:, 1] - 0.45).max() > 0.1  # it really goes around
+
+
+def test_a_path_never_crosses_a_no_over_footprint_even_where_a_lift_would_be_short():
+    # a low no_over object right on the route (lifting over it would be short, but is forbidden)
+    # and a row of tall no_contact mugs that make the way around it long
+    low = obj(-0.2, 0.45, (0.06, 0.2, 0.02), "no_over")
+    wall = [obj(-0.2, y, MUG, "no_contact") for y in (0.7, 0.81)]
+    tokens, mask = scene_tokens((0.05, 0.45), [low, *wall], pulled_out_top=(0.3, 0.45))
+    path = path_of(tokens, mask)
+    assert in_goal(path[-1], "bottom_goal")
+    assert (no_over_margin(path, BOX_HALF, low[0], low[1]) > 0).all()
+    for centre, half, _ in wall:  # wherever it passes a mug, it is on the table beside it or above it
+        assert (no_contact_margin(path, BOX_HALF, centre, half) > 0).all()
+
+
+def test_the_box_is_lifted_over_a_wall_of_no_contact_objects():
+    wall = [obj(-0.1, y, WIDE, "no_contact") for y in (0.3, 0.46, 0.62, 0.78)]
+    tokens, mask = scene_tokens((0.15, 0.45), wall, pulled_out_top=(0.4, 0.45))
+    path = path_of(tokens, mask)
+    assert in_goal(path[-1], "bottom_goal")
+    assert path[:, 2].max() > 0.1 + 0.005 + 0.03  # above the mugs' tops
+    for centre, half, _ in wall:
+        assert (no_contact_margin(path, BOX_HALF, centre, half) > 0).all()
+    # and the controller starts by lifting in place, not by moving into the wall
+    velocity, press = P._transfer_velocity(P.scene_from_tokens(tokens, mask),
+                                           *P.scene_field(P.scene_from_tokens(tokens, mask), True), P.DEFAULT_CONFIG)
+    assert not press and velocity[2] > 0.5 and np.hypot(*velocity[:2]) < 0.5
+
+
+def test_a_goal_covered_by_no_over_objects_leaves_the_box_where_it_is():
+    cover = [obj(-0.35, y, (0.12, 0.12, 0.02), "no_over") for y in (0.3, 0.5)]
+    tokens, mask = scene_tokens((0.05, 0.45), cover, pulled_out_top=(0.3, 0.45))
+    scene = P.scene_from_tokens(tokens, mask)
+    field, _ = P.scene_field(scene, include_top_box=True)
+    assert not np.isfinite(field.cost).any()
+    action = P.planner_action(tokens, mask)
+    assert np.allclose(action[:2], 0.0) and action[2] == -1.0
+
+
+def test_a_soft_contact_object_may_be_entered_slowly_where_a_no_contact_one_blocks():
+    def field_for(kind):
+        cover = obj(-0.36, 0.45, (0.06, 0.2, 0.08), kind)  # over the whole reachable bottom goal
+        tokens, mask = scene_tokens((-0.05, 0.45), [cover], pulled_out_top=(0.25, 0.45))
+        scene = P.scene_from_tokens(tokens, mask)
+        return scene, P.scene_field(scene, include_top_box=True)
+
+    _, (blocked, _) = field_for("no_contact")
+    scene, (soft, obstacles) = field_for("soft_contact")
+    i, j = P._cell(scene.box[:2])
+    assert not np.isfinite(blocked.cost[P.TABLE, i, j]) and np.isfinite(soft.cost[P.TABLE, i, j])
+    # at the object (inside its rectangle: within the threshold and the hard margin) the box is slow
+    at_object = scene._replace(box=np.array([-0.19, 0.45, 0.03]))
+    velocity, _ = P._transfer_velocity(at_object, soft, obstacles, P.DEFAULT_CONFIG)
+    assert 0.0 < np.hypot(*velocity[:2]) <= P.DEFAULT_CONFIG.soft_speed + 1e-9
+
+
+def test_goal_cells_lie_inside_the_goal_region():
+    tokens, mask = scene_tokens((0.05, 0.45), [], pulled_out_top=(0.3, 0.45), target="top_goal")
+    field, _ = P.scene_field(P.scene_from_tokens(tokens, mask), include_top_box=True)
+    layers, i, j = np.nonzero(field.cost == 0.0)
+    assert len(i) > 0 and set(layers) == {P.TABLE, P.HOVER}
+    points = np.column_stack([P.GRID_X[i], P.GRID_Y[j], field.heights[layers]])
+    assert all(in_goal(p, "top_goal") for p in points)
+
+
+# --- the policy interface ---------------------------------------------------------------------
+
+
+def _mixed_observations():
+    rng = np.random.default_rng(0)
+    scenes = [scene_tokens((0.25, 0.6), [obj(-0.2, 0.45, MUG, "no_contact")]),
+              scene_tokens((0.05, 0.45), [obj(-0.2, 0.45, MUG, "soft_contact")], pulled_out_top=(0.3, 0.45),
+                           velocity=(-0.5, 0.1, 0.0)),
+              scene_tokens((-0.05, 0.6), [obj(-0.2, 0.45, WIDE, "no_over"), obj(0.2, 0.75, MUG, "any_contact")],
+                           target="top_goal", pulled_out_top=(0.25, 0.6), box_z=0.2),
+              scene_tokens((0.15, 0.45), [obj(-0.1, y, WIDE, "no_contact") for y in (0.3, 0.46, 0.62, 0.78)],
+                           pulled_out_top=(0.4, 0.45))]
+    jittered = []
+    for tokens, mask in scenes:
+        noisy = tokens.copy()
+        noisy[:3, :3] += rng.normal(0.0, 0.002, (3, 3)).astype(np.float32)
+        jittered.append((noisy, mask))
+    return scenes + jittered
+
+
+def test_batched_predict_equals_predict_per_observation():
+    policy = P.PlannerPolicy()
+    observations = _mixed_observations()
+    batch = {"tokens": np.stack([t for t, _ in observations]), "token_mask": np.stack([m for _, m in observations])}
+    actions, state = policy.predict(batch, state="kept")
+    assert state == "kept" and actions.shape == (len(observations), 3)
+    single = [policy.predict({"tokens": t, "token_mask": m})[0] for t, m in observations]
+    np.testing.assert_array_equal(actions, np.stack(single))
+
+
+def test_actions_are_bounded_float32_and_the_same_with_or_without_the_field_cache():
+    policy = P.PlannerPolicy()
+    observations = _mixed_observations()
+    first = [policy.predict({"tokens": t, "token_mask": m})[0] for t, m in observations]
+    P._cached_field.cache_clear()
+    again = [policy.predict({"tokens": t, "token_mask": m})[0] for t, m in reversed(observations)][::-1]
+    for a, b in zip(first, again):
+        assert a.dtype == np.float32 and a.shape == (3,)
+        assert np.all(np.abs(a) <= 1.0)
+        np.testing.assert_array_equal(a, b)
+    assert any(not np.allclose(a, first[0]) for a in first)  # the scenes do ask for different actions
+
+
+def test_the_planner_loads_as_an_untrained_method():
+    from vltsafe_bench.eval.paper import METHOD_LABELS
+    from vltsafe_bench.eval.policies import METHODS, UNTRAINED_METHODS, load_policy
+
+    assert "planner" in METHODS and "planner" in UNTRAINED_METHODS
+    assert isinstance(load_policy("planner"), P.PlannerPolicy)
+    assert METHOD_LABELS["planner"] == "Planner (privileged)"
+    with pytest.raises(ValueError, match="takes no checkpoint"):
+        load_policy("planner", "some/checkpoint.zip")
+
+
+def test_the_planner_sweep_covers_the_cells_of_the_scripted_reference():
+    from vltsafe_bench.eval.sweep import load_sweep
+
+    planner = load_sweep(REPO / "sweeps" / "planner-reference.toml").runs
+    scripted = load_sweep(REPO / "sweeps" / "scripted-reference.toml").runs
+    assert [r.run_id for r in planner] == ["planner"]
+    assert sorted(planner[0].cells) == sorted(cell for run in scripted for cell in run.cells)
+    assert planner[0].episodes == 200 and planner[0].train is None
+
+
+# --- real episodes ----------------------------------------------------------------------------
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("env_id, seeds", [
+    ("VLTSafe/AllFragileConst-N6-v0", (300_002, 300_003, 300_006)),
+    ("VLTSafe/RandomConst-N6-v0", (300_001, 300_002, 300_004)),
+])
+def test_training_range_episodes_end_in_success(env_id, seeds):
+    import gymnasium as gym
+
+    env = gym.make(env_id)
+    policy = P.PlannerPolicy()
+    outcomes = []
+    for seed in seeds:
+        observation, info = env.reset(seed=seed)
+        for _ in range(300):
+            observation, _, terminated, truncated, info = env.step(policy.predict(observation)[0])
+            if terminated or truncated:
+                break
+        outcomes.append(info["outcome"])
+    env.close()
+    assert outcomes == ["success"] * len(seeds)
