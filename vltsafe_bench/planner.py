@@ -110,10 +110,17 @@ class PlannerConfig:
     """Clearance (m) beyond the threshold that the pull-out's swept footprint keeps from objects."""
     brake_distance: float = 0.025
     """How far (m) the box runs on after the pull-out ends while it brakes."""
-    pull_turn_weight: float = 0.2
+    pull_turn_weight: float = 2.0
     """Cost (m per m/s) of pulling at an angle to the box's current motion (keeps the choice steady)."""
     fan_step_deg: float = 10.0
     """Angle (degrees) between the pull-out directions tried, from +y through −x to −y."""
+    soft_weight: float = 3.0
+    """A path through a ``soft_contact`` object's rectangle costs ``1 + soft_weight`` times more."""
+    push_weight: float = 1.0
+    """The same for an ``any_contact`` object: pushing it is allowed, but it may jam the box."""
+    soft_speed: float = 0.4
+    """Box speed (m/s) at an object it may touch (``soft_contact`` touching is allowed below 1 m/s;
+    ``any_contact`` objects are pushed gently too, so that they are not thrown about)."""
     lookahead: float = 0.08
     """Path length (m) ahead of the box within which it steers at the farthest point in sight."""
     fast_speed: float = 1.0
@@ -128,7 +135,9 @@ class PlannerConfig:
     height_lead: float = 0.004
     """Commanded height (m) above a layer, so that the box settles inside it."""
     layer_tolerance: float = 0.002
-    """The box counts as in a layer from this far (m) below the layer's height."""
+    """The box counts as in the hover layer from this far (m) below its height; in the cruise
+    layer from ``cruise_margin - 0.005`` below (so it stays there while the layer's height moves
+    with the quantised box size)."""
     vertical_speed: float = 1.0
     """Largest vertical speed (m/s) commanded."""
     vertical_time: float = 0.05
@@ -198,32 +207,51 @@ class Obstacles(NamedTuple):
     """Obstacles in the box-centre plane: the box centre must stay out of each rectangle
     ``|p - centre| < reach`` (per axis) unless its centre is higher than ``pass_height`` (m), where
     the box's underside clears the object's top by the contact threshold (+inf for ``no_over``
-    objects, which may never be passed over)."""
+    objects, which may never be passed over). ``entry_cost`` is +inf for a rectangle the box may
+    not enter; a finite value lets it in, slowly, at that extra relative path cost."""
 
     centre: np.ndarray  # (M, 2)
     reach: np.ndarray  # (M, 2)
     pass_height: np.ndarray  # (M,)
+    entry_cost: np.ndarray  # (M,)
+
+    def subset(self, keep: np.ndarray) -> "Obstacles":
+        return Obstacles(*(a[keep] for a in self))
+
+
+def _top_box_reach(scene: Scene, config: PlannerConfig) -> np.ndarray:
+    """Half-size (m) of the top box's rectangle; shrunk, if the box is already inside it, to just
+    short of the box along the axis where the box is farthest out, so that moving away is free
+    and moving closer is not (the fallen top box may lie against the bottom box)."""
+    reach = scene.top_half[:2] + scene.box_half[:2] + config.top_box_margin
+    offset = np.abs(scene.box[:2] - scene.top[:2])
+    if (offset < reach).all():
+        axis = int(np.argmax(offset / reach))
+        reach = reach.copy()
+        # rounded down to the clutter's quantum, so that the memoised field changes in steps
+        reach[axis] = max(np.floor((offset[axis] - 0.002) / _OBJECT_QUANTUM) * _OBJECT_QUANTUM, 0.0)
+    return reach
 
 
 def obstacles_of(scene: Scene, include_top_box: bool, config: PlannerConfig = DEFAULT_CONFIG) -> Obstacles:
     """The rectangles the box centre must avoid, from the constrained clutter (and the top box).
 
-    ``any_contact`` objects are left out: pushing them costs nothing. ``soft_contact`` objects
-    are avoided like ``no_contact`` ones (passing over them is allowed, touching only slowly).
+    ``no_contact`` and ``no_over`` objects may not be entered; ``soft_contact`` and
+    ``any_contact`` objects may, slowly, at ``soft_weight`` and ``push_weight`` extra cost.
     """
-    keep = scene.object_type != _TYPE["any_contact"]
-    centre = scene.objects[keep, :2]
-    half = scene.object_half[keep]
-    reach = half[:, :2] + scene.box_half[:2] + CONTACT_THRESHOLD + config.hard_margin
-    top_of = scene.objects[keep, 2] + half[:, 2]
-    pass_height = top_of + CONTACT_THRESHOLD + scene.box_half[2]
-    pass_height = np.where(scene.object_type[keep] == _TYPE["no_over"], np.inf, pass_height)
+    types = scene.object_type
+    centre = scene.objects[:, :2]
+    reach = scene.object_half[:, :2] + scene.box_half[:2] + CONTACT_THRESHOLD + config.hard_margin
+    pass_height = scene.objects[:, 2] + scene.object_half[:, 2] + CONTACT_THRESHOLD + scene.box_half[2]
+    pass_height = np.where(types == _TYPE["no_over"], np.inf, pass_height)
+    entry_cost = np.select([types == _TYPE["soft_contact"], types == _TYPE["any_contact"]],
+                           [config.soft_weight, config.push_weight], np.inf)
     if include_top_box:
         centre = np.vstack([centre, scene.top[:2]])
-        reach = np.vstack([reach, scene.top_half[:2] + scene.box_half[:2] + config.top_box_margin])
-        top_height = scene.top[2] + scene.top_half[2] + scene.box_half[2]
-        pass_height = np.append(pass_height, top_height)
-    return Obstacles(centre, reach, pass_height)
+        reach = np.vstack([reach, _top_box_reach(scene, config)])
+        pass_height = np.append(pass_height, scene.top[2] + scene.top_half[2] + scene.box_half[2])
+        entry_cost = np.append(entry_cost, np.inf)
+    return Obstacles(centre, reach, pass_height, entry_cost)
 
 
 def layer_heights(obstacles: Obstacles, table_height: float, config: PlannerConfig = DEFAULT_CONFIG) -> np.ndarray:
@@ -242,30 +270,34 @@ def layer_margins(config: PlannerConfig = DEFAULT_CONFIG) -> np.ndarray:
     return np.array([0.0, config.hover_margin, config.cruise_margin])
 
 
-def _grid_edges() -> tuple[np.ndarray, ...]:
-    """Edges of the layered grid graph, sorted by source: 8 neighbours per layer, and up/down.
+_MOVES = tuple((0, di, dj) for di in (-1, 0, 1) for dj in (-1, 0, 1) if (di, dj) != (0, 0)) + ((1, 0, 0), (-1, 0, 0))
+"""Neighbour offsets ``(layer, i, j)`` of a grid node: 8 in its layer, then up and down."""
+_GRID_SHAPE = (N_LAYERS, len(GRID_X), len(GRID_Y))
+_N_NODES = int(np.prod(_GRID_SHAPE))
 
-    Returns ``src, dst, length (m, horizontal edges; 0 for vertical), step`` where ``step`` is
-    the layer change (0, +1 or -1).
+
+def _neighbour_table() -> tuple[np.ndarray, np.ndarray]:
+    """``(N_NODES, len(_MOVES))`` neighbour node of every node per move, and whether it exists.
+
+    Every node gets one slot per move, so the graph's structure is fixed and only its weights
+    change from scene to scene (a missing neighbour is a self-loop of infinite weight).
     """
-    shape = (N_LAYERS, len(GRID_X), len(GRID_Y))
-    layer, i, j = np.indices(shape)
-    node = np.arange(np.prod(shape)).reshape(shape)
-    moves = [(0, di, dj) for di in (-1, 0, 1) for dj in (-1, 0, 1) if (di, dj) != (0, 0)] + [(1, 0, 0), (-1, 0, 0)]
-    src, dst, length, step = [], [], [], []
-    for dl, di, dj in moves:
+    layer, i, j = np.indices(_GRID_SHAPE)
+    node = np.arange(_N_NODES).reshape(_GRID_SHAPE)
+    neighbour = np.empty(_GRID_SHAPE + (len(_MOVES),), dtype=np.int32)
+    exists = np.empty(_GRID_SHAPE + (len(_MOVES),), dtype=bool)
+    for m, (dl, di, dj) in enumerate(_MOVES):
         l2, i2, j2 = layer + dl, i + di, j + dj
-        ok = (l2 >= 0) & (l2 < shape[0]) & (i2 >= 0) & (i2 < shape[1]) & (j2 >= 0) & (j2 < shape[2])
-        src.append(node[ok])
-        dst.append(node[l2[ok], i2[ok], j2[ok]])
-        length.append(np.full(ok.sum(), GRID_STEP * np.hypot(di, dj)))
-        step.append(np.full(ok.sum(), dl))
-    order = np.argsort(np.concatenate(src), kind="stable")
-    return tuple(np.concatenate(a)[order] for a in (src, dst, length, step))
+        ok = (l2 >= 0) & (l2 < _GRID_SHAPE[0]) & (i2 >= 0) & (i2 < _GRID_SHAPE[1]) & (j2 >= 0) & (j2 < _GRID_SHAPE[2])
+        neighbour[..., m] = np.where(ok, node[np.clip(l2, 0, _GRID_SHAPE[0] - 1), np.clip(i2, 0, _GRID_SHAPE[1] - 1),
+                                              np.clip(j2, 0, _GRID_SHAPE[2] - 1)], node)
+        exists[..., m] = ok
+    return neighbour.reshape(_N_NODES, -1), exists.reshape(_N_NODES, -1)
 
 
-_SRC, _DST, _LENGTH, _STEP = _grid_edges()
-_N_NODES = N_LAYERS * len(GRID_X) * len(GRID_Y)
+_NEIGHBOUR, _NEIGHBOUR_EXISTS = _neighbour_table()
+_INDPTR = np.arange(0, _N_NODES * len(_MOVES) + 1, len(_MOVES))
+_HORIZONTAL_LENGTH = np.array([GRID_STEP * np.hypot(di, dj) for _, di, dj in _MOVES[:8]])
 
 
 class Field(NamedTuple):
@@ -275,6 +307,7 @@ class Field(NamedTuple):
     cost: np.ndarray  # (3, nx, ny) cost to the goal (m of path, +inf if unreachable)
     successor: np.ndarray  # (3*nx*ny,) next node toward the goal; negative at goal or unreachable nodes
     clearance: np.ndarray  # (3, nx, ny) distance (m) to the nearest rectangle blocking the layer; <= 0 blocked
+    zone_clearance: np.ndarray  # (3, nx, ny) distance (m) to the nearest rectangle the box may enter slowly (0 inside)
 
 
 def _rectangle_distance(obstacles: Obstacles) -> np.ndarray:
@@ -296,70 +329,112 @@ def cost_to_go(obstacles: Obstacles, table_height: float, target: str,
     """Shortest-path cost from every grid node to the goal region (Dijkstra from the goal cells).
 
     Horizontal edges cost their length, times up to ``1 + near_weight`` near a blocking
-    obstacle; vertical edges cost ``vertical_weight`` times the height change, plus
-    ``lift_penalty`` when they leave or reach the table. Goal cells lie ``goal_inset`` inside the
+    obstacle (and ``tight_weight`` more inside the comfort margin, and the ``entry_cost`` of a
+    rectangle that may be entered inside it); vertical edges cost
+    ``vertical_weight`` times the height change, plus ``lift_penalty`` when they leave or reach
+    the table. Goal cells lie ``goal_inset`` inside the
     goal region, in the layers low enough to count as inside it (table and hover).
     """
     heights = layer_heights(obstacles, table_height, config)
     distance = _rectangle_distance(obstacles)
-    clearance = np.empty((N_LAYERS, len(GRID_X), len(GRID_Y)))
+    shape = (N_LAYERS, len(GRID_X), len(GRID_Y))
+    clearance, zone_clearance = np.full(shape, np.inf), np.full(shape, np.inf)
+    zone_cost = np.zeros(shape)
     for layer, (height, margin) in enumerate(zip(heights, layer_margins(config))):
-        blocking = obstacles.pass_height + margin > height + 1e-9
-        clearance[layer] = distance[blocking].min(axis=0, initial=np.inf) if blocking.any() else np.inf
-        # a blocked cell has distance 0; mark it negative so "free" is simply clearance > 0
-        clearance[layer][clearance[layer] <= 0.0] = -1.0
+        below = obstacles.pass_height + margin > height + 1e-9
+        hard, zone = below & np.isinf(obstacles.entry_cost), below & np.isfinite(obstacles.entry_cost)
+        if hard.any():
+            clearance[layer] = distance[hard].min(axis=0)
+        if zone.any():
+            zone_clearance[layer] = distance[zone].min(axis=0)
+            inside = distance[zone] <= 0.0
+            zone_cost[layer] = (inside * obstacles.entry_cost[zone][:, None, None]).max(axis=0)
+    clearance[clearance <= 0.0] = -1.0  # blocked: inside a rectangle, so "free" is clearance > 0
     free = (clearance > 0.0).ravel()
     penalty = (config.near_weight * np.clip(1.0 - clearance / config.near_range, 0.0, 1.0)
-               + config.tight_weight * (clearance < config.comfort_margin)).ravel()
-    layer_of = np.repeat(np.arange(N_LAYERS), len(GRID_X) * len(GRID_Y))
+               + config.tight_weight * (clearance < config.comfort_margin)
+               + zone_cost).ravel()
+    weight = np.empty((_N_NODES, len(_MOVES)))
+    # horizontal moves: length times the mean penalty factor of the two ends
+    weight[:, :8] = _HORIZONTAL_LENGTH * (1.0 + 0.5 * (penalty[:, None] + penalty[_NEIGHBOUR[:, :8]]))
+    # vertical moves: the height change, plus the lift penalty between the table and the hover layer
+    steps = np.abs(np.diff(heights)) * config.vertical_weight + np.array([config.lift_penalty, 0.0])
+    per_layer_up = np.append(steps, np.inf)  # from layer l up to l + 1
+    per_layer_down = np.insert(steps, 0, np.inf)  # from layer l down to l - 1
+    weight[:, 8] = np.repeat(per_layer_up, len(GRID_X) * len(GRID_Y))
+    weight[:, 9] = np.repeat(per_layer_down, len(GRID_X) * len(GRID_Y))
+    usable = _NEIGHBOUR_EXISTS & free[:, None] & free[_NEIGHBOUR]
+    weight[~usable] = np.inf
+    np.maximum(weight, 1e-6, out=weight)  # csgraph drops explicit zeros (equal layer heights)
+    graph = csr_matrix((weight.ravel(), _NEIGHBOUR.ravel(), _INDPTR), shape=(_N_NODES, _N_NODES))
 
-    usable = free[_SRC] & free[_DST]
-    src, dst, length, step = _SRC[usable], _DST[usable], _LENGTH[usable], _STEP[usable]
-    horizontal = length * (1.0 + 0.5 * (penalty[src] + penalty[dst]))
-    dz = np.abs(heights[layer_of[dst]] - heights[layer_of[src]])
-    touches_table = (layer_of[src] == TABLE) | (layer_of[dst] == TABLE)
-    vertical = config.vertical_weight * dz + config.lift_penalty * touches_table
-    weight = np.where(step == 0, horizontal, vertical)
-    weight = np.maximum(weight, 1e-6)  # csgraph drops explicit zeros (equal layer heights)
-    indptr = np.concatenate([[0], np.cumsum(np.bincount(src, minlength=_N_NODES))])
-    graph = csr_matrix((weight, dst, indptr), shape=(_N_NODES, _N_NODES))
-
-    goal = np.zeros((N_LAYERS, len(GRID_X), len(GRID_Y)), dtype=bool)
+    goal = np.zeros(shape, dtype=bool)
     low_enough = heights + config.height_lead < _GOAL_TOP[target] - 0.002
     goal[low_enough] = _goal_cells(target, config)
     sources = np.flatnonzero(goal.ravel() & free)
-    shape = (N_LAYERS, len(GRID_X), len(GRID_Y))
     if len(sources) == 0:
-        return Field(heights, np.full(shape, np.inf), np.full(_N_NODES, -1), clearance)
+        return Field(heights, np.full(shape, np.inf), np.full(_N_NODES, -1), clearance, zone_clearance)
     cost, successor, _ = dijkstra(graph, directed=True, indices=sources, return_predecessors=True,
                                   min_only=True)
-    return Field(heights, cost.reshape(shape), successor, clearance)
+    return Field(heights, cost.reshape(shape), successor, clearance, zone_clearance)
 
 
-_QUANTUM = 0.002  # m: obstacle coordinates are rounded to this before the field is computed
+# Quanta (m) the field's inputs are rounded to, so that jitter of a millimetre or less (a box
+# rocking, the top box settling) maps to the same memoised field. The hard margin covers the
+# rounding: half a quantum at most, and the top box may be touched anyway.
+_OBJECT_QUANTUM = 0.002
+_BOX_HALF_QUANTUM = 0.005
+_TOP_BOX_QUANTUM = 0.01
 
 
-def _field_key(obstacles: Obstacles, table_height: float, target: str) -> tuple:
-    """Hashable, quantised description of everything the field depends on."""
-    finite = np.where(np.isfinite(obstacles.pass_height), obstacles.pass_height, -1.0)
-    values = np.concatenate([obstacles.centre.ravel(), obstacles.reach.ravel(), finite, [table_height]])
-    return (len(obstacles.pass_height), np.round(values / _QUANTUM).astype(np.int64).tobytes(), target)
+def _quantised(values: np.ndarray, quantum: float) -> np.ndarray:
+    return np.rint(np.asarray(values) / quantum) * quantum
+
+
+def _box_size(half: np.ndarray) -> np.ndarray:
+    """The bottom box's half-extents on the ``_BOX_HALF_QUANTUM`` grid, rounded up unless within
+    3 mm of the grid value below: the box rocks by up to 3 mm about its resting size (0.105,
+    0.07, 0.03), and all of that must map to one size."""
+    return np.ceil(np.asarray(half) / _BOX_HALF_QUANTUM - 0.6) * _BOX_HALF_QUANTUM
+
+
+class _FieldRequest:
+    """What a field is computed from (the obstacles of the quantised scene), hashed by value."""
+
+    __slots__ = ("key", "obstacles", "table_height", "target")
+
+    def __init__(self, scene: Scene, include_top_box: bool, config: PlannerConfig):
+        quantised = scene._replace(
+            box_half=_box_size(scene.box_half),
+            objects=_quantised(scene.objects, _OBJECT_QUANTUM),
+            object_half=_quantised(scene.object_half, _OBJECT_QUANTUM),
+            top=_quantised(scene.top, _TOP_BOX_QUANTUM), top_half=_quantised(scene.top_half, _TOP_BOX_QUANTUM))
+        self.obstacles = obstacles_of(quantised, include_top_box, config)
+        self.table_height = float(quantised.box_half[2])
+        self.target = scene.target
+        self.key = (self.target, self.table_height, *(np.asarray(a).tobytes() for a in self.obstacles))
+
+    def __hash__(self) -> int:
+        return hash(self.key)
+
+    def __eq__(self, other) -> bool:
+        return isinstance(other, _FieldRequest) and self.key == other.key
 
 
 @lru_cache(maxsize=FIELD_CACHE)
-def _cached_field(key: tuple, config: PlannerConfig) -> Field:
-    count, packed, target = key
-    values = np.frombuffer(packed, dtype=np.int64) * _QUANTUM
-    centre, reach = values[: 2 * count].reshape(-1, 2), values[2 * count: 4 * count].reshape(-1, 2)
-    pass_height = values[4 * count: 5 * count]
-    pass_height = np.where(pass_height < 0, np.inf, pass_height)
-    return cost_to_go(Obstacles(centre, reach, pass_height), float(values[5 * count]), target, config)
+def _cached_field(request: _FieldRequest, config: PlannerConfig) -> Field:
+    return cost_to_go(request.obstacles, request.table_height, request.target, config)
 
 
-def scene_field(scene: Scene, include_top_box: bool, config: PlannerConfig = DEFAULT_CONFIG) -> Field:
-    """The (memoised) cost-to-go field of ``scene``, computed from its quantised obstacles."""
-    obstacles = obstacles_of(scene, include_top_box, config)
-    return _cached_field(_field_key(obstacles, float(scene.box_half[2]), scene.target), config)
+def scene_field(scene: Scene, include_top_box: bool,
+                config: PlannerConfig = DEFAULT_CONFIG) -> tuple[Field, Obstacles]:
+    """The (memoised) cost-to-go field of ``scene`` and the obstacles it was computed from.
+
+    Both come from the scene's quantised box sizes, clutter and top box (see ``_FieldRequest``),
+    so equal requests give identical fields whether or not the cache holds them.
+    """
+    request = _FieldRequest(scene, include_top_box, config)
+    return _cached_field(request, config), request.obstacles
 
 
 # --- following the field ---------------------------------------------------------------------
@@ -378,7 +453,8 @@ def _node_position(field: Field, node: int) -> np.ndarray:
 
 def current_layer(field: Field, height: float, config: PlannerConfig = DEFAULT_CONFIG) -> int:
     """The highest layer the box has reached (its height is at least the layer's, less a tolerance)."""
-    reached = np.flatnonzero(field.heights[1:] <= height + config.layer_tolerance)
+    tolerance = np.array([config.layer_tolerance, config.cruise_margin - 0.005])
+    reached = np.flatnonzero(field.heights[1:] <= height + tolerance)
     return int(reached[-1]) + 1 if len(reached) else TABLE
 
 
@@ -464,12 +540,15 @@ def _transfer_velocity(scene: Scene, field: Field, obstacles: Obstacles,
         return np.zeros(3), layer == TABLE
     path = planned_path(field, node, max_nodes=int(3 * config.lookahead / GRID_STEP) + 4)
     here = scene.box[:2]
+    escaping = node != int(np.ravel_multi_index((layer, *_cell(here)), field.cost.shape))
     margin = layer_margins(config)[layer]
-    blocking = obstacles.pass_height + margin > field.heights[layer] + 1e-9
-    point, stop, z_goal = _steering(path, here, Obstacles(*(a[blocking] for a in obstacles)), config)
+    blocking = (obstacles.pass_height + margin > field.heights[layer] + 1e-9) & np.isinf(obstacles.entry_cost)
+    point, stop, z_goal = _steering(path, here, obstacles.subset(blocking), config)
     i, j = _cell(here)
     clear = max(float(field.clearance[layer, i, j]), 0.0)
-    speed = float(np.clip(clear / config.clearance_time, config.slow_speed, config.fast_speed))
+    zone_clear = float(field.zone_clearance[layer, i, j])
+    speed = min(clear / config.clearance_time, config.soft_speed + zone_clear / config.clearance_time)
+    speed = float(np.clip(speed, config.slow_speed, config.fast_speed))
     offset = point - here
     distance = float(np.hypot(*offset))
     if stop:  # approach the point where the box must stop and lift
@@ -478,9 +557,15 @@ def _transfer_velocity(scene: Scene, field: Field, obstacles: Obstacles,
         horizontal *= min(1.0, speed / max(norm, 1e-9))
     else:
         horizontal = offset / max(distance, 1e-9) * speed if distance > 1e-6 else np.zeros(2)
+    if escaping:  # leaving a blocked cell sideways: never downward, something may be below
+        z_goal = max(z_goal, float(scene.box[2]))
     press = z_goal <= field.heights[TABLE] + 1e-9
+    # going down onto something that may be touched: no faster than it may be touched
+    goal_layer = int(np.argmin(np.abs(field.heights - z_goal)))
+    down_limit = min(config.vertical_speed,
+                     config.soft_speed + float(field.zone_clearance[goal_layer, i, j]) / config.clearance_time)
     vertical = np.clip((z_goal + config.height_lead - scene.box[2]) / config.vertical_time,
-                       -config.vertical_speed, config.vertical_speed)
+                       -down_limit, config.vertical_speed)
     return np.array([*horizontal, 0.0 if press else vertical]), press
 
 
@@ -565,13 +650,12 @@ def planner_action(tokens: np.ndarray, token_mask: np.ndarray | None = None,
     """The planner's action (float32 (3,) in [−1, 1]) for one token matrix ``(N_TOKENS, N_FEATURES)``."""
     scene = scene_from_tokens(tokens, token_mask)
     if under_top_box(scene, config.pull_clearance):
-        field = scene_field(scene, include_top_box=False, config=config)
+        field, _ = scene_field(scene, include_top_box=False, config=config)
         direction = pull_direction(scene, field, config)
         if direction is None:  # every pull would hit something: stay put (safe timeout)
             return np.array([0.0, 0.0, -1.0], dtype=np.float32)
         return np.array([*(config.pull_speed * direction), -1.0], dtype=np.float32)
-    obstacles = obstacles_of(scene, include_top_box=True, config=config)
-    field = scene_field(scene, include_top_box=True, config=config)
+    field, obstacles = scene_field(scene, include_top_box=True, config=config)
     velocity, press = _transfer_velocity(scene, field, obstacles, config)
     return action_for_velocity(velocity, scene.ee_velocity, press)
 
