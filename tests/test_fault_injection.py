@@ -71,3 +71,39 @@ def test_a_kill_during_a_checkpoint_write_resumes_with_nothing_lost(tmp_path, re
     assert not (out / "checkpoint.new").exists() and not (out / "checkpoint.old").exists()
     steps = [e["step"] for e in json.loads((out / "evaluations.json").read_text())]
     assert steps == [100, 200, 300, 400]
+
+
+SWEEP_CHILD = textwrap.dedent('''
+    import sys
+    from vltsafe_bench.eval.sweep import expand, run_sweep
+    spec = {"name": "kill", "env_id": "vltsafe_bench.eval.testing:VLTSafeFake/{domain}-N{n}-v0", "grid": [
+        {"kind": "evaluate", "methods": ["scripted"], "domains": ["RandomConst"], "n_objects": [6], "episodes": 6}]}
+    statuses = run_sweep(expand(spec), jobs=1, policy_loader="vltsafe_bench.eval.testing:load_fake_policy_that_may_die",
+                         progress=False, results=sys.argv[1], checkpoints=sys.argv[1] + "-ckpt")
+    assert statuses[0]["status"] == "done", statuses
+''')
+
+
+def _sweep(results, die_after=None):
+    import os
+
+    env = dict(os.environ, **({"VLTSAFE_TEST_DIE_AFTER": str(die_after)} if die_after else {}))
+    return subprocess.run([sys.executable, "-c", SWEEP_CHILD, str(results)], capture_output=True, text=True,
+                          timeout=300, env=env)
+
+
+def test_a_sweep_killed_mid_cell_reruns_to_the_uninterrupted_result(tmp_path):
+    from vltsafe_bench.eval.records import read_run_record
+
+    assert _sweep(tmp_path / "straight").returncode == 0
+    killed = _sweep(tmp_path / "killed", die_after=45)  # a few episodes in (the fake episodes are short)
+    assert killed.returncode == 9, killed.stderr
+    cell = "raw/scripted/RandomConst-N6"
+    partial = tmp_path / "killed" / cell / "episodes.partial.csv"
+    assert partial.is_file() and not (tmp_path / "killed" / cell / "run.json").exists()
+    finished = len(partial.read_text().splitlines()) - 1
+    assert 0 < finished < 6
+    assert _sweep(tmp_path / "killed").returncode == 0
+    assert read_run_record(tmp_path / "killed" / cell / "run.json")["resumed_episodes"] == finished
+    for name in ("episodes.csv",):
+        assert (tmp_path / "killed" / cell / name).read_text() == (tmp_path / "straight" / cell / name).read_text()

@@ -150,3 +150,29 @@ def load_fake_policy(method: str, checkpoint: str | None, device: str = "cpu"):
     if method in UNTRAINED_METHODS:
         return ConstantPolicy((1.0, 0.0, 0.0), method=method)
     return pickle.loads(Path(checkpoint).read_bytes())
+
+
+class _DyingPolicy:
+    """Wraps a policy; the process ends (``os._exit(9)``, no clean-up, like SIGKILL) at the
+    ``die_after``-th call of ``predict``."""
+
+    def __init__(self, policy, die_after: int):
+        self.policy, self.die_after, self.calls = policy, die_after, 0
+
+    def predict(self, observation, deterministic: bool = True):
+        import os
+
+        self.calls += 1
+        if self.calls >= self.die_after:
+            os._exit(9)
+        return self.policy.predict(observation, deterministic=deterministic)
+
+
+def load_fake_policy_that_may_die(method: str, checkpoint: str | None, device: str = "cpu"):
+    """:func:`load_fake_policy`, killed mid-evaluation when ``VLTSAFE_TEST_DIE_AFTER`` is set
+    (the number of ``predict`` calls it survives): a sweep killed mid-cell, for fault tests."""
+    import os
+
+    policy = load_fake_policy(method, checkpoint, device)
+    die_after = os.environ.get("VLTSAFE_TEST_DIE_AFTER")
+    return _DyingPolicy(policy, int(die_after)) if die_after else policy
