@@ -1,5 +1,7 @@
 """Evaluation on the real env: the scripted controller and a smoke-trained ReachAvoidDDPG checkpoint."""
 import csv
+import dataclasses
+import json
 
 import pytest
 
@@ -78,7 +80,12 @@ def test_sweep_trains_a_smoke_checkpoint_with_vltsafe_bench_train_and_evaluates_
                          checkpoints=str(tmp_path / "ckpt"))
     assert statuses[0]["status"] == "done", statuses[0]["error"]
     (entry,) = load_evaluations(tmp_path / "results")
-    assert entry.train == {"domain": "AllFragileConst", "n_objects": 2, "seed": 0, "preset": "smoke"}
+    from vltsafe_bench.eval.policies import recipe_fingerprint
+    from vltsafe_bench.train import load_presets
+
+    smoke = load_presets("mlp")["smoke"]
+    label = f"smoke-{recipe_fingerprint(json.loads(json.dumps(dataclasses.asdict(smoke))))}"
+    assert entry.train == {"domain": "AllFragileConst", "n_objects": 2, "seed": 0, "preset": label}
     assert entry.run["policy"]["train_config"]["policy"] == "MlpPolicy"
     checkpoint = entry.run["policy"]["checkpoint"]
     assert list(entry.records) == evaluate(PolicySpec("mlp", checkpoint), ENV, episodes=2, workers=1).records

@@ -492,8 +492,12 @@ def execute_run(run: Run, results_root: str, checkpoints_root: str, *, train_fn:
                 policy_info["train"] = train
         if run.train is not None:
             checkpoint, train_record = _train(run, Path(checkpoints_root), train_fn)
-            policy_info["train"] = {"domain": run.train.domain, "n_objects": run.train.n_objects,
-                                    "seed": run.train.seed, "preset": run.train.preset}
+            from vltsafe_bench.eval.policies import training_info
+
+            # the trainer's own record labels the recipe as the evaluate command does (name-fingerprint)
+            policy_info["train"] = training_info(checkpoint) or {
+                "domain": run.train.domain, "n_objects": run.train.n_objects, "seed": run.train.seed,
+                "preset": run.train.preset}
             policy_info["train_config"] = train_record.get("config", {})
         spec = PolicySpec(method=run.method, checkpoint=checkpoint, loader=policy_loader)
         with contextlib.ExitStack() as stack:
