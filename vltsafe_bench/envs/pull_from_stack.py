@@ -120,6 +120,17 @@ object names).
 - Reset options: `constraint_types`, `observed_constraint_types` (dict name→type or list in
   slot order), `target`, `objects` (list of pool names, in slot order).
 
+## Memory
+
+Each multiset of object kinds is its own compiled MuJoCo model, about 43 MB whatever
+`n_objects` (nearly all of it the arm's meshes). Compiled models are shared by every env of
+the process, in `vltsafe_bench.sim.scene.MODEL_CACHE`, which holds at most
+`MODEL_CACHE_BYTES` (512 MiB, about 11 models; `MODEL_CACHE.set_budget(n_bytes)` changes it),
+least recently used out. An env keeps up to 16 simulators (an `MjData` each, ~1 MB resident)
+for models still in that cache; beyond the budget it holds only the model of its current
+scene. `env.unwrapped.model` is this env's own copy of its model, made on first access, so
+that editing it changes this env only (until a reset draws other kinds).
+
 ## Version history
 
 - v0: first release.
@@ -145,7 +156,7 @@ from vltsafe_bench.core.outcomes import ON_VIOLATION, classify, episode_ends, in
 from vltsafe_bench.core.placement import sample_placement
 from vltsafe_bench.core.tokens import build_tokens
 from vltsafe_bench.sim.objects import TRAINING_KINDS, object_kind
-from vltsafe_bench.sim.scene import CAMERAS, SceneOptions
+from vltsafe_bench.sim.scene import CAMERAS, MODEL_CACHE, SceneOptions, build_scene
 from vltsafe_bench.sim.simulator import ACTION_SCALE, SUBSTEPS, Simulator
 
 DT = 0.002 * SUBSTEPS  # s per env step
@@ -156,7 +167,7 @@ GRASP_ALIGNED = 0.003  # m, x-y error below which the end-effector descends
 GRASP_HOVER = 0.05  # m above the suction point while lining up
 START_RESAMPLES = 10
 _INF_PADDING = np.full(F.MAX_OBJECTS, np.inf, dtype=np.float32)
-SIMULATOR_CACHE = 16  # compiled scenes kept per env, one per multiset of object kinds
+SIMULATOR_CACHE = 16  # simulators kept per env, one per multiset of object kinds (see _simulator)
 RESET_OPTION_KEYS = ("constraint_types", "observed_constraint_types", "target", "objects")
 OBS_MODES = ("tokens", "state", "rgb")
 
@@ -271,18 +282,31 @@ class PullFromStackEnv(gym.Env):
     # --- MuJoCo handles, as Gymnasium's MuJoCo envs expose them (valid until the next reset).
     @property
     def model(self):
-        return self.sim.model
+        # Compiled scenes are shared by the envs of a process: hand out this env's own copy, so
+        # that editing it changes this env only.
+        return self.sim.own_model()
 
     @property
     def data(self):
         return self.sim.data
 
     def _simulator(self, sorted_kinds: tuple[str, ...]) -> Simulator:
-        if sorted_kinds not in self._simulators:
-            if len(self._simulators) >= SIMULATOR_CACHE:
+        """The simulator of these kinds, kept while its compiled model is in the process's model
+        cache (``MODEL_CACHE``, bounded by bytes): beyond that budget an env holds at most the
+        model of the scene it is using, and the MjData of up to SIMULATOR_CACHE simulators."""
+        model = build_scene(sorted_kinds, self.physics)  # also marks the model recently used
+        sim = self._simulators.get(sorted_kinds)
+        if sim is None or sim.compiled is not model:  # new kinds, or evicted and compiled again
+            if sim is not None:
+                self._simulators.pop(sorted_kinds).close_renderer()
+            elif len(self._simulators) >= SIMULATOR_CACHE:
                 self._simulators.pop(next(iter(self._simulators))).close_renderer()
-            self._simulators[sorted_kinds] = Simulator(sorted_kinds, self.physics)
-        return self._simulators[sorted_kinds]
+            sim = self._simulators[sorted_kinds] = Simulator(sorted_kinds, self.physics)
+        for kinds, cached in list(self._simulators.items()):
+            # Neither an evicted model nor a private copy (an edited model) outlives its use.
+            if cached is not sim and (cached.owns_model or not MODEL_CACHE.holds(cached.compiled)):
+                self._simulators.pop(kinds).close_renderer()
+        return sim
 
     # --- episode set-up --------------------------------------------------------------------
 
@@ -453,5 +477,5 @@ class PullFromStackEnv(gym.Env):
         return self.sim.render(self.camera_name, self.width, self.height)
 
     def close(self):
-        for sim in self._simulators.values():
+        for sim in (*self._simulators.values(), self.sim):
             sim.close_renderer()

@@ -2,14 +2,18 @@
 
 ``build_scene(kinds)`` returns a compiled ``mujoco.MjModel`` for one list of clutter kinds.
 Compiling the Panda meshes takes about a second the first time and ~0.1 s after that
-(MuJoCo caches processed meshes), so models are cached per list of kinds.
+(MuJoCo caches processed meshes), so models are cached per list of kinds, in one cache shared by
+every env of the process and bounded by bytes (:data:`MODEL_CACHE`, budget
+:data:`MODEL_CACHE_BYTES`). A model takes about 43 MB whatever the clutter: nearly all of it is
+the arm's meshes and their bounding-volume hierarchies.
 
 World frame (REFERENCE.md §0): z up, table top at z = 0, table x ∈ [−0.7, 0.7], y ∈ [0.2, 1.0],
 robot base at (0, 0.1, 0); the goal regions lie on the −x side.
 """
 from __future__ import annotations
 
-import functools
+import threading
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import mujoco
@@ -217,14 +221,85 @@ def _base_spec(options: SceneOptions) -> mujoco.MjSpec:
     return spec
 
 
-@functools.lru_cache(maxsize=64)
-def build_scene(kinds: tuple[str, ...], options: SceneOptions = SceneOptions()) -> mujoco.MjModel:
-    """Compile the scene with one clutter body per entry of ``kinds`` (pool names).
+MODEL_CACHE_BYTES = 512 * 2**20
+"""Default budget of :data:`MODEL_CACHE` in bytes (about 11 compiled scenes)."""
 
-    Instances are named by ``objects.instance_names(kinds)``; callers must not mutate the
-    returned (shared, cached) model: copy it first.
+
+class ModelCache:
+    """Compiled scenes by ``(kinds, options)``, the least recently used evicted first, holding
+    at most ``budget_bytes`` of models.
+
+    A model's size is its ``nbuffer``, the one allocation MuJoCo makes for all of a model's
+    arrays. The newest model stays even when it alone exceeds the budget (it is in use). A model
+    evicted here lives on only while something still holds it: a ``Simulator`` keeps its own
+    until it is dropped (the env drops simulators whose model left the cache).
     """
+
+    def __init__(self, budget_bytes: int = MODEL_CACHE_BYTES):
+        self._models: OrderedDict[tuple, mujoco.MjModel] = OrderedDict()
+        self._lock = threading.Lock()
+        self.nbytes = 0
+        self.budget_bytes = 0
+        self.set_budget(budget_bytes)
+
+    def set_budget(self, budget_bytes: int) -> None:
+        """Change the budget (bytes, >= 0); evicts at once what no longer fits."""
+        if isinstance(budget_bytes, bool) or not isinstance(budget_bytes, (int, np.integer)) or budget_bytes < 0:
+            raise ValueError(f"the model cache budget must be a number of bytes >= 0, got {budget_bytes!r}")
+        with self._lock:
+            self.budget_bytes = int(budget_bytes)
+            self._evict()
+
+    def get(self, kinds: tuple[str, ...], options: "SceneOptions") -> mujoco.MjModel:
+        key = (tuple(kinds), options)
+        with self._lock:
+            model = self._models.get(key)
+            if model is not None:
+                self._models.move_to_end(key)
+                return model
+        model = _compile(key[0], options)  # outside the lock: compiling takes a while
+        with self._lock:
+            model = self._models.setdefault(key, model)  # another thread may have been quicker
+            self._models.move_to_end(key)
+            self.nbytes = sum(int(m.nbuffer) for m in self._models.values())
+            self._evict()
+        return model
+
+    def holds(self, model: mujoco.MjModel) -> bool:
+        """Whether ``model`` (this very object) is in the cache."""
+        with self._lock:
+            return any(cached is model for cached in self._models.values())
+
+    def clear(self) -> None:
+        with self._lock:
+            self._models.clear()
+            self.nbytes = 0
+
+    def __len__(self) -> int:
+        return len(self._models)
+
+    def _evict(self) -> None:
+        while self.nbytes > self.budget_bytes and len(self._models) > 1:
+            _, model = self._models.popitem(last=False)
+            self.nbytes -= int(model.nbuffer)
+
+
+MODEL_CACHE = ModelCache()
+"""The process's compiled scenes (see :class:`ModelCache`)."""
+
+
+def _compile(kinds: tuple[str, ...], options: "SceneOptions") -> mujoco.MjModel:
     spec = _base_spec(options)
     for slot, (instance, kind) in enumerate(zip(instance_names(kinds), kinds)):
         _add_object(spec, instance, object_kind(kind), slot)
     return spec.compile()
+
+
+def build_scene(kinds: tuple[str, ...], options: SceneOptions = SceneOptions()) -> mujoco.MjModel:
+    """Compile the scene with one clutter body per entry of ``kinds`` (pool names), or take it
+    from :data:`MODEL_CACHE`.
+
+    Instances are named by ``objects.instance_names(kinds)``; callers must not mutate the
+    returned (shared, cached) model: copy it first.
+    """
+    return MODEL_CACHE.get(tuple(kinds), options)

@@ -72,8 +72,10 @@ class Simulator:
     """One MuJoCo model and data with the index arrays the task reads every step."""
 
     def __init__(self, kinds: tuple[str, ...], options: scene.SceneOptions = scene.SceneOptions()):
-        # Each simulator owns its model, so a user editing env.unwrapped.model edits only theirs.
-        self.model = copy.copy(scene.build_scene(tuple(kinds), options))
+        # The compiled model is shared by every simulator of these kinds in the process (a model
+        # is ~43 MB): it is only read here. A caller that edits it takes a copy first (own_model).
+        self.compiled = scene.build_scene(tuple(kinds), options)
+        self.model = self.compiled
         self.data = mujoco.MjData(self.model)
         self.kinds = tuple(kinds)
         self.instances = instance_names(self.kinds)
@@ -129,6 +131,20 @@ class Simulator:
         self._aabb_local_centre = m.geom_aabb[self._aabb_geoms, :3].copy()
         self._aabb_local_half = m.geom_aabb[self._aabb_geoms, 3:].copy()
         self._aabb_off_centre = bool(np.any(self._aabb_local_centre))
+
+    @property
+    def owns_model(self) -> bool:
+        """Whether ``model`` is this simulator's own copy (see :meth:`own_model`)."""
+        return self.model is not self.compiled
+
+    def own_model(self) -> mujoco.MjModel:
+        """The model, as this simulator's own copy (made on the first call), for callers that
+        may edit it: the compiled model is shared and must stay as compiled. The data and the
+        index arrays stay valid: the copy has the same layout."""
+        if self.model is self.compiled:
+            self.close_renderer()  # a renderer holds the model it was made with
+            self.model = copy.copy(self.compiled)
+        return self.model
 
     # --- reset -----------------------------------------------------------------------------
 
@@ -268,7 +284,9 @@ class Simulator:
             self.close_renderer()
             # The offscreen buffer (640x480 by default) bounds the picture; only drawing reads it.
             visual = self.model.vis.global_
-            visual.offwidth, visual.offheight = max(visual.offwidth, width), max(visual.offheight, height)
+            if visual.offwidth < width or visual.offheight < height:
+                visual = self.own_model().vis.global_  # the shared compiled model stays as it is
+                visual.offwidth, visual.offheight = max(visual.offwidth, width), max(visual.offheight, height)
             self.renderer = mujoco.Renderer(self.model, height=height, width=width)
         self.renderer.update_scene(self.data, camera=camera)
         return self.renderer.render()
