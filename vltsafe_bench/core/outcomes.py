@@ -32,7 +32,7 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike
 
-__all__ = ["ENV_BOUNDS_LOW", "ENV_BOUNDS_HIGH", "OUTCOMES", "ON_VIOLATION", "VIOLATION_OUTCOMES",
+__all__ = ["ENV_BOUNDS_LOW", "ENV_BOUNDS_HIGH", "OUTCOMES", "ON_VIOLATION", "TIMEOUT", "VIOLATION_OUTCOMES",
            "inside_workspace", "classify", "episode_ends"]
 
 ENV_BOUNDS_LOW = np.array([-0.69, 0.2, -0.2])
@@ -45,6 +45,9 @@ ENV_BOUNDS_HIGH.flags.writeable = False
 OUTCOMES: tuple[str, ...] = (
     "running", "success", "stack_fail", "object_fail", "out_of_bounds", "sim_unstable"
 )
+TIMEOUT = "timeout"
+"""Not a step outcome of :func:`classify`: the registered envs report it on the step their time
+limit truncates while the episode is still ``running`` (``vltsafe_bench.envs.time_limit``)."""
 VIOLATION_OUTCOMES: tuple[str, ...] = ("stack_fail", "object_fail")
 ON_VIOLATION: tuple[str, ...] = ("terminate", "continue")
 """What a violation does to the episode: end it (the benchmark protocol) or not (cost mode)."""

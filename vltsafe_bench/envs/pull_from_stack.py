@@ -20,7 +20,9 @@ z ∈ [0.06, 0.6]. The target accumulates (it is not re-centred on the measured 
 | 1     | move target along world y    | 0.02 m per step      |
 | 2     | move target along world z    | 0.02 m per step      |
 
-Out-of-range entries are clipped; NaN or infinite entries raise `ValueError`.
+Out-of-range entries are clipped; NaN or infinite entries raise `ValueError`, and so does an
+action that is not three real numbers (shape other than `(3,)`, e.g. `(1, 3)`; strings, complex
+numbers, booleans, objects). Lists, tuples and integer or float arrays of three are taken.
 
 ## Observation space
 
@@ -67,14 +69,23 @@ and the bottom box starts clear of every constraint. The arm starts at the refer
 pose; while the bodies settle (20 steps) the end-effector lines up above the suction point
 8 cm along −x from the bottom box's centre, then descends onto it, and the weld switches on at
 the first gripper–box contact (about 43 control steps in all). A
-start that already violates a constraint is resampled. Goal: one of the two regions, uniformly.
+start that already violates a constraint is resampled, up to 10 times; if every one fails,
+`reset` raises `RuntimeError` (with options that pin an impossible scene, say). Goal: one of the
+two regions, uniformly. `seed`: None or an integer ≥ 0 (numpy integers too); anything else
+raises `ValueError`.
 
 ## Episode end
 
 `terminated` on success (`l_x > 0` and no violation), on violation (`g_x < 0`), when the
 end-effector or a box leaves x ∈ (−0.69, 0.69), y ∈ (0.2, 0.99), z ∈ (−0.2, 1.0), or on a
 physics instability (non-finite state or a MuJoCo bad-state warning; the last valid
-observation is returned). Truncation at 300 steps comes from the `TimeLimit` wrapper.
+observation and its info's margins are returned, and the reward is their `min(l_x, g_x)`, as on
+every step: blowing up the physics pays no better than the state it blew up from). Truncation
+at 300 steps comes from gymnasium's `TimeLimit` wrapper; outside it the registered ids add
+`TimeoutOutcome` (`vltsafe_bench.envs.time_limit`), so the info of the truncated step says
+`outcome == "timeout"` when the episode was still running (an env made by hand, without the
+registration, keeps `"running"` there). After a terminated step, `step` raises `RuntimeError`
+until `reset`.
 
 With `on_violation="continue"` (for safe-RL methods that learn from a per-step cost) a
 violation does not end the episode: it goes on, each violating step with `cost = 1.0`, and
@@ -88,7 +99,8 @@ limit. `outcome` then labels the step, not the episode: a violating step reads `
 `l_x`, `g_x`, `g_stack` (float), `g_objects` (float32 (14,), +inf on padding),
 `constraint_types`, `observed_constraint_types`, `object_names` (tuples of str in slot order),
 `target`, `cost` (1.0 if `g_x < 0`), `is_success`, `outcome` (running, success, stack_fail,
-object_fail, out_of_bounds, sim_unstable), `violated` ("stack", an object name or "").
+object_fail, out_of_bounds, sim_unstable, and timeout on a truncated step), `violated`
+("stack", an object name or "").
 
 Which constraints this step violates, and by how much (the same keys in both `on_violation`
 modes; all zero on a step that violates nothing and on a `sim_unstable` step):
@@ -116,9 +128,11 @@ object names).
 - `camera_name`: "front" (default) | "side".
 - `uncrowded`: also reject starts that crowd the slide path or put clutter in the goal
   (the reference's `reset_uncrowded`; default False as in its released config).
-- `physics`: a `SceneOptions` or dict (box masses in kg, box friction).
+- `physics`: a `SceneOptions` or dict (box masses in kg, box friction; positive finite
+  numbers). Anything else raises `ValueError` naming the option.
 - Reset options: `constraint_types`, `observed_constraint_types` (dict name→type or list in
-  slot order), `target`, `objects` (list of pool names, in slot order).
+  slot order), `target`, `objects` (list of pool names, in slot order). A value of another kind
+  (None, a number, a bare string) raises `ValueError` naming the option.
 
 ## Memory
 
@@ -138,6 +152,14 @@ that editing it changes this env only (until a reset draws other kinds).
   `width`, `height`, `camera_name`, and the info keys `violation_stack`, `violation_objects`,
   `violation_steps`. Their defaults keep the behaviour of the first release: token
   observations, the episode ends on the first violation, a 256 × 256 front-camera render.
+- v0 (same dynamics, margins and outcomes; published results replay exactly): a `sim_unstable`
+  step's reward is `min(l_x, g_x)` of the margins its info reports (it was 0.0, more than the
+  usual negative step: a learner summing rewards was paid for blowing up the physics). This
+  moves the return of episodes that end unstable (none among the published ones) and what a
+  learner sees on such steps. Also: `outcome == "timeout"` on the truncated step of the
+  registered ids; a step after termination, a reset whose 10 starts all fail, numpy integer
+  seeds (now accepted), other bad seeds, actions, reset options and physics values now raise
+  clear errors instead of passing silently or failing inside gymnasium or numpy.
 """
 from __future__ import annotations
 
@@ -177,8 +199,16 @@ def _check_choice(name: str, value, choices) -> None:
         raise ValueError(f"unknown {name} {value!r}; valid choices: {', '.join(map(str, choices))}")
 
 
+def _is_list(value) -> bool:
+    """A list, tuple or 1-D array, not a string: what a per-object option may be."""
+    return (isinstance(value, (list, tuple)) or (isinstance(value, np.ndarray) and value.ndim == 1))
+
+
 def _types_option(name: str, value, object_names: tuple[str, ...]) -> tuple[str, ...]:
     """Constraint types from a reset option: dict name→type or list in slot order."""
+    if not (isinstance(value, Mapping) or _is_list(value)):
+        raise ValueError(f"reset option {name} must be a dict object name → constraint type or a "
+                         f"list of constraint types in slot order, got {value!r}")
     if isinstance(value, Mapping):
         unknown = sorted(set(value) - set(object_names))
         missing = [n for n in object_names if n not in value]
@@ -194,6 +224,28 @@ def _types_option(name: str, value, object_names: tuple[str, ...]) -> tuple[str,
     for t in types:
         _check_choice(f"constraint type in {name}", t, F.CONSTRAINT_TYPES)
     return types
+
+
+def _seed(seed) -> int | None:
+    """A reset seed as gymnasium takes it: None or a Python int >= 0 (numpy integers too)."""
+    if seed is None:
+        return None
+    if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool) and seed >= 0:
+        return int(seed)
+    raise ValueError(f"seed must be an integer >= 0 or None, got {seed!r}")
+
+
+def _action(action) -> np.ndarray:
+    """A (3,) float64 copy of an action that is three real numbers, or a ValueError.
+
+    (The env's fast path takes a real (3,) ndarray without coming here.)
+    """
+    array = np.asarray(action)
+    if array.dtype.kind not in "fiu":  # no strings, complex numbers, booleans or objects
+        raise ValueError(f"action must hold real numbers, got dtype {array.dtype}: {action!r}"[:200])
+    if array.shape != (3,):
+        raise ValueError(f"action must have shape (3,), got shape {array.shape}")
+    return array.astype(np.float64)
 
 
 def _positive_int(name: str, value) -> int:
@@ -224,8 +276,15 @@ def _copy_observation(observation):
     return {key: value.copy() for key, value in observation.items()}
 
 
-def _scene_options(values: Mapping) -> SceneOptions:
+def _scene_options(values) -> SceneOptions:
+    if isinstance(values, SceneOptions):
+        return values
+    if values is None:
+        return SceneOptions()
     valid = [f.name for f in dataclasses.fields(SceneOptions)]
+    if not isinstance(values, Mapping):
+        raise ValueError(f"physics must be a SceneOptions, a dict of options or None, got {values!r}; "
+                         f"valid options: {', '.join(valid)}")
     unknown = sorted(set(values) - set(valid))
     if unknown:
         raise ValueError(f"unknown physics option(s) {unknown}; valid options: {', '.join(valid)}")
@@ -269,7 +328,7 @@ class PullFromStackEnv(gym.Env):
         self.n_objects = int(n_objects)
         self.render_mode = render_mode
         self.uncrowded = bool(uncrowded)
-        self.physics = physics if isinstance(physics, SceneOptions) else _scene_options(physics or {})
+        self.physics = _scene_options(physics)
         self.action_space = spaces.Box(-1.0, 1.0, (3,), np.float32)
         self.observation_space = _observation_space(obs_mode, self.width, self.height)
         self._simulators: dict[tuple[str, ...], Simulator] = {}
@@ -278,6 +337,7 @@ class PullFromStackEnv(gym.Env):
         self.sim = self._simulator(tuple(sorted(first_kinds)))
         self._episode = None
         self._violation_steps = 0
+        self._refuse_step: str | None = "call reset() before step()"  # why step() is refused, or None
 
     # --- MuJoCo handles, as Gymnasium's MuJoCo envs expose them (valid until the next reset).
     @property
@@ -326,6 +386,9 @@ class PullFromStackEnv(gym.Env):
         if "target" in options:
             _check_choice("target", options["target"], F.TARGETS)
         if "objects" in options:
+            if not _is_list(options["objects"]):
+                raise ValueError(f"reset option objects must be a list of object names in slot order, "
+                                 f"got {options['objects']!r}")
             objects = list(options["objects"])
             if len(objects) != self.n_objects:
                 raise ValueError(f"objects has {len(objects)} entries but n_objects={self.n_objects}")
@@ -388,7 +451,8 @@ class PullFromStackEnv(gym.Env):
     # --- gymnasium API ---------------------------------------------------------------------
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
-        super().reset(seed=seed)
+        self._refuse_step = "call reset() before step()"  # until this reset succeeds
+        super().reset(seed=_seed(seed))
         options = self._parse_options(options)
         for _ in range(START_RESAMPLES):
             episode = self._draw_episode(options)
@@ -400,18 +464,25 @@ class PullFromStackEnv(gym.Env):
             observation, info, _ = self._observe(np.zeros(3))
             if info["outcome"] == "running":
                 break
+        else:
+            raise RuntimeError(
+                f"no valid start for seed {seed} in {START_RESAMPLES} tries: the last one began "
+                f"{info['outcome']!r} ({info['violated'] or 'no violation'}); the options may pin an "
+                f"impossible scene (too many objects for the table with these constraint types?)")
         self._last = (observation, info)
+        self._refuse_step = None
         return observation, info
 
     def step(self, action):
-        action = np.asarray(action, dtype=np.float64).reshape(-1)
-        if action.shape != (3,):
-            raise ValueError(f"action must have 3 entries, got shape {np.shape(action)}")
+        if self._refuse_step is not None:
+            raise RuntimeError(self._refuse_step)
+        if type(action) is np.ndarray and action.shape == (3,) and action.dtype.kind in "fiu":
+            action = action.astype(np.float64)  # the usual action: a real (3,) array
+        else:
+            action = _action(action)
         if not np.isfinite(action).all():
             bad = np.flatnonzero(~np.isfinite(action)).tolist()
             raise ValueError(f"action entries {bad} are not finite: {action.tolist()}")
-        if self._episode is None:
-            raise RuntimeError("call reset() before step()")
         sim = self.sim
         sim.move_target(np.minimum(np.maximum(action, -1.0), 1.0))  # = np.clip, with less overhead
         previous = self._prev_ee
@@ -422,7 +493,9 @@ class PullFromStackEnv(gym.Env):
             info = dict(info, g_objects=info["g_objects"].copy(), outcome="sim_unstable", violated="",
                         is_success=False, cost=0.0, violation_stack=0.0,
                         violation_objects=np.zeros(F.MAX_OBJECTS, np.float32))
-            return _copy_observation(observation), 0.0, True, False, info
+            self._refuse_step = "the episode ended (outcome 'sim_unstable'); call reset() before step()"
+            # The reward of the margins the info reports (those of the last valid state).
+            return _copy_observation(observation), min(info["l_x"], info["g_x"]), True, False, info
         ee = sim.ee_position
         observation, info, ended = self._observe((ee - previous) / DT)
         if info["cost"]:
@@ -430,6 +503,8 @@ class PullFromStackEnv(gym.Env):
             info["violation_steps"] = self._violation_steps
         self._prev_ee = ee
         self._last = (observation, info)
+        if ended:
+            self._refuse_step = f"the episode ended (outcome {info['outcome']!r}); call reset() before step()"
         reward = min(info["l_x"], info["g_x"])
         return observation, reward, ended, False, info
 

@@ -6,6 +6,7 @@ import gymnasium as gym
 
 from vltsafe_bench.core.features import MAX_OBJECTS, MIN_OBJECTS
 from vltsafe_bench.domains import DOMAINS
+from vltsafe_bench.envs.time_limit import TIMEOUT_OUTCOME_SPEC
 
 ENV_VERSION = "v0"
 MAX_EPISODE_STEPS = 300
@@ -25,10 +26,14 @@ BENCHMARK_IDS: tuple[str, ...] = tuple(
 
 
 def register_envs() -> None:
+    """Register every id, each with ``max_episode_steps=300`` (gymnasium's ``TimeLimit``) and,
+    outside it, ``TimeoutOutcome`` (the truncated step's info says ``outcome == "timeout"``)."""
     if BASE_ID in gym.registry:
         return
-    gym.register(id=BASE_ID, entry_point=ENTRY_POINT, max_episode_steps=MAX_EPISODE_STEPS)
+    wrappers = (TIMEOUT_OUTCOME_SPEC,)
+    gym.register(id=BASE_ID, entry_point=ENTRY_POINT, max_episode_steps=MAX_EPISODE_STEPS,
+                 additional_wrappers=wrappers)
     for domain in DOMAINS:
         for n in range(MIN_OBJECTS, MAX_OBJECTS + 1):
             gym.register(id=env_id(domain, n), entry_point=ENTRY_POINT, max_episode_steps=MAX_EPISODE_STEPS,
-                         kwargs={"domain": domain, "n_objects": n})
+                         kwargs={"domain": domain, "n_objects": n}, additional_wrappers=wrappers)

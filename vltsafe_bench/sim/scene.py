@@ -89,7 +89,8 @@ class SceneOptions:
     def __post_init__(self):
         for name in ("bottom_box_mass", "top_box_mass", "box_friction"):
             value = getattr(self, name)
-            if not (np.isfinite(value) and value > 0):
+            real = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
+            if not (real and np.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a positive finite number, got {value!r}")
 
 
