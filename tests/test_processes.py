@@ -8,7 +8,6 @@ import time
 
 import pytest
 
-from vltsafe_bench.processes import ORPHAN_EXIT_CODE, exit_with_parent
 
 GONE_WITHIN_S = 5.0
 
@@ -87,7 +86,6 @@ def test_the_guard_leaves_a_worker_alone_while_its_parent_lives():
                                "exit_with_parent(0.01); time.sleep(0.3); print('still here')"],
         capture_output=True, text=True, timeout=60, env={**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)})
     assert child.returncode == 0 and "still here" in child.stdout
-    assert exit_with_parent.__module__ == "vltsafe_bench.processes" and ORPHAN_EXIT_CODE != 0
 
 
 class GuardCalled(BaseException):  # BaseException: no initializer's "except Exception" swallows it

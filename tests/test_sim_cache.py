@@ -5,7 +5,6 @@ import numpy as np
 import pytest
 
 from vltsafe_bench.envs.pull_from_stack import PullFromStackEnv
-from vltsafe_bench.sim import scene
 from vltsafe_bench.sim.scene import MODEL_CACHE, ModelCache, build_scene
 
 # Scenes of two clutter objects, each its own multiset (each compiles its own model).
