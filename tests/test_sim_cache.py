@@ -17,6 +17,7 @@ def budget():
     """Set MODEL_CACHE's budget for one test (in models of the first pair's size)."""
     old = MODEL_CACHE.budget_bytes
     size = build_scene(tuple(sorted(PAIRS[0]))).nbuffer
+    MODEL_CACHE.clear()  # the cache is per process: earlier tests may hold these scenes already
 
     def set_budget(models: float) -> int:
         MODEL_CACHE.set_budget(int(models * size))
