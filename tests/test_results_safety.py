@@ -111,3 +111,16 @@ def test_a_damaged_result_is_named_and_skip_invalid_skips_it(tmp_path, capsys, d
     assert f"skipped: {bad}" in capsys.readouterr().err
     assert main(["leaderboard", "--results", str(tmp_path), "--out", str(tmp_path / "l"), "--skip-invalid"]) == 0
     assert str(bad) in (tmp_path / "l" / "leaderboard.md").read_text()
+
+
+def test_bad_seeds_and_sweep_values_name_the_value(tmp_path, capsys):
+    from vltsafe_bench.eval.sweep import SweepError, expand
+
+    assert main(["evaluate", "--method", "scripted", "--env", FAKE, "--seeds", "5,-5", "--results", str(tmp_path)]) == 2
+    assert "'-5' is not a non-negative integer" in capsys.readouterr().err
+    grid = {"kind": "evaluate", "methods": ["scripted"], "domains": ["RandomConst"], "n_objects": [6]}
+    with pytest.raises(SweepError, match="episodes=True"):
+        expand({"name": "x", "grid": [{**grid, "episodes": True}]})
+    train_grid = {"methods": ["mlp"], "domains": ["RandomConst"], "n_objects": [6], "presets": ["smoke"]}
+    with pytest.raises(SweepError, match="seeds must be non-negative integers, got True"):
+        expand({"name": "x", "grid": [{**train_grid, "seeds": [True]}]})

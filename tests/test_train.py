@@ -194,3 +194,18 @@ def test_a_recipe_fingerprint_changes_with_the_recipe_not_with_the_seed_or_cell(
     other = dataclasses.asdict(dataclasses.replace(TOY, learning_rate=5e-4))
     assert recipe_fingerprint(base) == recipe_fingerprint(same) != recipe_fingerprint(other)
     assert len(recipe_fingerprint(base)) == 6
+
+
+def test_an_unknown_domain_is_refused_before_the_run_folder_is_written(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["--method", "mlp", "--preset", "smoke", "--domain", "Foo", "--out", str(out)]) == 2
+    assert "unknown domain 'Foo'" in capsys.readouterr().err and not out.exists()
+
+
+def test_a_truncated_replay_buffer_is_a_clear_error(tmp_path):
+    with pytest.raises(KeyboardInterrupt):
+        train(TOY, tmp_path, progress_bar=False, extra_callbacks=[Interrupt(at=150)])
+    buffer = tmp_path / "checkpoint" / "replay_buffer.pkl"
+    buffer.write_bytes(buffer.read_bytes()[:100])
+    with pytest.raises(RuntimeError, match="replay buffer of checkpoint .* cannot be read.*damaged"):
+        train(TOY, tmp_path, resume=True, progress_bar=False)

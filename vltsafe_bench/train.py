@@ -34,6 +34,7 @@ import io
 import json
 import math
 import os
+import pickle
 import sys
 import tempfile
 import time
@@ -159,6 +160,13 @@ class TrainConfig:
     (0.2 vs 0.7-2.3 s) than one thread (measured): OpenMP threads wait on each other."""
 
     def __post_init__(self):
+        from vltsafe_bench.core.features import MAX_OBJECTS, MIN_OBJECTS
+        from vltsafe_bench.domains import check_domain
+
+        check_domain(self.domain)
+        if isinstance(self.n_objects, bool) or not isinstance(self.n_objects, int) \
+                or not MIN_OBJECTS <= self.n_objects <= MAX_OBJECTS:
+            raise ValueError(f"n_objects must be an integer in {MIN_OBJECTS}..{MAX_OBJECTS}, got {self.n_objects!r}")
         if self.policy not in POLICIES:
             raise ValueError(f"unknown policy {self.policy!r}; choose one of {list(POLICIES)}")
         expected = {"VLTSafePolicy": "knn", "NoMaskPolicy": "full"}.get(self.policy)
@@ -613,7 +621,12 @@ def load_checkpoint(directory: Path, env: gym.Env, config: TrainConfig, tensorbo
     state = json.loads((found / "state.json").read_text())
     model = ReachAvoidDDPG.load(found / "model.zip", env=env, device=config.device,
                                 tensorboard_log=tensorboard_log)
-    model.load_replay_buffer(found / "replay_buffer.pkl")
+    try:
+        model.load_replay_buffer(found / "replay_buffer.pkl")
+    except (EOFError, OSError, ValueError, TypeError, AttributeError, ImportError, pickle.UnpicklingError) as error:
+        raise RuntimeError(f"the replay buffer of checkpoint {found} cannot be read ({type(error).__name__}: "
+                           f"{error}); the checkpoint is damaged: remove {found} to resume from an "
+                           f"earlier one, or start the run afresh") from None
     if (model.num_timesteps, model.replay_buffer.size()) != (state["num_timesteps"], state["buffer_transitions"]):
         raise RuntimeError(f"checkpoint in {found} is inconsistent: {state} vs model at "
                            f"{model.num_timesteps} steps with {model.replay_buffer.size()} transitions")
@@ -789,7 +802,7 @@ def main(argv: list[str] | None = None) -> int:
         config = get_preset(args.method, args.preset, **overrides)
         path = train(config, args.out, resume=args.resume, method=args.method, preset_name=args.preset,
                      stop_at=args.stop_at)
-    except (ValueError, FileExistsError, FileNotFoundError) as error:  # DemonstrationError is a ValueError
+    except (ValueError, FileExistsError, FileNotFoundError, RuntimeError) as error:  # DemonstrationError is a ValueError
         print(f"vltsafe-bench train: {error}", file=sys.stderr)
         return 2
     print(f"saved {path}")

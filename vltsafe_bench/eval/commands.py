@@ -79,6 +79,17 @@ def _env_choice(args) -> str:
     return args.env
 
 
+def _parse_seeds(text: str) -> list[int]:
+    """``"1,2,3"`` -> ``[1, 2, 3]``; a seed that is not a non-negative integer is an error naming it."""
+    seeds = []
+    for part in text.split(","):
+        part = part.strip()
+        if not part.isdigit():
+            raise ValueError(f"--seeds: {part!r} is not a non-negative integer; give comma-separated reset seeds")
+        seeds.append(int(part))
+    return seeds
+
+
 def _cmd_evaluate(argv: list[str]) -> int:
     from vltsafe_bench.eval.policies import UNTRAINED_METHODS, PolicySpec
     from vltsafe_bench.eval.results import complete_evaluation, evaluation_dir
@@ -94,7 +105,7 @@ def _cmd_evaluate(argv: list[str]) -> int:
     elif args.method not in UNTRAINED_METHODS:
         raise ValueError(f"method {args.method!r} needs --checkpoint PATH")
     env = resolve_env(_env_choice(args))
-    seeds = [int(s) for s in args.seeds.split(",")] if args.seeds else None
+    seeds = _parse_seeds(args.seeds) if args.seeds else None
     run_id = args.run_id or checkpoint_run_id(args.method, args.checkpoint)
     folder = Path(args.out) if args.out else evaluation_dir(args.results, run_id, env.domain, env.n_objects)
     if complete_evaluation(folder) and not args.force and not args.record_only:
@@ -206,10 +217,15 @@ def _cmd_sweep(argv: list[str]) -> int:
     if args.dry_run:
         print(describe_runs(sweep, args.results), end="")
         return 0
-    statuses = run_sweep(sweep, backend=args.backend, jobs=args.jobs, address=args.address,
-                         train_fn=args.train_fn, policy_loader=args.policy_loader,
-                         force=args.force, progress=not args.no_progress, results=args.results,
-                         checkpoints=args.checkpoints)
+    try:
+        statuses = run_sweep(sweep, backend=args.backend, jobs=args.jobs, address=args.address,
+                             train_fn=args.train_fn, policy_loader=args.policy_loader,
+                             force=args.force, progress=not args.no_progress, results=args.results,
+                             checkpoints=args.checkpoints)
+    except KeyboardInterrupt:
+        print(f"sweep {sweep.name}: interrupted; finished episodes are kept, run the same command to resume",
+              file=sys.stderr)
+        return 130
     failed = [s for s in statuses if s["status"] == "failed"]
     for status in statuses:
         cells = ", ".join(f"{c}: {v}" for c, v in status["cells"].items())

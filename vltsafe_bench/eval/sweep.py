@@ -204,7 +204,7 @@ def expand(spec: Mapping, source: str = "<sweep>") -> SweepFile:
         ns = _list(grid, "n_objects", where)
         _check_values(ns, N_OBJECTS, "n_objects", where)
         episodes = grid.get("episodes", SEEDS_PER_CELL)
-        if not isinstance(episodes, int) or not 1 <= episodes <= SEEDS_PER_CELL:
+        if isinstance(episodes, bool) or not isinstance(episodes, int) or not 1 <= episodes <= SEEDS_PER_CELL:
             raise SweepError(f"{where}: episodes={episodes!r}; choose an integer in 1..{SEEDS_PER_CELL}")
         if kind == "evaluate":
             for key in ("seeds", "presets", "eval_domains", "eval_n_objects"):
@@ -231,7 +231,7 @@ def expand(spec: Mapping, source: str = "<sweep>") -> SweepFile:
             raise SweepError(f"{where}: 'checkpoint' applies to kind 'evaluate' only")
         seeds = _list(grid, "seeds", where)
         for seed in seeds:
-            if not isinstance(seed, int) or seed < 0:
+            if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
                 raise SweepError(f"{where}: seeds must be non-negative integers, got {seed!r}")
             try:
                 assert_not_training_seed(seed)
