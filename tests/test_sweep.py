@@ -246,3 +246,14 @@ def test_a_checkpoint_replaced_mid_sweep_is_never_mixed_and_is_evaluated_again(t
     again = run(tmp_path, spec)[0]
     assert again["cells"] == {"RandomConst-N6": "done"}
     assert read_run_record(folder / "run.json")["policy"]["checkpoint_sha256"] == file_sha256(checkpoint)
+
+
+def test_an_unregistered_env_version_or_unknown_preset_fails_before_any_run(tmp_path):
+    evaluate_grid = {"kind": "evaluate", "methods": ["scripted"], "domains": ["RandomConst"], "n_objects": [6]}
+    with pytest.raises(SweepError, match="env id 'VLTSafe/RandomConst-N6-v9' is not registered"):
+        run_sweep(expand({"name": "v9", "env_id": "VLTSafe/{domain}-N{n}-v9", "grid": [evaluate_grid]}),
+                  progress=False, results=str(tmp_path / "r"))
+    train_grid = {"methods": ["mlp"], "domains": ["RandomConst"], "n_objects": [6], "seeds": [0], "presets": ["fast"]}
+    with pytest.raises(SweepError, match="unknown preset 'fast' for method 'mlp'"):
+        run_sweep(expand({"name": "p", "grid": [train_grid]}), progress=False, results=str(tmp_path / "r"))
+    assert not (tmp_path / "r").exists()

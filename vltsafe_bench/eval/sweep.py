@@ -542,6 +542,28 @@ def _jsonable(run: Run) -> dict[str, Any]:
     return data
 
 
+def preflight(runs: Sequence[Run], train_fn: Callable | str | None) -> None:
+    """Refuse, before any run starts, what would only fail hours into a sweep: an env id that is
+    not registered (a wrong version, say) and, for the default trainer, a preset that does not exist."""
+    import gymnasium as gym
+
+    import vltsafe_bench  # noqa: F401  (registers the ids)
+
+    for run in runs:
+        for domain, n in run.cells + ((run.train.domain, run.train.n_objects),) if run.train else run.cells:
+            env_id = run.env_id(domain, n)
+            if ":" not in env_id and env_id not in gym.registry:
+                raise SweepError(f"run {run.run_id}: env id {env_id!r} is not registered "
+                                 f"(registered ids look like {vltsafe_bench.envs.env_id('RandomConst', 6)})")
+        if run.train is not None and train_fn is None:
+            from vltsafe_bench.train import load_presets
+
+            presets = load_presets(run.method)
+            if run.train.preset not in presets:
+                raise SweepError(f"run {run.run_id}: unknown preset {run.train.preset!r} for method "
+                                 f"{run.method!r}; choose one of {sorted(presets)}")
+
+
 def run_sweep(sweep: SweepFile, *, backend: str = "local", jobs: int = 2, address: str | None = None,
               train_fn: Callable | str | None = None, policy_loader: str | None = None,
               force: bool = False, progress: bool = True, results: str | None = None,
@@ -558,6 +580,7 @@ def run_sweep(sweep: SweepFile, *, backend: str = "local", jobs: int = 2, addres
     results_root = str(results or sweep.results)
     checkpoints_root = str(checkpoints or sweep.checkpoints)
     runs = list(sweep.runs)
+    preflight(runs, train_fn)
     from tqdm.auto import tqdm
 
     bar = tqdm(total=len(runs), desc=f"sweep {sweep.name}", unit="run", disable=not progress)
