@@ -78,6 +78,7 @@ from vltsafe_bench.eval.records import (
 )
 from vltsafe_bench.eval.results import evaluation_dir
 from vltsafe_bench.eval.rollout import EvaluationPool
+from vltsafe_bench.processes import exit_with_parent
 from vltsafe_bench.eval.seeds import (
     DOMAINS,
     N_OBJECTS,
@@ -542,6 +543,11 @@ def _jsonable(run: Run) -> dict[str, Any]:
     return data
 
 
+def _worker_init() -> None:
+    """Initializer of the local backend's run processes: they end with the sweep that started them."""
+    exit_with_parent()
+
+
 def preflight(runs: Sequence[Run], train_fn: Callable | str | None) -> None:
     """Refuse, before any run starts, what would only fail hours into a sweep: an env id that is
     not registered (a wrong version, say) and, for the default trainer, a preset that does not exist."""
@@ -601,7 +607,8 @@ def run_sweep(sweep: SweepFile, *, backend: str = "local", jobs: int = 2, addres
             from concurrent.futures import ProcessPoolExecutor, as_completed
 
             context = multiprocessing.get_context("spawn")
-            with ProcessPoolExecutor(max_workers=min(jobs, len(runs)), mp_context=context) as pool:
+            with ProcessPoolExecutor(max_workers=min(jobs, len(runs)), mp_context=context,
+                                     initializer=_worker_init) as pool:
                 futures = {pool.submit(execute_run, run, results_root, checkpoints_root, train_fn=train_fn,
                                        policy_loader=policy_loader, workers=1, force=force): run.run_id
                            for run in runs}
