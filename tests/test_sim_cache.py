@@ -14,9 +14,11 @@ PAIRS = [("porcelain_mug", "toy_sheep"), ("blue_mug", "red_mug"), ("supplement0"
 
 @pytest.fixture
 def budget():
-    """Set MODEL_CACHE's budget for one test (in models of the first pair's size)."""
+    """Set MODEL_CACHE's budget for one test (in models of the first pair's size); the test
+    starts with an empty cache (earlier tests of the session leave models in it)."""
     old = MODEL_CACHE.budget_bytes
     size = build_scene(tuple(sorted(PAIRS[0]))).nbuffer
+    MODEL_CACHE.clear()
 
     def set_budget(models: float) -> int:
         MODEL_CACHE.set_budget(int(models * size))
