@@ -182,7 +182,7 @@ def test_specify_an_image_with_object_names(tmp_path, capsys):
 
 def test_specify_an_env_seed_as_json(fake_env_id, tmp_path, capsys):
     image = tmp_path / "render.png"
-    assert main(["specify", "--env-id", fake_env_id, "--seed", "3", "--json",
+    assert main(["specify", "--env", fake_env_id, "--seed", "3", "--json",
                  "--save-image", str(image)]) == 0
     data = json.loads(capsys.readouterr().out)
     assert [o["name"] for o in data["objects"]] == list(NAMES)

@@ -6,6 +6,7 @@ so that ``vltsafe-bench --help`` stays fast. A sub-command module exposes
 """
 from __future__ import annotations
 
+import argparse
 import importlib
 import sys
 
@@ -20,6 +21,23 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "sweep": ("vltsafe_bench.eval.commands", "expand and run a sweep file"),
     "specify": ("vltsafe_bench.specifiers.commands", "choose constraint types and goal for a scene"),
 }
+
+
+class Renamed(argparse.Action):
+    """An option stored like ``store`` whose earlier names still work for one version, each use
+    printing a deprecation warning: ``add_argument("--env", "--env-id", action=Renamed,
+    deprecated=["--env-id"], dest="env_id")``. The commands share one vocabulary: ``--env`` an env
+    id, ``--n-objects`` a count, ``--objects`` names, ``--method`` a method, ``--out`` an output."""
+
+    def __init__(self, option_strings, dest, deprecated=(), **kwargs):
+        super().__init__(option_strings, dest, **kwargs)
+        self.deprecated = tuple(deprecated)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        if option_string in self.deprecated:
+            print(f"warning: {option_string} is deprecated and goes in version 0.2; use {self.option_strings[0]}",
+                  file=sys.stderr)
+        setattr(namespace, self.dest, values)
 
 
 def _usage() -> str:

@@ -23,7 +23,10 @@ def _parser() -> argparse.ArgumentParser:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--episodes", type=int, default=5)
     parser.add_argument("--domain", default="RandomConst", choices=DOMAINS)
-    parser.add_argument("--objects", type=int, default=6, help="clutter objects, 2..14")
+    from vltsafe_bench.cli import Renamed
+
+    parser.add_argument("--n-objects", "--objects", dest="objects", type=int, default=6, action=Renamed,
+                        deprecated=["--objects"], help="clutter objects, 2..14")
     parser.add_argument("--seed", type=int, default=0, help="reset seed of the first episode")
     parser.add_argument("--image", default="demo_scene.png", help="where to write the scene picture")
     return parser

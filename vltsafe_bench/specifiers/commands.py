@@ -3,11 +3,11 @@ specifier on the published scenes.
 
 Examples::
 
-    vltsafe-bench specify --env-id VLTSafe/FixedConst-N6-v0 --seed 60600000
-    vltsafe-bench specify --env-id VLTSafe/RandomConst-N6-v0 --seed 7 --backend vlm \\
+    vltsafe-bench specify --env VLTSafe/FixedConst-N6-v0 --seed 60600000
+    vltsafe-bench specify --env VLTSafe/RandomConst-N6-v0 --seed 7 --backend vlm \\
         --save-image scene.png
     vltsafe-bench specify --image scene.png --objects porcelain_mug toy_sheep salad_bowl
-    vltsafe-bench specify --evaluate --backend offline --policy scripted --output report.json
+    vltsafe-bench specify --evaluate --backend offline --method scripted --out report.json
 
 The VLM backend reads its model, base URL and API key from ``--model`` / ``--base-url`` or from
 ``VLTSAFE_VLM_MODEL``, ``OPENAI_BASE_URL`` (or ``VLTSAFE_VLM_BASE_URL``) and ``OPENAI_API_KEY``
@@ -31,11 +31,14 @@ __all__ = ["main"]
 
 
 def _parser() -> argparse.ArgumentParser:
+    from vltsafe_bench.cli import Renamed
+
     p = argparse.ArgumentParser(
         prog="vltsafe-bench specify",
         description="Choose each object's constraint type and the goal region for a scene.")
     where = p.add_argument_group("scene (one of)")
-    where.add_argument("--env-id", help="registered env id, e.g. VLTSafe/FixedConst-N6-v0")
+    where.add_argument("--env", "--env-id", dest="env_id", action=Renamed, deprecated=["--env-id"],
+                       help="registered env id, e.g. VLTSafe/FixedConst-N6-v0")
     where.add_argument("--seed", type=int,
                        help="reset seed; the scene is the seed's pinned scene (reset_scene), "
                             "the one --evaluate scores")
@@ -50,13 +53,15 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print the answer as JSON")
     p.add_argument("--save-image", metavar="PATH", help="save the rendered env image (PNG)")
     p.add_argument("--limit", type=int, help="with --evaluate: only the first N scenes")
-    p.add_argument("--env-ids", nargs="+", metavar="ID",
+    p.add_argument("--envs", "--env-ids", dest="env_ids", nargs="+", metavar="ID", action=Renamed,
+                   deprecated=["--env-ids"],
                    help="with --evaluate: only the scenes of these env ids")
-    p.add_argument("--policy", metavar="METHOD",
+    p.add_argument("--method", "--policy", dest="policy", metavar="METHOD", action=Renamed, deprecated=["--policy"],
                    help="with --evaluate: also run paired episodes with this policy "
                         "(scripted, planner, mlp, nomask, vltsafe; see vltsafe_bench.eval.policies)")
-    p.add_argument("--checkpoint", help="with --policy: the learned policy's checkpoint")
-    p.add_argument("--output", metavar="PATH", help="with --evaluate: write the JSON report here")
+    p.add_argument("--checkpoint", help="with --method: the learned policy's checkpoint")
+    p.add_argument("--out", "--output", dest="output", metavar="PATH", action=Renamed, deprecated=["--output"],
+                   help="with --evaluate: write the JSON report here")
     vlm = p.add_argument_group("vlm backend")
     from .vlm import DEFAULT_MODEL  # pydantic and numpy only; openai is imported on first use
 
@@ -129,15 +134,15 @@ def main(argv: list[str] | None = None) -> int:
     modes = [bool(args.env_id or args.seed is not None), bool(args.image or args.objects),
              args.evaluate]
     if sum(modes) != 1:
-        parser.error("give either --env-id and --seed, or --image and --objects, or --evaluate")
+        parser.error("give either --env and --seed, or --image and --objects, or --evaluate")
     if modes[0] and (args.env_id is None or args.seed is None):
-        parser.error("--env-id and --seed go together")
+        parser.error("--env and --seed go together")
     if modes[1] and (args.image is None or not args.objects):
         parser.error("--image and --objects go together")
     if modes[1] and args.backend == "oracle":
-        parser.error("the oracle needs an env scene (--env-id/--seed): an image has no truth")
+        parser.error("the oracle needs an env scene (--env/--seed): an image has no truth")
     if not args.evaluate and (args.policy or args.output or args.limit or args.env_ids):
-        parser.error("--policy, --output, --limit and --env-ids go with --evaluate")
+        parser.error("--method, --out, --limit and --envs go with --evaluate")
     if args.dry_run and args.backend != "vlm":
         parser.error("--dry-run shows the VLM request; use it with --backend vlm")
 

@@ -275,7 +275,7 @@ def reset_scene(env, seed: int, objects: Sequence[str] | None = None
     The pinned scene is ``reset(seed=seed, options=scene_options(info))`` where ``info`` comes
     from ``reset(seed=seed)`` (or, with ``objects``, a list of pool kinds in slot order, from
     ``reset(seed=seed, options={"objects": objects})``): the scene that
-    ``specify --env-id --seed`` shows and that specifier evaluation scores. Run a policy on it
+    ``specify --env --seed`` shows and that specifier evaluation scores. Run a policy on it
     with ``env.reset(seed=seed, options={**options, **reset_options_from(result)})``.
     """
     _, drawn = env.reset(seed=seed, options=None if objects is None else {"objects": list(objects)})
