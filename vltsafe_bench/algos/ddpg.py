@@ -202,25 +202,26 @@ class ReachAvoidDDPG(DDPG):
         self.critic.optimizer.step()
         return critic_loss.item(), target.mean().item()
 
-    def _actor_step(self, data: ReachAvoidReplayBufferSamples, n_demo: int, q_weight: float = 1.0) -> dict[str, float]:
+    def _actor_step(self, data: ReachAvoidReplayBufferSamples, q_weight: float = 1.0) -> dict[str, float]:
         """One actor step: ``-q_weight·Q(s, mu(s))`` + Q-filtered cloning of the rows that carry an
-        expert action (the ``n_demo`` demonstration rows, and own rows labelled by ``expert``) +
-        the pre-activation penalty. ``q_weight=0`` is pure behaviour cloning of those rows."""
+        expert action (demonstration rows, and own rows labelled by ``expert``) + the pre-activation
+        penalty. ``q_weight=0`` is pure behaviour cloning of those rows."""
         self.critic.requires_grad_(False)  # the actor step needs d/da only
         actions, pre_tanh = self.actor_outputs(data.observations)
         loss = self.preactivation_penalty * preactivation_penalty(pre_tanh)
         stats: dict[str, float] = {}
+        labelled = ~th.isnan(data.expert_actions).any(dim=1)  # demonstration rows, and expert-labelled own rows
+        cloning = bool(labelled.any()) and (self.bc_weight > 0 or not q_weight)
         if q_weight:
             q_policy = self.critic.q1_forward(data.observations, actions)
             q_term = q_policy.mean()
-            if self.bc_weight and (n_demo or self.expert is not None):
+            if cloning:
                 # TD3+BC's normalisation: the Q term has magnitude ~1 whatever the critic's units,
                 # so bc_weight means the same thing for every margin scale and training stage.
                 q_term = q_term / q_policy.abs().mean().detach().clamp(min=1e-6)
             loss = loss - q_weight * q_term
             stats["actor_q"] = q_policy.mean().item()
-        labelled = ~th.isnan(data.expert_actions).any(dim=1)  # demonstration rows, and expert-labelled own rows
-        if (self.bc_weight or not q_weight) and bool(labelled.any()):
+        if cloning:
             obs = {k: v[labelled] for k, v in data.observations.items()}
             expert = data.expert_actions[labelled]
             if q_weight:
@@ -259,12 +260,12 @@ class ReachAvoidDDPG(DDPG):
         critic_losses, targets, actor_stats = [], [], []
         for _ in range(gradient_steps):
             self._n_updates += 1
-            data, n_demo = self._sample(batch_size)
+            data, _ = self._sample(batch_size)
             critic_loss, target = self._critic_step(data)
             critic_losses.append(critic_loss)
             targets.append(target)
             if self._n_updates % self.policy_delay == 0:
-                actor_stats.append(self._actor_step(data, n_demo))
+                actor_stats.append(self._actor_step(data))
                 self._update_targets()
 
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
@@ -286,7 +287,7 @@ class ReachAvoidDDPG(DDPG):
         self.policy.set_training_mode(True)
         last: dict[str, float] = {}
         for _ in range(actor_steps):
-            last.update(self._actor_step(self.demo_buffer.sample(batch_size), batch_size, q_weight=0.0))
+            last.update(self._actor_step(self.demo_buffer.sample(batch_size), q_weight=0.0))
         self.actor_target.load_state_dict(self.actor.state_dict())
         for _ in range(critic_steps):
             last["critic_loss"], last["target_mean"] = self._critic_step(self.demo_buffer.sample(batch_size))

@@ -106,8 +106,6 @@ def _worker_init(env_spec, sys_path: list[str]) -> None:
     import gymnasium as gym
     import torch
 
-    import vltsafe_bench  # noqa: F401  (registers the ids in this fresh process)
-
     torch.set_num_threads(1)
     _WORKER["envs"] = [gym.make(env_spec) for _ in range(BATCH_ENVS)]
 
