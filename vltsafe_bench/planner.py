@@ -48,6 +48,7 @@ from scipy.sparse.csgraph import dijkstra
 from vltsafe_bench.core import features as F
 from vltsafe_bench.core.margins import CONTACT_THRESHOLD, GOAL_REGIONS
 from vltsafe_bench.envs.pull_from_stack import DT
+from vltsafe_bench.sim.scene import TOP_BOX_HALF
 from vltsafe_bench.sim.simulator import ACTION_SCALE, MOCAP_HIGH, MOCAP_LOW
 
 __all__ = ["PlannerConfig", "PlannerPolicy", "Scene", "Obstacles", "Field", "scene_from_tokens",
@@ -90,6 +91,9 @@ class PlannerConfig:
     """The same at cruise height, where the box may still be settling from the lift."""
     top_box_margin: float = 0.002
     """Clearance (m) kept from the fallen top box (touching it is no violation, pushing it far is)."""
+    top_box_lift_gap: float = 0.03
+    """Until the top box has settled flat on the table, the box lifts only this far (m) or more
+    from its footprint."""
     near_range: float = 0.05
     """Within this distance (m) of a blocking obstacle a path costs more ..."""
     near_weight: float = 2.0
@@ -114,6 +118,9 @@ class PlannerConfig:
     """Cost (m per m/s) of pulling at an angle to the box's current motion (keeps the choice steady)."""
     fan_step_deg: float = 10.0
     """Angle (degrees) between the pull-out directions tried, from +y through −x to −y."""
+    fan_overhang_deg: float = 10.0
+    """How far (degrees) the fan reaches past ±y toward +x: a few centimetres of +x motion still
+    keep the gripper off the top box, and they open the gap to an object beside the box."""
     soft_weight: float = 3.0
     """A path through a ``soft_contact`` object's rectangle costs ``1 + soft_weight`` times more."""
     push_weight: float = 1.0
@@ -162,6 +169,7 @@ class Scene(NamedTuple):
     box_half: np.ndarray  # (3,)
     top: np.ndarray  # (3,) top box centre
     top_half: np.ndarray  # (3,)
+    top_velocity: np.ndarray  # (3,)
     objects: np.ndarray  # (N, 3) clutter centres
     object_half: np.ndarray  # (N, 3)
     object_type: np.ndarray  # (N,) index into features.CONSTRAINT_TYPES (observed types)
@@ -187,6 +195,7 @@ def scene_from_tokens(tokens: np.ndarray, token_mask: np.ndarray | None = None) 
         box=t[F.BOTTOM_ROW, F.POSITION], box_velocity=t[F.BOTTOM_ROW, F.VELOCITY],
         box_half=t[F.BOTTOM_ROW, F.HALF_EXTENTS],
         top=t[F.TOP_ROW, F.POSITION], top_half=t[F.TOP_ROW, F.HALF_EXTENTS],
+        top_velocity=t[F.TOP_ROW, F.VELOCITY],
         objects=rows[:, F.POSITION], object_half=rows[:, F.HALF_EXTENTS], object_type=types,
         target=F.TARGETS[int(np.argmax(t[F.BOTTOM_ROW, F.TARGET]))],
     )
@@ -207,12 +216,14 @@ class Obstacles(NamedTuple):
     """Obstacles in the box-centre plane: the box centre must stay out of each rectangle
     ``|p - centre| < reach`` (per axis) unless its centre is higher than ``pass_height`` (m), where
     the box's underside clears the object's top by the contact threshold (+inf for ``no_over``
-    objects, which may never be passed over). ``entry_cost`` is +inf for a rectangle the box may
-    not enter; a finite value lets it in, slowly, at that extra relative path cost."""
+    objects, which may never be passed over) or at most ``floor``. ``entry_cost`` is +inf for a
+    rectangle the box may not enter; a finite value lets it in, slowly, at that extra relative
+    path cost."""
 
     centre: np.ndarray  # (M, 2)
     reach: np.ndarray  # (M, 2)
     pass_height: np.ndarray  # (M,)
+    floor: np.ndarray  # (M,) the rectangle blocks only box-centre heights above this (m; -inf: all)
     entry_cost: np.ndarray  # (M,)
 
     def subset(self, keep: np.ndarray) -> "Obstacles":
@@ -246,12 +257,32 @@ def obstacles_of(scene: Scene, include_top_box: bool, config: PlannerConfig = DE
     pass_height = np.where(types == _TYPE["no_over"], np.inf, pass_height)
     entry_cost = np.select([types == _TYPE["soft_contact"], types == _TYPE["any_contact"]],
                            [config.soft_weight, config.push_weight], np.inf)
+    floor = np.full(len(centre), -np.inf)
     if include_top_box:
         centre = np.vstack([centre, scene.top[:2]])
         reach = np.vstack([reach, _top_box_reach(scene, config)])
         pass_height = np.append(pass_height, scene.top[2] + scene.top_half[2] + scene.box_half[2])
         entry_cost = np.append(entry_cost, np.inf)
-    return Obstacles(centre, reach, pass_height, entry_cost)
+        floor = np.append(floor, -np.inf)
+        if not top_box_settled(scene):
+            # a wider zone around it where the box may not lift: the top box may still lean on
+            # the bottom box, and a lift would raise it
+            lift_reach = scene.top_half[:2] + scene.box_half[:2] + config.top_box_lift_gap
+            centre = np.vstack([centre, scene.top[:2]])
+            reach = np.vstack([reach, lift_reach])
+            pass_height = np.append(pass_height, np.inf)
+            entry_cost = np.append(entry_cost, np.inf)
+            floor = np.append(floor, scene.box_half[2] + 0.01)
+    return Obstacles(centre, reach, pass_height, floor, entry_cost)
+
+
+def top_box_settled(scene: Scene) -> bool:
+    """True once the top box lies flat and still on the table: its box reaches down to the
+    table, it is no taller than its own height (a tilted box is), and it has stopped."""
+    on_table = scene.top[2] - scene.top_half[2] < 0.005
+    flat = scene.top_half[2] < TOP_BOX_HALF[2] + 0.004
+    still = float(np.linalg.norm(scene.top_velocity)) < 0.05
+    return bool(on_table and flat and still)
 
 
 def layer_heights(obstacles: Obstacles, table_height: float, config: PlannerConfig = DEFAULT_CONFIG) -> np.ndarray:
@@ -341,7 +372,7 @@ def cost_to_go(obstacles: Obstacles, table_height: float, target: str,
     clearance, zone_clearance = np.full(shape, np.inf), np.full(shape, np.inf)
     zone_cost = np.zeros(shape)
     for layer, (height, margin) in enumerate(zip(heights, layer_margins(config))):
-        below = obstacles.pass_height + margin > height + 1e-9
+        below = (obstacles.pass_height + margin > height + 1e-9) & (obstacles.floor < height)
         hard, zone = below & np.isinf(obstacles.entry_cost), below & np.isfinite(obstacles.entry_cost)
         if hard.any():
             clearance[layer] = distance[hard].min(axis=0)
@@ -542,7 +573,9 @@ def _transfer_velocity(scene: Scene, field: Field, obstacles: Obstacles,
     here = scene.box[:2]
     escaping = node != int(np.ravel_multi_index((layer, *_cell(here)), field.cost.shape))
     margin = layer_margins(config)[layer]
-    blocking = (obstacles.pass_height + margin > field.heights[layer] + 1e-9) & np.isinf(obstacles.entry_cost)
+    height = field.heights[layer]
+    blocking = ((obstacles.pass_height + margin > height + 1e-9) & (obstacles.floor < height)
+                & np.isinf(obstacles.entry_cost))
     point, stop, z_goal = _steering(path, here, obstacles.subset(blocking), config)
     i, j = _cell(here)
     clear = max(float(field.clearance[layer, i, j]), 0.0)
@@ -560,12 +593,12 @@ def _transfer_velocity(scene: Scene, field: Field, obstacles: Obstacles,
     if escaping:  # leaving a blocked cell sideways: never downward, something may be below
         z_goal = max(z_goal, float(scene.box[2]))
     press = z_goal <= field.heights[TABLE] + 1e-9
-    # going down onto something that may be touched: no faster than it may be touched
+    # moving up or down at something that may be touched: no faster than it may be touched
     goal_layer = int(np.argmin(np.abs(field.heights - z_goal)))
-    down_limit = min(config.vertical_speed,
-                     config.soft_speed + float(field.zone_clearance[goal_layer, i, j]) / config.clearance_time)
+    nearest_zone = min(zone_clear, float(field.zone_clearance[goal_layer, i, j]))
+    vertical_limit = min(config.vertical_speed, config.soft_speed + nearest_zone / config.clearance_time)
     vertical = np.clip((z_goal + config.height_lead - scene.box[2]) / config.vertical_time,
-                       -down_limit, config.vertical_speed)
+                       -vertical_limit, vertical_limit)
     return np.array([*horizontal, 0.0 if press else vertical]), press
 
 
@@ -590,12 +623,15 @@ def _release_distance(scene: Scene, directions: np.ndarray, clearance: float) ->
 def pull_direction(scene: Scene, field: Field, config: PlannerConfig = DEFAULT_CONFIG) -> np.ndarray | None:
     """Unit x-y direction of the pull-out, or ``None`` if every direction would hit something.
 
-    Candidates fan from +y through −x to −y. A candidate is safe if the box's footprint, at
-    1 cm steps from here to its release point plus ``brake_distance``, keeps ``pull_margin``
-    beyond the contact threshold from every constrained object and stays within reach; the
-    safe one with the lowest ``release distance + cost-to-go at the end + turn cost`` wins.
+    Candidates fan from +y through −x to −y (and ``fan_overhang_deg`` beyond). A candidate is
+    safe if the box's footprint, at 1 cm steps from here to its release point plus
+    ``brake_distance``, keeps ``pull_margin`` beyond the contact threshold from every object it
+    may not touch fast and its release point is within reach; the safe one with the lowest
+    ``release distance + cost-to-go at the end + turn cost`` wins. If none is safe, the one that
+    frees the box farthest (more than a grid step) before its first contact is taken.
     """
-    angles = np.deg2rad(np.arange(90.0, 270.0 + 1e-9, config.fan_step_deg))
+    angles = np.deg2rad(np.arange(90.0 - config.fan_overhang_deg, 270.0 + config.fan_overhang_deg + 1e-9,
+                                  config.fan_step_deg))
     directions = np.stack([np.cos(angles), np.sin(angles)], axis=1)
     release = _release_distance(scene, directions, config.pull_clearance)
     run = release + config.brake_distance
@@ -612,7 +648,9 @@ def pull_direction(scene: Scene, field: Field, config: PlannerConfig = DEFAULT_C
     gap = (np.abs(points[:, :, None, :] - scene.objects[keep, :2]) - reach).max(axis=-1)  # (K, S, M)
     # An object already closer than the margin at the start only must not come any closer.
     start_gap = (np.abs(scene.box[:2] - scene.objects[keep, :2]) - reach).max(axis=-1)
-    hits = (gap < np.minimum(start_gap, 0.0) - 1e-4).any(axis=(1, 2))
+    hit_at = (gap < np.minimum(start_gap, 0.0) - 1e-4).any(axis=2)  # (K, S)
+    hits = hit_at.any(axis=1)
+    first_hit = np.where(hits, along[np.arange(len(along)), np.argmax(hit_at, axis=1)], np.inf)
 
     end = points[:, -1]
     i = np.clip(np.rint((end[:, 0] - GRID_X[0]) / GRID_STEP).astype(int), 0, len(GRID_X) - 1)
@@ -622,10 +660,16 @@ def pull_direction(scene: Scene, field: Field, config: PlannerConfig = DEFAULT_C
     speed = float(np.hypot(*velocity))
     turn = speed * (1.0 - directions @ velocity / speed) if speed > 1e-6 else np.zeros(len(directions))
     score = release + to_go + config.pull_turn_weight * turn
-    score[hits | outside | ~np.isfinite(release)] = np.inf
-    if not np.isfinite(score).any():
-        return None
-    return directions[int(np.argmin(score))]
+    usable = ~outside & np.isfinite(release)
+    score[hits | ~usable] = np.inf
+    if np.isfinite(score).any():
+        return directions[int(np.argmin(score))]
+    # Nothing is safe through the braking distance: take the direction that frees the box with
+    # the most room left to brake in, rather than stop with the top box hanging off the edge.
+    room = np.where(usable, first_hit - release, -np.inf)
+    if room.max() > GRID_STEP:
+        return directions[int(np.argmax(room))]
+    return None
 
 
 # --- actions -------------------------------------------------------------------------------
