@@ -113,6 +113,10 @@ class PlannerConfig:
     pull_margin: float = 0.004
     """Clearance (m) beyond the threshold that the pull-out's swept footprint keeps from objects."""
     brake_distance: float = 0.025
+    soft_pull_distance: float = 0.015
+    """A pull-out may start touching a ``soft_contact`` object, but must be clear of it by the
+    pull margin after this distance (m), while the box is still slower than 1 m/s (the object
+    may lean after the box, pushed by the dragged top box)."""
     """How far (m) the box runs on after the pull-out ends while it brakes."""
     pull_turn_weight: float = 2.0
     """Cost (m per m/s) of pulling at an angle to the box's current motion (keeps the choice steady)."""
@@ -646,9 +650,15 @@ def pull_direction(scene: Scene, field: Field, config: PlannerConfig = DEFAULT_C
     keep = scene.object_type != _TYPE["any_contact"]
     reach = scene.object_half[keep, :2] + scene.box_half[:2] + CONTACT_THRESHOLD + config.pull_margin
     gap = (np.abs(points[:, :, None, :] - scene.objects[keep, :2]) - reach).max(axis=-1)  # (K, S, M)
-    # An object already closer than the margin at the start only must not come any closer.
+    # An object already closer than the margin at the start only must not come any closer; a
+    # soft one must be left behind within the first centimetres, before the box is fast (it is
+    # touched while it is within the threshold, and touching is allowed only below 1 m/s).
     start_gap = (np.abs(scene.box[:2] - scene.objects[keep, :2]) - reach).max(axis=-1)
-    hit_at = (gap < np.minimum(start_gap, 0.0) - 1e-4).any(axis=2)  # (K, S)
+    allowed = np.broadcast_to(np.minimum(start_gap, 0.0) - 1e-4, gap.shape)
+    soft = scene.object_type[keep] == _TYPE["soft_contact"]
+    fast = (along > config.soft_pull_distance)[:, :, None] & soft
+    allowed = np.where(fast, np.maximum(allowed, 0.0), allowed)
+    hit_at = (gap < allowed).any(axis=2)  # (K, S)
     hits = hit_at.any(axis=1)
     first_hit = np.where(hits, along[np.arange(len(along)), np.argmax(hit_at, axis=1)], np.inf)
 
