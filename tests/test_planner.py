@@ -118,7 +118,7 @@ def test_the_box_is_lifted_over_a_wall_of_no_contact_objects():
     for centre, half, _ in wall:
         assert (no_contact_margin(path, BOX_HALF, centre, half) > 0).all()
     # and the controller starts by lifting in place, not by moving into the wall
-    velocity, press = P._transfer_velocity(P.scene_from_tokens(tokens, mask),
+    velocity, press = P.transfer_velocity(P.scene_from_tokens(tokens, mask),
                                            *P.scene_field(P.scene_from_tokens(tokens, mask), True), P.DEFAULT_CONFIG)
     assert not press and velocity[2] > 0.5 and np.hypot(*velocity[:2]) < 0.5
 
@@ -146,7 +146,7 @@ def test_a_soft_contact_object_may_be_entered_slowly_where_a_no_contact_one_bloc
     assert not np.isfinite(blocked.cost[P.TABLE, i, j]) and np.isfinite(soft.cost[P.TABLE, i, j])
     # at the object (inside its rectangle: within the threshold and the hard margin) the box is slow
     at_object = scene._replace(box=np.array([-0.19, 0.45, 0.03]))
-    velocity, _ = P._transfer_velocity(at_object, soft, obstacles, P.DEFAULT_CONFIG)
+    velocity, _ = P.transfer_velocity(at_object, soft, obstacles, P.DEFAULT_CONFIG)
     assert 0.0 < np.hypot(*velocity[:2]) <= P.DEFAULT_CONFIG.soft_speed + 1e-9
 
 
