@@ -74,7 +74,10 @@ FIELD_CACHE = 256
 
 # Quanta (m) the field's inputs are rounded to, so that jitter of a millimetre or less (a box
 # rocking, the top box settling) maps to the same memoised field; the hard margin covers it.
+# Objects that may be touched (and so get pushed about) and the top box only shape costs and
+# speed limits, so a coarser quantum does for them.
 _OBJECT_QUANTUM = 0.002
+_PUSHED_QUANTUM = 0.01
 _BOX_HALF_QUANTUM = 0.005
 _TOP_BOX_QUANTUM = 0.01
 
@@ -299,8 +302,8 @@ def _top_box_reach(scene: Scene, config: PlannerConfig) -> np.ndarray:
     if (offset < reach).all():
         axis = int(np.argmax(offset / reach))
         reach = reach.copy()
-        # rounded down to the clutter's quantum, so that the memoised field changes in steps
-        reach[axis] = max(np.floor((offset[axis] - 0.002) / _OBJECT_QUANTUM) * _OBJECT_QUANTUM, 0.0)
+        # rounded down to the top box's quantum, so that the memoised field changes in steps
+        reach[axis] = max(np.floor((offset[axis] - 0.002) / _TOP_BOX_QUANTUM) * _TOP_BOX_QUANTUM, 0.0)
     return reach
 
 
@@ -462,9 +465,11 @@ class _FieldRequest:
     __slots__ = ("key", "obstacles", "table_height", "target")
 
     def __init__(self, scene: Scene, include_top_box: bool, config: PlannerConfig):
+        touchable = np.isin(scene.object_type, [_TYPE["soft_contact"], _TYPE["any_contact"]])
+        quantum = np.where(touchable, _PUSHED_QUANTUM, _OBJECT_QUANTUM)[:, None]
         quantised = scene._replace(
-            box_half=_box_size(scene.box_half), objects=_quantised(scene.objects, _OBJECT_QUANTUM),
-            object_half=_quantised(scene.object_half, _OBJECT_QUANTUM),
+            box_half=_box_size(scene.box_half), objects=_quantised(scene.objects, quantum),
+            object_half=_quantised(scene.object_half, quantum),
             top=_quantised(scene.top, _TOP_BOX_QUANTUM), top_half=_quantised(scene.top_half, _TOP_BOX_QUANTUM))
         self.obstacles = obstacles_of(quantised, include_top_box, config)
         self.table_height = float(quantised.box_half[2])
