@@ -50,7 +50,6 @@ from scipy.sparse.csgraph import dijkstra
 from vltsafe_bench.core import features as F
 from vltsafe_bench.core.margins import CONTACT_THRESHOLD, GOAL_REGIONS
 from vltsafe_bench.envs.pull_from_stack import DT
-from vltsafe_bench.sim.scene import TOP_BOX_HALF
 from vltsafe_bench.sim.simulator import ACTION_SCALE, MOCAP_HIGH, MOCAP_LOW
 
 __all__ = ["PlannerConfig", "PlannerPolicy", "Scene", "Obstacles", "Field", "planner_action",
@@ -121,9 +120,6 @@ class PlannerConfig:
     """How far (m) inside the goal region's faces the field's goal cells lie."""
     top_box_margin: float = 0.002
     """Clearance (m) kept from the fallen top box (touching it is no violation, pushing it far is)."""
-    top_box_lift_gap: float = 0.03
-    """Until the top box has settled flat on the table, the box lifts only this far (m) or more
-    from its footprint (the top box may still lean on the bottom box, and a lift raises it)."""
 
     # --- the pull-out
     pull_speed: float = 0.7
@@ -191,7 +187,6 @@ class Scene(NamedTuple):
     box_half: np.ndarray  # (3,)
     top: np.ndarray  # (3,) top box centre
     top_half: np.ndarray  # (3,)
-    top_velocity: np.ndarray  # (3,)
     objects: np.ndarray  # (N, 3) clutter centres
     object_half: np.ndarray  # (N, 3)
     object_type: np.ndarray  # (N,) index into features.CONSTRAINT_TYPES (the observed types)
@@ -215,7 +210,6 @@ def scene_from_tokens(tokens: np.ndarray, token_mask: np.ndarray | None = None) 
         box=t[F.BOTTOM_ROW, F.POSITION], box_velocity=t[F.BOTTOM_ROW, F.VELOCITY],
         box_half=t[F.BOTTOM_ROW, F.HALF_EXTENTS],
         top=t[F.TOP_ROW, F.POSITION], top_half=t[F.TOP_ROW, F.HALF_EXTENTS],
-        top_velocity=t[F.TOP_ROW, F.VELOCITY],
         objects=rows[:, F.POSITION], object_half=rows[:, F.HALF_EXTENTS],
         object_type=np.argmax(rows[:, _CONSTRAINT_COLUMNS], axis=1),
         target=F.TARGETS[int(np.argmax(t[F.BOTTOM_ROW, F.TARGET]))],
@@ -230,32 +224,21 @@ def under_top_box(scene: Scene, clearance: float) -> bool:
     return bool(gap.max() < clearance and above)
 
 
-def top_box_settled(scene: Scene) -> bool:
-    """True once the top box lies flat and still on the table: its box reaches down to the
-    table, it is no taller than its own height (a tilted box is), and it has stopped."""
-    on_table = scene.top[2] - scene.top_half[2] < 0.005
-    flat = scene.top_half[2] < TOP_BOX_HALF[2] + 0.004
-    still = float(np.linalg.norm(scene.top_velocity)) < 0.05
-    return bool(on_table and flat and still)
-
-
 # --- obstacles -----------------------------------------------------------------------------
 
 
 class Obstacles(NamedTuple):
     """Rectangles in the plane of box-centre positions (per-axis ``|p - centre| < reach``).
 
-    A rectangle blocks the box-centre heights in ``(floor, pass_height)`` (m): above
-    ``pass_height`` the box's underside clears the object's top by the contact threshold (+inf
-    for ``no_over`` objects, which may never be passed over); ``floor`` is −inf except for zones
-    that only forbid lifting. ``entry_cost`` is +inf where the box may not enter; a finite value
-    lets it in, slowly, at that extra relative path cost.
+    A rectangle blocks the box-centre heights below ``pass_height`` (m), above which the box's
+    underside clears the object's top by the contact threshold (+inf for ``no_over`` objects,
+    which may never be passed over). ``entry_cost`` is +inf where the box may not enter; a
+    finite value lets it in, slowly, at that extra relative path cost.
     """
 
     centre: np.ndarray  # (M, 2)
     reach: np.ndarray  # (M, 2)
     pass_height: np.ndarray  # (M,)
-    floor: np.ndarray  # (M,)
     entry_cost: np.ndarray  # (M,)
 
     def subset(self, keep: np.ndarray) -> "Obstacles":
@@ -264,7 +247,7 @@ class Obstacles(NamedTuple):
     def blocking(self, height: float, margin: float) -> np.ndarray:
         """``(M,)`` which rectangles a box centre at ``height`` (m) must stay out of, keeping
         ``margin`` (m) above the objects it passes over."""
-        return (self.pass_height + margin > height + 1e-9) & (self.floor < height)
+        return self.pass_height + margin > height + 1e-9
 
 
 def obstacles_of(scene: Scene, include_top_box: bool, config: PlannerConfig = DEFAULT_CONFIG) -> Obstacles:
@@ -278,19 +261,14 @@ def obstacles_of(scene: Scene, include_top_box: bool, config: PlannerConfig = DE
     reach = scene.object_half[:, :2] + scene.box_half[:2] + CONTACT_THRESHOLD + config.hard_margin
     pass_height = scene.objects[:, 2] + scene.object_half[:, 2] + CONTACT_THRESHOLD + scene.box_half[2]
     pass_height = np.where(types == _TYPE["no_over"], np.inf, pass_height)
-    floor = np.full(len(centre), -np.inf)
     entry_cost = np.select([types == _TYPE["soft_contact"], types == _TYPE["any_contact"]],
                            [config.soft_weight, config.push_weight], np.inf)
-    rectangles = [Obstacles(centre, reach, pass_height, floor, entry_cost)]
     if include_top_box:
-        top_height = scene.top[2] + scene.top_half[2] + scene.box_half[2]
-        rectangles.append(Obstacles(scene.top[None, :2], _top_box_reach(scene, config)[None],
-                                    np.array([top_height]), np.array([-np.inf]), np.array([np.inf])))
-        if not top_box_settled(scene):
-            lift_reach = scene.top_half[:2] + scene.box_half[:2] + config.top_box_lift_gap
-            rectangles.append(Obstacles(scene.top[None, :2], lift_reach[None], np.array([np.inf]),
-                                        np.array([scene.box_half[2] + 0.01]), np.array([np.inf])))
-    return Obstacles(*(np.concatenate(parts) for parts in zip(*rectangles)))
+        centre = np.vstack([centre, scene.top[:2]])
+        reach = np.vstack([reach, _top_box_reach(scene, config)])
+        pass_height = np.append(pass_height, scene.top[2] + scene.top_half[2] + scene.box_half[2])
+        entry_cost = np.append(entry_cost, np.inf)
+    return Obstacles(centre, reach, pass_height, entry_cost)
 
 
 def _top_box_reach(scene: Scene, config: PlannerConfig) -> np.ndarray:
