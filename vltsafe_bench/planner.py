@@ -68,8 +68,9 @@ GRID_X = np.arange(MOCAP_LOW[0] + SUCTION_OFFSET_X, MOCAP_HIGH[0] + SUCTION_OFFS
 GRID_Y = np.arange(MOCAP_LOW[1], MOCAP_HIGH[1] + 1e-9, GRID_STEP)
 N_LAYERS = 3
 TABLE, HOVER, CRUISE = range(N_LAYERS)
-FIELD_CACHE = 256
-"""Fields kept in memory (one per distinct obstacle set; a batch of envs needs one each)."""
+FIELD_CACHE = 64
+"""Fields kept in memory, about 0.43 MB each (one per distinct obstacle set: a batch of envs needs
+one or two each)."""
 
 # Quanta (m) the field's inputs are rounded to, so that jitter of a millimetre or less (a box
 # rocking, the top box settling) maps to the same memoised field; the hard margin covers it.
