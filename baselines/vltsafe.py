@@ -49,7 +49,7 @@ PRESETS: dict[str, TrainConfig] = {
         policy=POLICY,
         transformer=TransformerConfig(n_embd=64, ff_hidden=128),
         **DEMO_SEEDED,
-        total_steps=60_000,
+        total_steps=75_000,
         batch_size=64,
         learning_rate=1e-4,
         min_learning_rate=1e-5,

@@ -118,7 +118,37 @@ class Demonstrations:
 _WORKER: dict[str, Any] = {}
 
 
-def _worker_init(method: str, env_id: str, sys_path: list[str]) -> None:
+def check_demonstrator(method: str, options: tuple = ()) -> dict[str, Any]:
+    """``options`` as a dict of :class:`~vltsafe_bench.planner.PlannerConfig` fields, after
+    checking that they are planner settings (other demonstrators take none) with known names."""
+    options = dict(options)
+    if not options:
+        return options
+    if method != "planner":
+        raise ValueError(f"demonstrator options are planner settings; demo_method {method!r} takes none")
+    from vltsafe_bench.planner import PlannerConfig
+
+    known = {field.name for field in dataclasses.fields(PlannerConfig)}
+    unknown = sorted(set(options) - known)
+    if unknown:
+        raise ValueError(f"unknown planner setting(s) {unknown} in demo_options; valid: {sorted(known)}")
+    return options
+
+
+def make_demonstrator(method: str, options: tuple = ()):
+    """The demonstrator: ``method`` as ``evaluate`` loads it, or the planner with ``options``
+    (pairs of ``PlannerConfig`` field and value) in place of its defaults."""
+    settings = check_demonstrator(method, options)
+    if not settings:
+        from vltsafe_bench.eval.policies import load_policy
+
+        return load_policy(method)
+    from vltsafe_bench.planner import PlannerConfig, PlannerPolicy
+
+    return PlannerPolicy(dataclasses.replace(PlannerConfig(), **settings))
+
+
+def _worker_init(method: str, options: tuple, env_id: str, sys_path: list[str]) -> None:
     exit_with_parent()
     for entry in sys_path:
         if entry not in sys.path:
@@ -126,9 +156,8 @@ def _worker_init(method: str, env_id: str, sys_path: list[str]) -> None:
     import gymnasium as gym
 
     import vltsafe_bench  # noqa: F401  (registers the ids in this fresh process)
-    from vltsafe_bench.eval.policies import load_policy
 
-    _WORKER.update(policy=load_policy(method), env=gym.make(env_id))
+    _WORKER.update(policy=make_demonstrator(method, options), env=gym.make(env_id))
 
 
 def record_episode(env, policy, seed: int) -> dict[str, Any]:
@@ -157,10 +186,10 @@ def _worker_episode(seed: int) -> dict[str, Any]:
 
 def collect_demonstrations(env_id: str, method: str = "planner", episodes: int = 500,
                            seed_base: int = DEMO_SEED_BASE, workers: int = 2,
-                           progress: bool = True) -> Demonstrations:
+                           progress: bool = True, options: tuple = ()) -> Demonstrations:
     """``episodes`` episodes of ``method`` (any evaluable method without a checkpoint, e.g.
-    ``planner``) on ``env_id``, reset seeds ``seed_base .. seed_base + episodes - 1``, rolled
-    out on ``workers`` processes."""
+    ``planner``, with ``options`` as in :func:`make_demonstrator`) on ``env_id``, reset seeds
+    ``seed_base .. seed_base + episodes - 1``, rolled out on ``workers`` processes."""
     import multiprocessing
 
     from tqdm import tqdm
@@ -169,18 +198,20 @@ def collect_demonstrations(env_id: str, method: str = "planner", episodes: int =
 
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
+    settings = check_demonstrator(method, options)
     seeds = list(range(seed_base, seed_base + episodes))
     for seed in (seeds[0], seeds[-1]):
         assert_not_training_seed(seed)
     context = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_worker_init,
-                             initargs=(method, env_id, list(sys.path))) as pool:
+                             initargs=(method, tuple(settings.items()), env_id, list(sys.path))) as pool:
         results = list(tqdm(pool.map(_worker_episode, seeds, chunksize=4), total=len(seeds), unit="episode",
                             desc=f"demonstrations ({method})", disable=not progress, mininterval=5))
-    return _assemble(results, env_id, method)
+    return _assemble(results, env_id, method, settings)
 
 
-def _assemble(results: list[dict[str, Any]], env_id: str, method: str) -> Demonstrations:
+def _assemble(results: list[dict[str, Any]], env_id: str, method: str,
+              options: dict[str, Any] | None = None) -> Demonstrations:
     from vltsafe_bench.eval.records import software_versions
 
     arrays = {key: np.concatenate([r[key] for r in results]) for key in ("tokens", "token_mask", *_STEP_ARRAYS)}
@@ -190,7 +221,7 @@ def _assemble(results: list[dict[str, Any]], env_id: str, method: str) -> Demons
     seeds = np.array([r["seed"] for r in results], dtype=np.int64)
     meta = {
         "format": FORMAT, "format_version": FORMAT_VERSION, "env_id": env_id, "layout": observation_layout(),
-        "demonstrator": method, "seeds": {"first": int(seeds.min()), "count": len(seeds)},
+        "demonstrator": method, "demonstrator_options": dict(options or {}), "seeds": {"first": int(seeds.min()), "count": len(seeds)},
         "outcomes": [r["outcome"] for r in results], "package_version": software_versions()["package"],
     }
     return Demonstrations(**arrays, lengths=np.array([len(r["actions"]) for r in results], dtype=np.int64),
@@ -234,8 +265,10 @@ def read_metadata(directory: str | os.PathLike) -> dict[str, Any]:
         raise DemonstrationError(f"{path} is not valid JSON: {error}") from None
 
 
-def check_metadata(meta: dict[str, Any], env_id: str, where: str) -> None:
-    """Refuse a dataset of another format, env (id or version) or observation layout."""
+def check_metadata(meta: dict[str, Any], env_id: str, where: str, demonstrator: str | None = None,
+                   options: tuple = ()) -> None:
+    """Refuse a dataset of another format, env (id or version) or observation layout, or (when
+    ``demonstrator`` is given) one recorded by another demonstrator or with other options."""
     if meta.get("format") != FORMAT or meta.get("format_version") != FORMAT_VERSION:
         raise DemonstrationError(f"{where}: format {meta.get('format')!r} version {meta.get('format_version')!r}; "
                                  f"expected {FORMAT!r} version {FORMAT_VERSION}")
@@ -245,6 +278,11 @@ def check_metadata(meta: dict[str, Any], env_id: str, where: str) -> None:
     if meta.get("layout") != observation_layout():
         raise DemonstrationError(f"{where} has the token layout {meta.get('layout')!r}, which differs from "
                                  f"this package's {observation_layout()!r}")
+    if demonstrator is not None:
+        recorded = (meta.get("demonstrator"), meta.get("demonstrator_options", {}))
+        if recorded != (demonstrator, dict(options)):
+            raise DemonstrationError(f"{where} was recorded by demonstrator {recorded[0]!r} with options "
+                                     f"{recorded[1]!r}, but this run's is {demonstrator!r} with {dict(options)!r}")
 
 
 def load_demonstrations(directory: str | os.PathLike, env_id: str) -> Demonstrations:

@@ -117,6 +117,10 @@ class PlannerConfig:
     """Fixed cost (m of path) of leaving the table, so the box lifts only when it pays."""
     vertical_weight: float = 1.0
     """Cost per metre of height change, relative to a metre of horizontal path."""
+    lag_feedback: float = 1.0
+    """Share of the end-effector's lag that the action makes up for (1: the target is put where the
+    lag needs it; 0: the target simply moves at the desired velocity, a smoother action that
+    rounds corners by up to ``LAG_S`` times the speed)."""
     goal_inset: float = 0.004
     """How far (m) inside the goal region's faces the field's goal cells lie."""
     top_box_margin: float = 0.002
@@ -693,14 +697,16 @@ def pull_direction(scene: Scene, field: Field, config: PlannerConfig = DEFAULT_C
 # --- actions -------------------------------------------------------------------------------
 
 
-def action_for_velocity(velocity: np.ndarray, ee_velocity: np.ndarray, press_down: bool) -> np.ndarray:
+def action_for_velocity(velocity: np.ndarray, ee_velocity: np.ndarray, press_down: bool,
+                        lag_feedback: float = 1.0) -> np.ndarray:
     """Target step (action in [−1, 1]³) that makes the end-effector move at ``velocity`` (m/s).
 
     In steady motion the target leads the end-effector by ``LAG_S * v``; so the next target is
     put at ``ee + (LAG_S + DT) v*`` from the estimated current one at ``ee + LAG_S v_ee``.
     ``press_down`` keeps the target at its lowest height (the box stays on the table).
     """
-    step = ((LAG_S + DT) * np.asarray(velocity) - LAG_S * np.asarray(ee_velocity)) / ACTION_SCALE
+    lag = lag_feedback * LAG_S
+    step = ((lag + DT) * np.asarray(velocity) - lag * np.asarray(ee_velocity)) / ACTION_SCALE
     action = np.clip(step, -1.0, 1.0)
     if press_down:
         action[2] = -1.0
@@ -719,7 +725,7 @@ def planner_action(tokens: np.ndarray, token_mask: np.ndarray | None = None,
         return np.array([*(config.pull_speed * direction), -1.0], dtype=np.float32)
     field, obstacles = scene_field(scene, include_top_box=True, config=config)
     velocity, press = transfer_velocity(scene, field, obstacles, config)
-    return action_for_velocity(velocity, scene.ee_velocity, press)
+    return action_for_velocity(velocity, scene.ee_velocity, press, config.lag_feedback)
 
 
 class PlannerPolicy:

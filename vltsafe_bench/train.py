@@ -122,6 +122,9 @@ class TrainConfig:
     episodes seed learning. 0: no demonstrations (the paper's pure recipe)."""
     demo_method: str = "planner"
     """The demonstrator: an evaluable method without a checkpoint (``planner``, ``scripted``)."""
+    demo_options: tuple[tuple[str, Any], ...] = ()
+    """``(field, value)`` pairs that replace the planner's ``PlannerConfig`` defaults in the
+    demonstrator (and the relabelling expert); empty: the ``planner`` method as evaluated."""
     demonstrations: str | None = None
     """A dataset folder to use instead of collecting (``vltsafe-bench train --demonstrations``)."""
     demo_share: float = 0.0
@@ -139,6 +142,8 @@ class TrainConfig:
     """Critic steps of the reach-avoid backup on the demonstrations, after the cloning."""
     pretrain_learning_rate: float | None = None
     """Learning rate of the pre-training steps (None: ``learning_rate``)."""
+    pretrain_batch_size: int | None = None
+    """Batch size of the pre-training steps (None: ``batch_size``)."""
     preactivation_penalty: float = 0.0
     """Weight of ``mean(u²)`` on the actor's pre-tanh outputs ``u``: keeps it off the tanh plateau."""
     expert_relabel: bool = False
@@ -159,6 +164,7 @@ class TrainConfig:
 
     def __post_init__(self):
         from vltsafe_bench.core.features import MAX_OBJECTS, MIN_OBJECTS
+        from vltsafe_bench.demonstrations import check_demonstrator
         from vltsafe_bench.domains import check_domain
 
         check_domain(self.domain)
@@ -173,6 +179,8 @@ class TrainConfig:
                              f"got {self.transformer.attention!r}")
         if not 0.0 < self.polyak <= 1.0:
             raise ValueError(f"polyak must lie in (0, 1], got {self.polyak}")
+        if self.pretrain_batch_size is not None and self.pretrain_batch_size <= 0:
+            raise ValueError(f"pretrain_batch_size must be > 0 or None, got {self.pretrain_batch_size}")
         for name in ("total_steps", "batch_size", "update_every", "buffer_size", "eval_workers"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
@@ -185,6 +193,7 @@ class TrainConfig:
         if self.uses_demonstrations and self.demonstrations is None and self.demo_episodes == 0:
             raise ValueError("demo_share, bc_weight or pre-training steps need demonstrations: set "
                              "demo_episodes > 0 or give a demonstrations folder")
+        check_demonstrator(self.demo_method, self.demo_options)
         if self.expert_relabel and not self.bc_weight:
             raise ValueError("expert_relabel needs bc_weight > 0: the labels only enter the cloning term")
         if not self.uses_demonstrations and (self.demonstrations is not None or self.demo_episodes):
@@ -200,30 +209,43 @@ class TrainConfig:
 
 
 DEMO_SEEDED: dict[str, Any] = dict(
-    demo_episodes=500,
+    demo_episodes=1_500,
     demo_method="planner",
+    demo_options=(("lag_feedback", 0.5),),
     demo_share=0.25,
     bc_weight=1.0,
     q_filter=False,
     expert_relabel=True,
-    bc_pretrain_steps=8_000,
-    critic_pretrain_steps=4_000,
+    bc_pretrain_steps=20_000,
+    critic_pretrain_steps=3_000,
+    pretrain_batch_size=256,
     preactivation_penalty=1e-3,
 )
 """The demonstration-seeded recipe the ``cpu`` presets share (the ``paper`` presets stay pure).
 
-- 500 privileged-planner episodes on training-range seeds: about five minutes on two worker
-  processes; their successful episodes (82-84 % in N = 6) give some 40-60 k transitions.
+- 1 500 privileged-planner episodes on training-range seeds (about 4 minutes on two worker
+  processes; 84 % successful in AllFragileConst-N6). More scenes help the cloned actor: on
+  held-out planner states of AllFragileConst-N6 its squared action error after 20 k cloning
+  steps was 0.14 with 3 000 episodes against 0.15 with 500, and it solved 17 % of 100
+  training-range checks against 6-11 %.
+- The demonstrator is the planner with ``lag_feedback=0.5``: it makes up for half of the
+  end-effector's lag instead of all of it. Its actions change half as much from step to step
+  (0.06 against 0.12 in x), which the actor can follow: after 2 500 cloning steps the held-out
+  error was 0.12 against 0.17 for the default planner. It costs the demonstrator little (on 60
+  training-range scenes of N = 6: 88 % against 95 % in AllFragileConst, 97 % against 95 % in
+  RandomConst), while no lag feedback at all (``lag_feedback=0``, 77 % in AllFragileConst) lets
+  the box run on into objects after the pull-out.
 - A quarter of each batch from them: enough that the critic keeps valuing solved states while
   the run's own data is poor, little enough that three quarters of every batch is on-policy.
-- Every state the run visits is labelled with the planner's action (DAgger-style), and the
+- Every state the run visits is labelled with the demonstrator's action (DAgger-style), and the
   actor's loss adds the cloning error on all labelled rows, weighted 1 against a Q term
   normalised to magnitude 1 (TD3+BC). Cloning only the demonstrator's own states compounds
   errors: the cloned actor reached 6-11 % SafeSucc on the training-range checks of N = 6.
 - No Q-filter: with it, the critic (which over-values the actor's own actions) kept cloning on
   only 5-12 % of the demonstration rows of a run, so cloning was all but switched off.
-- 8 k cloning steps, then 4 k critic steps under the cloned actor: about 3-4 minutes at batch
-  64, and the first env step is taken by an actor that already imitates the planner.
+- 20 k cloning steps at batch 256, then 3 k critic steps under the cloned actor: the cloning
+  error still falls at 20 k steps, and the first env step is taken by an actor that already
+  imitates the planner.
 - A pre-activation penalty of 1e-3 on ``mean(u²)``: negligible for ``|u|`` near 1, but about 1
   at the ``|u| ≈ 30`` of a saturated actor, so it pulls such an actor back where tanh has slope.
 """
@@ -451,7 +473,8 @@ class DemonstrationCallback(BaseCallback):
             for group in optimizer.param_groups:
                 group["lr"] = rate  # train() sets the schedule's rate again on its first call
         start = time.perf_counter()
-        losses = model.pretrain(config.bc_pretrain_steps, config.critic_pretrain_steps, config.batch_size)
+        losses = model.pretrain(config.bc_pretrain_steps, config.critic_pretrain_steps,
+                                config.pretrain_batch_size or config.batch_size)
         print(f"pre-trained on the demonstrations: {config.bc_pretrain_steps} cloning and "
               f"{config.critic_pretrain_steps} critic steps in {time.perf_counter() - start:.0f} s "
               f"({', '.join(f'{k} {v:.4g}' for k, v in sorted(losses.items()))})", file=sys.stderr, flush=True)
@@ -665,7 +688,8 @@ def train(config: TrainConfig, out_dir: str | os.PathLike, resume: bool = False,
         raise FileExistsError(f"{out} already holds a run; pass --resume to continue it or choose another --out")
     assert_not_training_seed(config.seed)
     if config.demonstrations is not None:  # checked before anything of the run is written
-        check_metadata(read_metadata(config.demonstrations), config.resolved_env_id(), config.demonstrations)
+        check_metadata(read_metadata(config.demonstrations), config.resolved_env_id(), config.demonstrations,
+                       config.demo_method, config.demo_options)
     _check_same_config(out, config)
     n_threads = config.n_threads or torch.get_num_threads()
 
@@ -684,9 +708,9 @@ def train(config: TrainConfig, out_dir: str | os.PathLike, resume: bool = False,
         demo_record = {"path": str(demos_path(config, out)), "episodes": len(demos.lengths),
                        "success_rate": success_rate(demos), "sha256": demos.meta["episodes_sha256"]}
     if config.expert_relabel:
-        from vltsafe_bench.eval.policies import load_policy
+        from vltsafe_bench.demonstrations import make_demonstrator
 
-        model.set_expert(load_policy(config.demo_method))
+        model.set_expert(make_demonstrator(config.demo_method, config.demo_options))
     checker = PeriodicChecker(config.resolved_env_id(), config.eval_episodes, EVAL_SEED_BASE, config.eval_workers)
     callbacks = [ThreadsCallback(n_threads) if model.device.type == "cpu" else None,
                  DemonstrationCallback(config, out / CHECKPOINT_DIR, clock) if config.uses_demonstrations else None,
@@ -745,7 +769,8 @@ def run_demonstrations(config: TrainConfig, out: Path):
     if config.demonstrations is None and not (path / "dataset.json").is_file():
         start = time.perf_counter()
         demos = collect_demonstrations(config.resolved_env_id(), config.demo_method, config.demo_episodes,
-                                       workers=config.eval_workers, progress=sys.stderr.isatty())
+                                       workers=config.eval_workers, progress=sys.stderr.isatty(),
+                                       options=config.demo_options)
         save_demonstrations(demos, path)
         print(f"collected {len(demos.lengths)} {config.demo_method} episodes in {time.perf_counter() - start:.0f} s "
               f"({100 * success_rate(demos):.0f}% successful) into {path}", file=sys.stderr, flush=True)
