@@ -15,6 +15,7 @@ from vltsafe_bench.algos.demo_losses import behaviour_cloning_loss, preactivatio
 from vltsafe_bench.demonstrations import (
     DemonstrationError,
     _assemble,
+    check_metadata,
     load_demonstrations,
     record_episode,
     save_demonstrations,
@@ -254,3 +255,36 @@ def test_an_expert_labels_the_states_the_learner_visits_and_its_labels_are_clone
 def test_expert_relabelling_needs_the_cloning_term():
     with pytest.raises(ValueError, match="expert_relabel needs bc_weight > 0"):
         dataclasses.replace(TOY, demo_share=0.25, demo_episodes=1, expert_relabel=True)
+
+
+# --- the demonstrator's options ---------------------------------------------------------------
+
+def test_the_demonstrator_takes_planner_settings_and_names_unknown_ones():
+    from vltsafe_bench.demonstrations import make_demonstrator
+    from vltsafe_bench.planner import PlannerPolicy
+
+    policy = make_demonstrator("planner", (("lag_feedback", 0.5),))
+    assert isinstance(policy, PlannerPolicy) and policy.config.lag_feedback == 0.5
+    assert make_demonstrator("planner").config == PlannerPolicy().config
+    with pytest.raises(ValueError, match=r"unknown planner setting\(s\) \['lag_feedbak'\].*valid: .*lag_feedback"):
+        make_demonstrator("planner", (("lag_feedbak", 0.5),))
+    with pytest.raises(ValueError, match="demo_method 'scripted' takes none"):
+        make_demonstrator("scripted", (("lag_feedback", 0.5),))
+
+
+def test_a_config_with_unknown_demonstrator_settings_is_refused_when_made():
+    with pytest.raises(ValueError, match="lag_feedbak"):
+        dataclasses.replace(TOY, demo_share=0.25, demo_episodes=2, demo_options=(("lag_feedbak", 0.5),))
+
+
+def test_a_dataset_of_another_demonstrator_stops_the_run_before_it_writes(dataset, tmp_path):
+    path, _ = dataset  # recorded by "scripted" on RandomConst-N2
+    meta = json.loads((path / "dataset.json").read_text())
+    check_metadata(meta, ENV_ID, "set", "scripted", ())  # the same demonstrator passes
+    with pytest.raises(DemonstrationError, match="recorded by demonstrator 'scripted'.*this run's is 'planner'"):
+        check_metadata(meta, ENV_ID, "set", "planner", (("lag_feedback", 0.5),))
+    out = tmp_path / "run"
+    config = dataclasses.replace(TOY, env_id=ENV_ID, demo_share=0.25, demonstrations=str(path))
+    with pytest.raises(DemonstrationError, match="recorded by demonstrator"):
+        train(config, out, progress_bar=False)
+    assert not out.exists()

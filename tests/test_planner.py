@@ -246,3 +246,17 @@ def test_training_range_episodes_end_in_success(env_id, seeds):
         outcomes.append(info["outcome"])
     env.close()
     assert outcomes == ["success"] * len(seeds)
+
+
+def test_lag_feedback_blends_lag_compensation_with_plain_feed_forward():
+    from vltsafe_bench.envs.pull_from_stack import DT
+    from vltsafe_bench.sim.simulator import ACTION_SCALE
+
+    wanted, moving = np.array([0.2, -0.1, 0.05]), np.array([0.1, 0.0, 0.0])
+    full = P.action_for_velocity(wanted, moving, press_down=False)
+    assert np.allclose(full, ((P.LAG_S + DT) * wanted - P.LAG_S * moving) / ACTION_SCALE)
+    assert np.array_equal(full, P.action_for_velocity(wanted, moving, False, lag_feedback=1.0))
+    # without feedback the target simply moves at the wanted velocity, whatever the end-effector does
+    assert np.allclose(P.action_for_velocity(wanted, moving, False, lag_feedback=0.0), DT * wanted / ACTION_SCALE)
+    half = P.action_for_velocity(wanted, moving, False, lag_feedback=0.5)
+    assert np.allclose(half, ((0.5 * P.LAG_S + DT) * wanted - 0.5 * P.LAG_S * moving) / ACTION_SCALE)
