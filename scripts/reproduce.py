@@ -1,6 +1,6 @@
 """Regenerate every published artefact from the committed results (CORL-style, one command).
 
-    python scripts/reproduce.py                 # tables, figures, leaderboard from results/
+    python scripts/reproduce.py                 # tables, figures, claims, leaderboard from results/
     python scripts/reproduce.py --run sweeps/scripted-reference.toml   # first (re)run sweeps
 
 Sweeps skip what is already complete, so ``--run`` after an interruption resumes.
@@ -26,6 +26,7 @@ def main(argv: list[str] | None = None) -> int:
             return code
     steps = [["table", "--results", args.results],
              ["plot", "--results", args.results],
+             ["claims", "--results", args.results],
              ["leaderboard", "--results", args.results, "--out", args.leaderboards]]
     for step in steps:
         code = command(step)

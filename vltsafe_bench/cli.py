@@ -18,6 +18,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "table": ("vltsafe_bench.eval.commands", "regenerate Table 1 from results/"),
     "plot": ("vltsafe_bench.eval.commands", "regenerate Fig. 3 and Fig. 4 from results/"),
     "leaderboard": ("vltsafe_bench.eval.commands", "regenerate leaderboards/ from results/"),
+    "claims": ("vltsafe_bench.eval.commands", "check the paper's claims on results/ (results/claims.md)"),
     "sweep": ("vltsafe_bench.eval.commands", "expand and run a sweep file"),
     "specify": ("vltsafe_bench.specifiers.commands", "choose constraint types and goal for a scene"),
 }

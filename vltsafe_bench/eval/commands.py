@@ -1,4 +1,4 @@
-"""The ``evaluate``, ``table``, ``plot``, ``leaderboard`` and ``sweep`` commands.
+"""The ``evaluate``, ``table``, ``plot``, ``leaderboard``, ``claims`` and ``sweep`` commands.
 
 ``main(argv)`` takes the command name first (``["evaluate", "--method", "scripted", ...]``), as
 ``vltsafe_bench.cli`` passes it. Errors a user can fix (unknown method, missing checkpoint,
@@ -14,7 +14,7 @@ from pathlib import Path
 
 __all__ = ["main"]
 
-COMMANDS = ("evaluate", "table", "plot", "leaderboard", "sweep")
+COMMANDS = ("evaluate", "table", "plot", "leaderboard", "claims", "sweep")
 
 
 def _evaluate_parser() -> argparse.ArgumentParser:
@@ -194,6 +194,21 @@ def _cmd_leaderboard(argv: list[str]) -> int:
     return 0
 
 
+def _cmd_claims(argv: list[str]) -> int:
+    from vltsafe_bench.eval.claims import write_claims
+
+    p = argparse.ArgumentParser(prog="vltsafe-bench claims",
+                                description="Check the paper's claims on results/ (writes <results>/claims.md).")
+    p.add_argument("--results", default="results")
+    p.add_argument("--out", help="output file (default <results>/claims.md)")
+    p.add_argument("--skip-invalid", action="store_true", help="leave unreadable evaluations out, naming each")
+    args = p.parse_args(argv)
+    invalid: list[str] | None = [] if args.skip_invalid else None
+    print(f"wrote {write_claims(args.results, args.out, invalid)}")
+    _report_skipped(invalid)
+    return 0
+
+
 def _cmd_sweep(argv: list[str]) -> int:
     from vltsafe_bench.eval.sweep import describe_runs, load_sweep, run_sweep
 
@@ -237,7 +252,7 @@ def _cmd_sweep(argv: list[str]) -> int:
 
 
 _HANDLERS = {"evaluate": _cmd_evaluate, "table": _cmd_table, "plot": _cmd_plot,
-             "leaderboard": _cmd_leaderboard, "sweep": _cmd_sweep}
+             "leaderboard": _cmd_leaderboard, "claims": _cmd_claims, "sweep": _cmd_sweep}
 
 
 def main(argv: list[str] | None = None) -> int:
