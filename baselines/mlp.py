@@ -10,7 +10,7 @@ because it was built for exactly 6 objects without padding).
   costs 25-40 ms: 3 M updates take about a day.
 - ``cpu``: demonstration-seeded (the recipe of ``vltsafe_bench.train.DEMO_SEEDED``, as for the
   transformers), full width, batch 128, one update per 2 env steps, 120 k env steps, actor and
-  critic learning rate 1e-4 (the paper's) decaying to 1e-5: about 50 minutes on 2 CPU cores.
+  critic learning rate 1e-4 (the paper's) decaying to 1e-5.
 - ``smoke``: a few hundred steps.
 
 Run: ``vltsafe-bench train --method mlp --preset cpu --out runs/mlp-cpu-s0 --seed 0``.

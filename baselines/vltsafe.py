@@ -12,24 +12,23 @@ Presets (``TrainConfig`` defaults are the paper's recipe, so each preset states 
   week: run it on a GPU (``device="auto"`` picks one).
 - ``cpu``: demonstration-seeded, under two hours on this project's 2-core CPU. The same
   networks with a transformer half as wide (128 -> 64 embedding, feed-forward 128), batch 64,
-  one update per 2 env steps, 60 k env steps (30 k updates), and the demonstration recipe
+  one update per 2 env steps, 75 k env steps (37.5 k updates), and the demonstration recipe
   ``vltsafe_bench.train.DEMO_SEEDED``, whose docstring gives each value and why:
 
-  1. 500 episodes of the privileged planner (the ``planner`` method) on training-range seeds,
-     collected into ``<out>/demonstrations/`` on two worker processes;
-  2. behaviour cloning of their successful episodes (8 k steps at lr 3e-4), then the critic
-     pre-trained with the reach-avoid backup under the cloned actor (4 k steps);
+  1. 1 500 episodes of the privileged planner with half lag feedback (smoother actions than
+     the ``planner`` method's, so easier to clone) on training-range seeds, collected into
+     ``<out>/demonstrations/`` on two worker processes;
+  2. behaviour cloning of their successful episodes (20 k steps at batch 256, lr 3e-4), then
+     the critic pre-trained with the reach-avoid backup under the cloned actor (3 k steps);
   3. DDPG with a quarter of every batch from the demonstrations, every visited state labelled
-     with the planner's action and the cloning error of all labelled rows in the actor's loss
-     (DAgger-style, next to a Q term normalised as in TD3+BC), a small penalty on the actor's
-     pre-tanh outputs against saturation, no random-action phase (the cloned actor explores,
-     with the usual 0.1 noise), and the paper's learning rate 1e-4 decaying to 1e-5;
+     with the demonstrator's action and the cloning error of all labelled rows in the actor's
+     loss (DAgger-style, next to a Q term normalised as in TD3+BC), a small penalty on the
+     actor's pre-tanh outputs against saturation, no random-action phase (the cloned actor
+     explores, with the usual 0.1 noise), and the paper's learning rate 1e-4 decaying to 1e-5;
   4. a check of 100 training-range episodes right after pre-training and every 15 k steps;
      ``best.zip`` is the best check.
 
-  Two runs side by side (one per core, one torch thread each) went at 28 env+learner steps/s
-  each and took 44-45 minutes, of which about 9 went to the demonstrations (5 min) and the
-  pre-training (4 min), and 5 to the five checks.
+  Measured run times are in the README's Status section.
 - ``smoke``: a few hundred steps, for tests and for checking an installation.
 
 Run: ``vltsafe-bench train --method vltsafe --preset cpu --out runs/vltsafe-cpu-s0 --seed 0``
