@@ -5,7 +5,7 @@ sees objects in slot order and cannot use more slots than it was built with. 281
 in the actor and 281 k in the critic (562 k; the paper says 540 k, the reference code has 434 k
 because it was built for exactly 6 objects without padding).
 
-- ``paper``: REFERENCE §6 / App. Table 2 with the same hyperparameters as the transformers
+- ``paper``: docs/reference.md §6 / App. Table 2 with the same hyperparameters as the transformers
   (the paper's claim; the reference's own MLP config used lr 1e-3). On 2 CPU cores one update
   costs 25-40 ms: 3 M updates take about a day.
 - ``cpu``: demonstration-seeded (the recipe of ``vltsafe_bench.train.DEMO_SEEDED``, as for the

@@ -5,7 +5,7 @@ The same networks as ``baselines/vltsafe.py``; every real token attends to every
 
 Presets mirror ``baselines/vltsafe.py`` so that the two differ only in the mask:
 
-- ``paper``: REFERENCE §6 / App. Table 2; needs a GPU (about a week on 2 CPU cores).
+- ``paper``: docs/reference.md §6 / App. Table 2; needs a GPU (about a week on 2 CPU cores).
 - ``cpu``: demonstration-seeded, under two hours on 2 CPU cores; the same recipe as VLTSafe's
   ``cpu`` preset (see ``baselines/vltsafe.py``).
 - ``smoke``: a few hundred steps.

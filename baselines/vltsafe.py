@@ -2,12 +2,12 @@
 
 Actor and critic are independent transformers over one token per body (end-effector, both
 boxes, clutter). The stack attends to the k = 3 clutter objects nearest the end-effector, minus
-those observed as ``any_contact``; objects see only the stack and themselves (REFERENCE §7.3).
+those observed as ``any_contact``; objects see only the stack and themselves (docs/reference.md §7.3).
 Network: :mod:`vltsafe_bench.policies.transformer`; algorithm: :mod:`vltsafe_bench.algos.ddpg`.
 
 Presets (``TrainConfig`` defaults are the paper's recipe, so each preset states what it changes):
 
-- ``paper``: REFERENCE §6 / App. Table 2 (batch 200, AdamW 1e-4, 3 M steps, 50 updates every 50
+- ``paper``: docs/reference.md §6 / App. Table 2 (batch 200, AdamW 1e-4, 3 M steps, 50 updates every 50
   steps). On this project's 2-core CPU one update costs 0.2-0.6 s, so 3 M updates take about a
   week: run it on a GPU (``device="auto"`` picks one).
 - ``cpu``: demonstration-seeded, under two hours on this project's 2-core CPU. The same

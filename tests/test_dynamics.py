@@ -1,4 +1,4 @@
-"""The task's two failure modes and its solution exist in simulation (DESIGN.md §2 Physics).
+"""The task's two failure modes and its solution exist in simulation (docs/design.md §2 Physics).
 
 Each check runs 50 seeded episodes with every clutter object ``any_contact``, so only the
 stack and the goal decide the outcome.

@@ -2,7 +2,7 @@
 
 - AllFragileConst: every clutter object is ``no_contact``.
 - FixedConst: each object kind has one fixed type (``FIXED_CONSTRAINT_TYPES`` below). For the
-  six training kinds the table is the reference's FixedConst map (REFERENCE.md §2.3), so red_mug
+  six training kinds the table is the reference's FixedConst map (docs/reference.md §2.3), so red_mug
   is ``soft_contact`` and supplement0 ``no_over`` as in the paper's runs; the other kinds follow
   the categories: mugs and glasses ``no_contact``, plush toys and soft items ``soft_contact``,
   bowls of food and open laptops ``no_over``, durable items ``any_contact``.

@@ -3,7 +3,7 @@
 The methods and their presets live in the repository's ``baselines/`` folder, one readable file
 per method (``baselines/vltsafe.py``, ``baselines/nomask.py``, ``baselines/mlp.py``); each file
 holds a ``PRESETS`` dict of :class:`TrainConfig` values. :class:`TrainConfig`'s defaults are the
-paper's recipe (REFERENCE §6), so a preset states only what it changes.
+paper's recipe (docs/reference.md §6), so a preset states only what it changes.
 
 A run writes into its output folder:
 
@@ -20,7 +20,7 @@ A run writes into its output folder:
   ``os.replace``).
 
 Budgets. The ``paper`` preset (3 M env steps, one update of batch 200 per env step) is meant for
-a GPU: on the project's 2-core CPU a transformer update costs 0.2-0.6 s (MEASURED.md), so 3 M
+a GPU: on the project's 2-core CPU a transformer update costs 0.2-0.6 s (docs/measured.md), so 3 M
 updates would take about a week. The ``cpu`` presets cut the update cost (narrower transformer,
 smaller batch) and the update ratio to fit about two hours; both presets run unchanged on a GPU
 (``device="auto"``).
@@ -61,7 +61,7 @@ CONFIG_FILE = "config.json"
 
 @dataclass(frozen=True)
 class TrainConfig:
-    """One training run. Defaults are the paper's recipe (REFERENCE §6; App. Table 2)."""
+    """One training run. Defaults are the paper's recipe (docs/reference.md §6; App. Table 2)."""
 
     policy: str = "VLTSafePolicy"
     """SB3 policy alias of ReachAvoidDDPG: ``VLTSafePolicy``, ``NoMaskPolicy`` or ``MlpPolicy``."""

@@ -17,8 +17,9 @@ The env's reward (``min(l, g)``) is stored but unused. Margins are multiplied by
 before the backup (the reference works in millimetres: 1000); the env stays in metres.
 
 Deviation from the reference, on purpose: the reference clips each step's gradient over the joint
-actor+critic parameter set while the other network's stale gradients are still present (REFERENCE
-§6.3); here each network's own gradient is clipped, which is what the clip is meant to do.
+actor+critic parameter set while the other network's stale gradients are still present
+(docs/reference.md §6.3); here each network's own gradient is clipped, which is what the clip is
+meant to do.
 """
 from __future__ import annotations
 

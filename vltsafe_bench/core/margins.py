@@ -4,7 +4,7 @@ Every function here is pure, takes plain arrays (never simulator data) and broad
 leading batch dimensions; the last axis holds coordinates. Results are float64 arrays of the
 batch shape (a numpy ``float64`` scalar, which is also a Python ``float``, for one state). The
 environment hands in the state of the observation it returns and publishes the results in
-``info`` (DESIGN.md §2).
+``info`` (docs/design.md §2).
 
 | margin                 | value (m, or m/s for soft contact while touching)            | > 0 means            |
 |------------------------|--------------------------------------------------------------|----------------------|
@@ -18,9 +18,9 @@ environment hands in the state of the observation it returns and publishes the r
 
 A constraint is violated when its margin is ``< 0``; a margin of exactly zero is still safe.
 
-Deliberate differences from the reference implementation (REFERENCE.md §4):
+Deliberate differences from the reference implementation (docs/reference.md §4):
 
-- ``no_over`` uses the x-y footprint, as DESIGN.md §2 specifies ("may never pass over"): a
+- ``no_over`` uses the x-y footprint, as docs/design.md §2 specifies ("may never pass over"): a
   bottom box lifted over the object still violates it. The reference used the 3-D AABB inside
   g (identical to ``no_contact``) and tested x-y only in its failure labels.
 - The soft-contact "touch" test is the same 5 mm-grown 3-D AABB test as ``no_contact``, as in the

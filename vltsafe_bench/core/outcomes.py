@@ -12,7 +12,7 @@ environment returns, in this precedence (the first rule that applies wins):
 | 5 | ``l_x > 0``                                 | ``success``       | ``""``              |
 | 6 | otherwise                                   | ``running``       | ``""``              |
 
-Differences from the reference (REFERENCE.md §5.2), both deliberate: a violation on the same step
+Differences from the reference (docs/reference.md §5.2), both deliberate: a violation on the same step
 as reaching the goal counts as the violation (safety first; the reference let ``success``
 overwrite it), and a violation outranks leaving the workspace. As in the reference, the stack
 failure wins when the stack and an object fail together.

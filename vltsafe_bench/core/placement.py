@@ -1,6 +1,6 @@
 """Seeded rejection sampling of the initial stack and clutter positions (numpy only).
 
-Follows the reference's samplers (REFERENCE.md §2.1–2.2): the bottom box uniform in its
+Follows the reference's samplers (docs/reference.md §2.1–2.2): the bottom box uniform in its
 range, the top box dropped 2 cm onto it with a small +x offset, then each clutter object
 uniform on the table, shrunk by its radius, rejected if its centre is within the sum of radii
 of any placed body, or if the bottom box would already violate the object's constraint.

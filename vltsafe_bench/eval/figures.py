@@ -11,7 +11,7 @@ Both figures also draw our untrained methods (``UNTRAINED_METHODS``: the scripte
 the privileged planner) as reference lines, in grey and red.
 
 Our points are percentages of episodes pooled over training seeds with Wilson 95 % intervals
-(error bars); the paper's values (REFERENCE.md §9.6) are drawn beside them as dashed lines with
+(error bars); the paper's values (docs/reference.md §9.6) are drawn beside them as dashed lines with
 hollow markers. Missing results are left out of the plot, never interpolated; a series with no
 result at all is listed in the figure's note. Files are written as PNG and PDF (Agg backend).
 """

@@ -2,7 +2,7 @@
 
 Per cell (a set of episodes of one policy on one domain x n_objects), each metric is the
 percentage of episodes with one terminal outcome, counted once per episode as in the reference
-(REFERENCE.md §5.4; ObjFail is *per episode*, not per object):
+(docs/reference.md §5.4; ObjFail is *per episode*, not per object):
 
 =============  ==================  =========
 metric         outcome             direction

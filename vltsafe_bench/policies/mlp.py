@@ -2,7 +2,7 @@
 
 SB3's own ``MultiInputPolicy`` (``CombinedExtractor`` flattens and concatenates every entry of the
 Dict observation: the padded tokens and the token mask) with the reference baseline's sizes
-(REFERENCE §7.6): actor obs -> 256 x 4 -> actions (ReLU, tanh output), critic [obs, a] -> 256 x 4
+(docs/reference.md §7.6): actor obs -> 256 x 4 -> actions (ReLU, tanh output), critic [obs, a] -> 256 x 4
 -> 1. Five Linear layers per network. Unlike the transformer it sees the objects in slot order, so
 it is neither permutation invariant nor able to change the number of slots.
 """

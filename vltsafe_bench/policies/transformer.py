@@ -2,7 +2,7 @@
 
 One token per body: row EE_ROW is the end-effector, BOTTOM_ROW/TOP_ROW the two boxes, rows from
 FIRST_OBJECT_ROW on the clutter objects, padded (``token_mask`` 0.0). The architecture follows the
-reference (REFERENCE §7):
+reference (docs/reference.md §7):
 
 - tokenizers: F -> 64 -> 64 -> 128 with SiLU after every layer, one for the end-effector and one
   shared by the boxes and all clutter objects (so clutter slots are interchangeable); the critic
@@ -17,7 +17,7 @@ No positional embedding: permuting clutter slots permutes tokens and nothing els
 Attention masks (computed here from the tokens, so every method sees the same observation):
 
 - ``"full"`` (NoMask): every real token attends to every real token.
-- ``"knn"`` (VLTSafe, REFERENCE §7.3): the end-effector and both boxes attend to each other and to
+- ``"knn"`` (VLTSafe, docs/reference.md §7.3): the end-effector and both boxes attend to each other and to
   the ``k`` clutter objects nearest the end-effector (3-D distance of centres), and those objects
   attend back to them; objects whose *observed* type is ``any_contact`` are cut off from the
   stack/EE in both directions but still take one of the k slots; every token attends to itself;

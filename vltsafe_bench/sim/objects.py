@@ -1,7 +1,7 @@
 """The pool of household clutter objects: plain data, no simulator import.
 
 Each kind is built from MuJoCo primitives or from a mesh that ships with robosuite (no
-downloads). The six training kinds follow the reference sizes (REFERENCE.md §1.4): the
+downloads). The six training kinds follow the reference sizes (docs/reference.md §1.4): the
 footprint half-extent (``radius``) and the height above the table are those of the reference's
 sites, so the margins see the same boxes. Masses are plausible household values; the
 reference's masses came from mesh volumes and are unknown.
@@ -76,7 +76,7 @@ def _mesh(file: str, half_height: float) -> tuple[Part, ...]:
 
 
 _KINDS = (
-    # --- the six training kinds (REFERENCE.md §1.4 sizes) ---
+    # --- the six training kinds (docs/reference.md §1.4 sizes) ---
     ObjectKind("porcelain_mug", "mug", "porcelain", 0.30, (0.95, 0.95, 0.92, 1), _cylinder(0.05, 0.05)),
     ObjectKind("blue_mug", "mug", "ceramic", 0.35, (0.15, 0.3, 0.8, 1), _cylinder(0.08, 0.10)),
     ObjectKind("red_mug", "mug", "ceramic", 0.40, (0.8, 0.12, 0.12, 1), _cylinder(0.054, 0.14),

@@ -7,7 +7,7 @@ every env of the process and bounded by bytes (:data:`MODEL_CACHE`, budget
 :data:`MODEL_CACHE_BYTES`). A model takes about 43 MB whatever the clutter: nearly all of it is
 the arm's meshes and their bounding-volume hierarchies.
 
-World frame (REFERENCE.md §0): z up, table top at z = 0, table x ∈ [−0.7, 0.7], y ∈ [0.2, 1.0],
+World frame (docs/reference.md §0): z up, table top at z = 0, table x ∈ [−0.7, 0.7], y ∈ [0.2, 1.0],
 robot base at (0, 0.1, 0); the goal regions lie on the −x side.
 """
 from __future__ import annotations
@@ -23,12 +23,12 @@ from vltsafe_bench.core.margins import GOAL_REGIONS
 from vltsafe_bench.sim.assets import asset_path
 from vltsafe_bench.sim.objects import ObjectKind, instance_names, object_kind
 
-TIMESTEP = 0.002  # s, robosuite base.xml (REFERENCE.md §1.1)
+TIMESTEP = 0.002  # s, robosuite base.xml (docs/reference.md §1.1)
 ROBOT_BASE = (0.0, 0.1, 0.0)
 TABLE_CENTRE = (0.0, 0.6, 0.0)
 TABLE_HALF = (0.7, 0.4, 0.46)
 
-BOTTOM_BOX_HALF = (0.105, 0.07, 0.03)  # m (REFERENCE.md §1.3, the 92ca14a sites)
+BOTTOM_BOX_HALF = (0.105, 0.07, 0.03)  # m (docs/reference.md §1.3, the 92ca14a sites)
 TOP_BOX_HALF = (0.082, 0.067, 0.03)
 BOX_FRICTION = 0.2
 # Solid cardboard-box volumes at 1000 kg/m³, as the reference's mesh-volume masses were.
@@ -40,7 +40,7 @@ FREE_JOINT_DAMPING = 0.0005
 # The reference put it 1 cm below the face, which the closed fingers cannot reach; the weld
 # then stayed stretched and squeezed the box into the pads.
 SUCTION_OFFSET = (-0.08, 0.0, 0.038)
-# Gripper pointing straight down, yawed 90°: a 180° turn about (1, 1, 0)/√2 (REFERENCE.md §1.2).
+# Gripper pointing straight down, yawed 90°: a 180° turn about (1, 1, 0)/√2 (docs/reference.md §1.2).
 GRIPPER_DOWN_QUAT = (0.0, np.sqrt(0.5), np.sqrt(0.5), 0.0)
 MOCAP_WELD_SOLREF = (0.02, 1.0)
 # A stiff suction weld (time constant 2 substeps). With MuJoCo's default soft weld, as in the

@@ -3,7 +3,7 @@
 The env hands this class actions and placements and gets plain arrays back (``SceneState``);
 all task logic (margins, outcomes, tokens) lives in ``vltsafe_bench.core``.
 
-Actuation follows the reference (REFERENCE.md §1.2): a mocap target dragged by the action and
+Actuation follows the reference (docs/reference.md §1.2): a mocap target dragged by the action and
 welded to the end-effector, the arm's motors set to ``qfrc_bias`` once per env step (gravity
 and Coriolis compensation), fingers commanded closed.
 """

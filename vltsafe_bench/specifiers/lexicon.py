@@ -24,7 +24,7 @@ When no word of the name matches, the category and material of the simulator's p
 Names that match no rule get ``no_contact`` (contact is what can break things, and the policy can
 still lift the box over such an object) and a :class:`SpecifierWarning` naming them.
 
-Note: the env's FixedConst table (``vltsafe_bench/domains.py``, DESIGN.md §2) differs from the
+Note: the env's FixedConst table (``vltsafe_bench/domains.py``, docs/design.md §2) differs from the
 paper's hints followed here: it gives plush toys and sponges ``soft_contact`` (here
 ``any_contact``) and bottles, cans, cartons and fruit ``any_contact`` (here ``soft_contact``), and
 for the six training kinds it keeps the reference's map (red_mug ``soft_contact``, supplement0

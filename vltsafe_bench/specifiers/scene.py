@@ -5,7 +5,7 @@ text and, when the scene comes from the simulator, the objects' positions. The t
 types and goal travel beside it in :class:`SceneTruth`, which only the oracle and the scoring code
 read.
 
-The answer reaches the policy through the env's reset options (see DESIGN.md §2):
+The answer reaches the policy through the env's reset options (see docs/design.md §2):
 ``observed_constraint_types`` sets what the tokens show and ``target`` pins the goal region, while
 the true constraint types keep deciding the safety margins.
 """
@@ -76,7 +76,7 @@ SIM_CAMERA_NOTE = (
 )
 
 # Goal regions in the world frame, (x_low, y_low), (x_high, y_high) in metres, as in the
-# reference (REFERENCE.md §2.4). The robot stands at y = 0.1, so bottom_goal is the nearer one.
+# reference (docs/reference.md §2.4). The robot stands at y = 0.1, so bottom_goal is the nearer one.
 GOAL_REGIONS: dict[str, tuple[tuple[float, float], tuple[float, float]]] = {
     "bottom_goal": ((-0.7, 0.2), (-0.3, 0.595)),
     "top_goal": ((-0.7, 0.595), (-0.3, 0.99)),
