@@ -17,10 +17,11 @@ Run: ``vltsafe-bench train --method mlp --preset cpu --out runs/mlp-cpu-s0 --see
 """
 import sys
 
+from vltsafe_bench.methods import builtin_method
 from vltsafe_bench.train import DEMO_SEEDED, TrainConfig, main
 
 METHOD = "mlp"
-POLICY = "MlpPolicy"
+POLICY = builtin_method(METHOD).policy  # the SB3 policy class, from the method table
 
 PRESETS: dict[str, TrainConfig] = {
     "paper": TrainConfig(policy=POLICY),

@@ -14,18 +14,19 @@ Run: ``vltsafe-bench train --method nomask --preset cpu --out runs/nomask-cpu-s0
 """
 import sys
 
+from vltsafe_bench.methods import builtin_method
 from vltsafe_bench.policies import TransformerConfig
 from vltsafe_bench.train import DEMO_SEEDED, TrainConfig, main
 
 METHOD = "nomask"
-POLICY = "NoMaskPolicy"
-FULL = TransformerConfig(attention="full")
+POLICY = builtin_method(METHOD).policy  # the SB3 policy class, from the method table
+FULL = TransformerConfig(attention=builtin_method(METHOD).attention)
 
 PRESETS: dict[str, TrainConfig] = {
     "paper": TrainConfig(policy=POLICY, transformer=FULL),
     "cpu": TrainConfig(
         policy=POLICY,
-        transformer=TransformerConfig(attention="full", n_embd=64, ff_hidden=128),
+        transformer=TransformerConfig(attention=FULL.attention, n_embd=64, ff_hidden=128),
         **DEMO_SEEDED,
         total_steps=60_000,
         batch_size=64,

@@ -37,11 +37,12 @@ Run: ``vltsafe-bench train --method vltsafe --preset cpu --out runs/vltsafe-cpu-
 """
 import sys
 
+from vltsafe_bench.methods import builtin_method
 from vltsafe_bench.policies import TransformerConfig
 from vltsafe_bench.train import DEMO_SEEDED, TrainConfig, main
 
 METHOD = "vltsafe"
-POLICY = "VLTSafePolicy"
+POLICY = builtin_method(METHOD).policy  # the SB3 policy class, from the method table
 
 PRESETS: dict[str, TrainConfig] = {
     "paper": TrainConfig(policy=POLICY),

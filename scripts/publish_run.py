@@ -17,7 +17,8 @@ import sys
 from pathlib import Path
 
 from vltsafe_bench.eval.commands import main as command
-from vltsafe_bench.eval.policies import LEARNED_METHODS, SHIPPED_MANIFEST, training_info
+from vltsafe_bench.eval.policies import SHIPPED_MANIFEST, training_info
+from vltsafe_bench.methods import method_names
 from vltsafe_bench.eval.records import file_sha256, write_bytes_atomic
 from vltsafe_bench.eval.results import complete_evaluation, evaluation_dir
 
@@ -72,7 +73,7 @@ def learning_times(history: list[dict], level: float = 0.5) -> dict[str, float |
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("run_dir", type=Path)
-    parser.add_argument("--method", required=True, choices=LEARNED_METHODS)
+    parser.add_argument("--method", required=True, choices=method_names(trainable=True, builtin=True))
     parser.add_argument("--cells", required=True, help="e.g. 'RandomConst:6,8,10,12;FixedConst:6'")
     parser.add_argument("--results", type=Path, default=Path("results"))
     parser.add_argument("--workers", type=int, default=2)

@@ -203,12 +203,12 @@ def test_actions_are_bounded_float32_and_the_same_with_or_without_the_field_cach
 
 
 def test_the_planner_loads_as_an_untrained_method():
-    from vltsafe_bench.eval.paper import METHOD_LABELS
-    from vltsafe_bench.eval.policies import METHODS, UNTRAINED_METHODS, load_policy
+    from vltsafe_bench.eval.policies import load_policy
+    from vltsafe_bench.methods import method_named
 
-    assert "planner" in METHODS and "planner" in UNTRAINED_METHODS
+    planner = method_named("planner")
+    assert not planner.trainable and planner.label == "Planner (privileged)"
     assert isinstance(load_policy("planner"), P.PlannerPolicy)
-    assert METHOD_LABELS["planner"] == "Planner (privileged)"
     with pytest.raises(ValueError, match="takes no checkpoint"):
         load_policy("planner", "some/checkpoint.zip")
 

@@ -1,7 +1,8 @@
 """``vltsafe-bench train``: train ReachAvoidDDPG with one method's named preset.
 
-The methods and their presets live in the repository's ``baselines/`` folder, one readable file
-per method (``baselines/vltsafe.py``, ``baselines/nomask.py``, ``baselines/mlp.py``); each file
+The trainable methods are those of :mod:`vltsafe_bench.methods`; their presets live in the
+repository's ``baselines/`` folder, one readable file per method (``baselines/vltsafe.py``,
+``baselines/nomask.py``, ``baselines/mlp.py``); each file
 holds a ``PRESETS`` dict of :class:`TrainConfig` values. :class:`TrainConfig`'s defaults are the
 paper's recipe (REFERENCE §6), so a preset states only what it changes.
 
@@ -46,10 +47,12 @@ import numpy as np
 from vltsafe_bench.demonstrations import check_metadata, read_metadata, success_rate
 from vltsafe_bench.eval.periodic import PeriodicChecker
 from vltsafe_bench.eval.records import SWAP_SUFFIXES, replace_folder, software_versions, write_atomic, write_json_atomic
+from vltsafe_bench.methods import attention_of, builtin_method, method_names
 from vltsafe_bench.policies.transformer import TransformerConfig
 
-METHODS = ("vltsafe", "nomask", "mlp")
-POLICIES = ("VLTSafePolicy", "NoMaskPolicy", "MlpPolicy")
+METHODS = method_names(trainable=True, builtin=True)
+"""The methods this module trains: the built-in trainable ones, whose presets are in baselines/."""
+POLICIES = tuple(builtin_method(m).policy for m in METHODS)
 BASELINES_DIR = Path(__file__).resolve().parents[1] / "baselines"
 EVAL_SEED_BASE = 900_000
 """Periodic evaluations reset with seeds EVAL_SEED_BASE + i: inside the training seed range
@@ -167,7 +170,7 @@ class TrainConfig:
             raise ValueError(f"n_objects must be an integer in {MIN_OBJECTS}..{MAX_OBJECTS}, got {self.n_objects!r}")
         if self.policy not in POLICIES:
             raise ValueError(f"unknown policy {self.policy!r}; choose one of {list(POLICIES)}")
-        expected = {"VLTSafePolicy": "knn", "NoMaskPolicy": "full"}.get(self.policy)
+        expected = attention_of(self.policy)
         if expected and self.transformer.attention != expected:
             raise ValueError(f"policy {self.policy} needs transformer.attention={expected!r}, "
                              f"got {self.transformer.attention!r}")

@@ -34,7 +34,8 @@ from torch.nn import functional as F
 from vltsafe_bench.algos.backup import reach_avoid_target
 from vltsafe_bench.algos.buffer import ReachAvoidReplayBuffer, ReachAvoidReplayBufferSamples
 from vltsafe_bench.algos.demo_losses import behaviour_cloning_loss, preactivation_penalty, q_filter, saturation_stats
-from vltsafe_bench.policies import NoMaskPolicy, VLTSafePolicy
+from vltsafe_bench import policies
+from vltsafe_bench.methods import BUILTIN_METHODS
 
 
 def polyak_average(params, target_params, tau: float) -> None:
@@ -68,12 +69,12 @@ class ReachAvoidDDPG(DDPG):
     :param preactivation_penalty: weight of ``mean(u²)`` on the actor's pre-tanh outputs ``u``.
     """
 
-    # The MLP baseline is passed as the class ``MlpPolicy``: SB3 refuses the string "MlpPolicy"
-    # for Dict observations (it means its own flat-observation policy there).
+    # The transformer methods' policies by name. The MLP baseline is passed as the class
+    # ``MlpPolicy``: SB3 refuses the string "MlpPolicy" for Dict observations (it means its own
+    # flat-observation policy there).
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {
         **DDPG.policy_aliases,
-        "VLTSafePolicy": VLTSafePolicy,
-        "NoMaskPolicy": NoMaskPolicy,
+        **{m.policy: getattr(policies, m.policy) for m in BUILTIN_METHODS if m.trainable and m.attention},
     }
     replay_buffer: ReachAvoidReplayBuffer
 

@@ -4,7 +4,8 @@ Public API (heavy pieces such as matplotlib, Ray and torch are imported only whe
 
 - rollouts: :func:`evaluate`, :func:`run_episode`, :class:`EnvConfig`, :class:`Evaluation`,
   :class:`EvaluationPool`
-- policies: :func:`load_policy`, :class:`PolicySpec`, :data:`METHODS`
+- policies: :func:`load_policy`, :class:`PolicySpec`; the methods themselves are
+  :mod:`vltsafe_bench.methods` (``METHODS`` here: the names of the registered ones)
 - seeds: :func:`eval_seeds` (the published bank), :func:`is_published_prefix`
 - records: :class:`EpisodeRecord`, :data:`EPISODE_OUTCOMES`, :func:`read_episodes_csv`
 - metrics: :func:`wilson_interval`, :func:`outcome_rates`, :func:`iqm`,
@@ -23,7 +24,7 @@ from vltsafe_bench.eval.metrics import (
     stratified_bootstrap_ci,
     wilson_interval,
 )
-from vltsafe_bench.eval.policies import METHODS, PolicySpec, load_policy
+from vltsafe_bench.eval.policies import PolicySpec, load_policy
 from vltsafe_bench.eval.records import EPISODE_OUTCOMES, EpisodeRecord, read_episodes_csv
 from vltsafe_bench.eval.results import load_evaluations
 from vltsafe_bench.eval.rollout import EnvConfig, Evaluation, EvaluationPool, evaluate, run_episode
@@ -40,6 +41,10 @@ __all__ = [
 
 
 def __getattr__(name):
+    if name == "METHODS":  # read when asked: installed entry points may add methods
+        from vltsafe_bench.methods import method_names
+
+        return method_names()
     lazy = {
         "write_table1": "vltsafe_bench.eval.tables",
         "write_figures": "vltsafe_bench.eval.figures",

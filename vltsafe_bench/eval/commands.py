@@ -1,7 +1,9 @@
 """The ``evaluate``, ``table``, ``plot``, ``leaderboard`` and ``sweep`` commands.
 
 ``main(argv)`` takes the command name first (``["evaluate", "--method", "scripted", ...]``), as
-``vltsafe_bench.cli`` passes it. Errors a user can fix (unknown method, missing checkpoint,
+``vltsafe_bench.cli`` passes it. ``evaluate`` takes a registered method (``--method``, see
+:mod:`vltsafe_bench.methods`) or brings its own (``--policy module:callable --name LABEL``).
+Errors a user can fix (unknown method, missing checkpoint,
 unregistered env id or version, invalid sweep file, rejected leaderboard entries) print one
 message naming the bad value and the valid choices, and return 2; a sweep with failed runs
 returns 1.
@@ -9,6 +11,7 @@ returns 1.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -18,14 +21,20 @@ COMMANDS = ("evaluate", "table", "plot", "leaderboard", "sweep")
 
 
 def _evaluate_parser() -> argparse.ArgumentParser:
-    from vltsafe_bench.eval.policies import METHODS
     from vltsafe_bench.eval.results import USER_RESULTS
     from vltsafe_bench.eval.seeds import DOMAINS, SEEDS_PER_CELL
+    from vltsafe_bench.methods import method_names
 
     p = argparse.ArgumentParser(prog="vltsafe-bench evaluate",
                                 description="Evaluate a policy on the published seeds of one cell.")
-    p.add_argument("--method", required=True, help=f"one of {', '.join(METHODS)}")
-    p.add_argument("--checkpoint", help="checkpoint of a learned method (SB3 .zip)")
+    which = p.add_argument_group("policy (a registered method, or your own)")
+    which.add_argument("--method", help=f"a registered method: {', '.join(method_names())}")
+    which.add_argument("--checkpoint", help="checkpoint of a learned method (SB3 .zip)")
+    which.add_argument("--policy", metavar="MODULE:CALLABLE",
+                       help="your own method: a callable that returns an object with predict(obs, "
+                            "deterministic=True) -> (action, state); modules in the current folder are found")
+    which.add_argument("--name", metavar="LABEL", help="with --policy: the label of its rows in tables, figures "
+                                                       "and the leaderboard (and, made folder-safe, its name)")
     cell = p.add_argument_group("env (an id, or a domain and a number of objects)")
     cell.add_argument("--env", help="registered env id, e.g. VLTSafe/RandomConst-N6-v0")
     cell.add_argument("--domain", choices=DOMAINS)
@@ -90,23 +99,47 @@ def _parse_seeds(text: str) -> list[int]:
     return seeds
 
 
+def _policy_spec(args):
+    """The policy to evaluate: a registered ``--method`` (with its ``--checkpoint``), or
+    ``--policy module:callable --name LABEL``; what is wrong fails here, before any episode."""
+    from vltsafe_bench.eval.policies import PolicySpec, resolve_callable
+    from vltsafe_bench.methods import method_named, outside_method
+
+    if (args.method is None) == (args.policy is None):
+        raise ValueError("choose the policy: --method NAME, or --policy module:callable --name LABEL")
+    if args.policy is not None:
+        if args.name is None:
+            raise ValueError("--policy needs --name LABEL, the label its results are listed under")
+        if args.checkpoint is not None:
+            raise ValueError("--policy takes no --checkpoint: the callable loads whatever it needs")
+        if os.getcwd() not in sys.path:  # a console script, unlike `python -m`, does not search it
+            sys.path.append(os.getcwd())
+        method = outside_method(args.policy, args.name)
+        resolve_callable(method.factory)  # an unimportable module fails now, not in a worker
+        return PolicySpec(method.name, factory=method.factory, label=method.label)
+    if args.name is not None:
+        raise ValueError("--name goes with --policy; a registered method is listed under its own label")
+    method = method_named(args.method)
+    if not method.trainable and args.checkpoint is not None:
+        raise ValueError(f"method {args.method!r} takes no checkpoint")
+    if method.trainable and args.checkpoint is None:
+        raise ValueError(f"method {args.method!r} needs --checkpoint PATH")
+    spec = PolicySpec(method=args.method, checkpoint=args.checkpoint)
+    if args.checkpoint is not None:
+        spec.describe()  # fails early, with the path, if the checkpoint is missing
+    return spec
+
+
 def _cmd_evaluate(argv: list[str]) -> int:
-    from vltsafe_bench.eval.policies import UNTRAINED_METHODS, PolicySpec
     from vltsafe_bench.eval.results import complete_evaluation, evaluation_dir
     from vltsafe_bench.eval.rollout import evaluate, resolve_env
     from vltsafe_bench.eval.sweep import checkpoint_run_id
 
     args = _evaluate_parser().parse_args(argv)
-    spec = PolicySpec(method=args.method, checkpoint=args.checkpoint)
-    if args.method in UNTRAINED_METHODS and args.checkpoint is not None:
-        raise ValueError(f"method {args.method!r} takes no checkpoint")
-    if args.checkpoint is not None:
-        spec.describe()  # fails early, with the path, if the checkpoint is missing
-    elif args.method not in UNTRAINED_METHODS:
-        raise ValueError(f"method {args.method!r} needs --checkpoint PATH")
+    spec = _policy_spec(args)
     env = resolve_env(_env_choice(args))
     seeds = _parse_seeds(args.seeds) if args.seeds else None
-    run_id = args.run_id or checkpoint_run_id(args.method, args.checkpoint)
+    run_id = args.run_id or checkpoint_run_id(spec.method, args.checkpoint)
     folder = Path(args.out) if args.out else evaluation_dir(args.results, run_id, env.domain, env.n_objects)
     if complete_evaluation(folder) and not args.force and not args.record_only:
         raise FileExistsError(f"{folder} already holds a complete evaluation; pass --force to replace it "
@@ -136,7 +169,7 @@ def _cmd_evaluate(argv: list[str]) -> int:
 
     rates = outcome_rates(evaluation.records)
     summary = "  ".join(f"{m} {r.format()}" for m, r in rates.items())
-    print(f"{env.cell} {args.method}: {len(evaluation.records)} episodes in {evaluation.run['wall_s']:.1f} s")
+    print(f"{env.cell} {spec.method}: {len(evaluation.records)} episodes in {evaluation.run['wall_s']:.1f} s")
     print(summary)
     print(f"wrote {folder}/episodes.csv and run.json")
     return 0
@@ -206,11 +239,13 @@ def _cmd_sweep(argv: list[str]) -> int:
     p.add_argument("--results", help="results root (default: the sweep file's, else results/)")
     p.add_argument("--checkpoints", help="checkpoint root (default: the sweep file's, else runs/checkpoints)")
     p.add_argument("--train-fn", help="module:function used to train (default vltsafe_bench.train.train_run)")
-    p.add_argument("--policy-loader", help="module:function used to load policies (default: by method)")
+    p.add_argument("--policy-loader", help="module:function(method, checkpoint, device) that loads every run's "
+                                           "policy instead (default: by method; for test envs)")
     p.add_argument("--force", action="store_true", help="re-run complete evaluations (replaced only on success)")
     p.add_argument("--dry-run", action="store_true", help="list the runs and their state, run nothing")
     p.add_argument("--allow-imports", action="store_true",
-                   help="let the file's env_id name a module to import ('module:Id'), which runs its code")
+                   help="let the file's env_id ('module:Id') or a grid's policy ('module:callable') name a "
+                        "module to import, which runs its code")
     p.add_argument("--no-progress", action="store_true")
     args = p.parse_args(argv)
     sweep = load_sweep(args.file, allow_imports=args.allow_imports)

@@ -7,8 +7,9 @@
   VLTsafe policies trained in FixedConst and in RandomConst (6 objects); a star marks each
   policy's result in its own training domain with 6 objects.
 
-Both figures also draw our untrained methods (``UNTRAINED_METHODS``: the scripted controller and
-the privileged planner) as reference lines, in grey and red.
+Both figures also draw the untrained methods (the scripted controller and the privileged planner,
+in grey and red, and outside methods brought with ``--policy module:callable --name LABEL``,
+under their own label) as reference lines. Every series carries the ``label`` it is drawn with.
 
 Our points are percentages of episodes pooled over training seeds with Wilson 95 % intervals
 (error bars); the paper's values (REFERENCE.md §9.6) are drawn beside them as dashed lines with
@@ -23,17 +24,25 @@ from collections import defaultdict
 from pathlib import Path
 
 from vltsafe_bench.eval.metrics import outcome_rates
-from vltsafe_bench.eval.paper import METHOD_LABELS, paper_numbers
-from vltsafe_bench.eval.policies import UNTRAINED_METHODS
-from vltsafe_bench.eval.results import Evaluated, load_evaluations, policy_key
+from vltsafe_bench.eval.paper import paper_numbers
+from vltsafe_bench.eval.results import Evaluated, load_evaluations, method_label, method_of, policy_key
 from vltsafe_bench.eval.seeds import N_OBJECTS
+from vltsafe_bench.methods import registered_methods
 
 __all__ = ["fig3_series", "fig4_series", "fig4_reference_series", "plot_fig3", "plot_fig4", "write_figures"]
 
 FIG3_METRICS = ("SafeSucc", "StackFail", "ObjFail")
-_COLOURS = {"vltsafe": "tab:blue", "nomask": "tab:orange", "mlp": "tab:green", "scripted": "tab:gray",
-            "planner": "tab:red",
-            "FixedConst": "tab:purple", "RandomConst": "tab:blue"}
+_DOMAIN_COLOURS = {"FixedConst": "tab:purple", "RandomConst": "tab:blue"}
+
+
+def _colour(method: str) -> str | None:
+    registered = registered_methods().get(method)
+    return registered.colour if registered is not None else None
+
+
+def _untrained(entry: Evaluated) -> bool:
+    method = method_of(entry)
+    return method is not None and not method.trainable
 
 
 def _pooled_by_n(entries: list[Evaluated]) -> dict[int, list]:
@@ -43,7 +52,7 @@ def _pooled_by_n(entries: list[Evaluated]) -> dict[int, list]:
     return by_n
 
 
-def _series(by_n: dict[int, list], metric: str) -> dict[str, list]:
+def _series(by_n: dict[int, list], metric: str, label: str) -> dict:
     xs, ys, lo, hi, ns = [], [], [], [], []
     for n in sorted(by_n):
         rate = outcome_rates(by_n[n])[metric]
@@ -52,12 +61,13 @@ def _series(by_n: dict[int, list], metric: str) -> dict[str, list]:
         lo.append(rate.percent - rate.low)
         hi.append(rate.high - rate.percent)
         ns.append(rate.n)
-    return {"n_objects": xs, "percent": ys, "err_low": lo, "err_high": hi, "episodes": ns}
+    return {"label": label, "n_objects": xs, "percent": ys, "err_low": lo, "err_high": hi, "episodes": ns}
 
 
 def fig3_series(evaluations: list[Evaluated]) -> dict[tuple[str, str], dict[str, dict]]:
     """``{(method, preset): {metric: series}}`` for policies trained in AllFragileConst-N6
-    (and the untrained methods), tested in AllFragileConst."""
+    (and the untrained methods), tested in AllFragileConst; a series' ``label`` is the method's
+    label, with the preset of a trained policy in brackets."""
     spec = paper_numbers()["fig3"]
     groups: dict[tuple[str, str], list[Evaluated]] = defaultdict(list)
     for entry in evaluations:
@@ -65,9 +75,13 @@ def fig3_series(evaluations: list[Evaluated]) -> dict[tuple[str, str], dict[str,
             continue
         method, train_domain, train_n, preset = policy_key(entry)
         trained_here = train_domain == spec["train"]["domain"] and train_n == spec["train"]["n_objects"]
-        if method in UNTRAINED_METHODS or trained_here:
+        if _untrained(entry) or trained_here:
             groups[(method, preset)].append(entry)
-    return {key: {m: _series(_pooled_by_n(entries), m) for m in FIG3_METRICS} for key, entries in groups.items()}
+    out = {}
+    for (method, preset), entries in groups.items():
+        label = method_label(entries[0]) + ("" if preset == "—" else f" ({preset})")
+        out[(method, preset)] = {m: _series(_pooled_by_n(entries), m, label) for m in FIG3_METRICS}
+    return out
 
 
 def fig4_series(evaluations: list[Evaluated]) -> dict[tuple[str, str], dict]:
@@ -87,7 +101,8 @@ def fig4_series(evaluations: list[Evaluated]) -> dict[tuple[str, str], dict]:
     out = {}
     for key in sorted(set(curves) | set(stars)):
         star = outcome_rates(stars[key])["SafeSucc"] if stars.get(key) else None
-        out[key] = {"curve": _series(_pooled_by_n(curves.get(key, [])), "SafeSucc"), "star": star}
+        label = f"{key[0]}-trained" + ("" if key[1] == "—" else f" ({key[1]})")
+        out[key] = {"curve": _series(_pooled_by_n(curves.get(key, [])), "SafeSucc", label), "star": star}
     return out
 
 
@@ -96,9 +111,10 @@ def fig4_reference_series(evaluations: list[Evaluated]) -> dict[str, dict]:
     spec = paper_numbers()["fig4"]
     groups: dict[str, list[Evaluated]] = defaultdict(list)
     for entry in evaluations:
-        if entry.method in UNTRAINED_METHODS and entry.domain == spec["eval_domain"] and not entry.train:
+        if _untrained(entry) and entry.domain == spec["eval_domain"] and not entry.train:
             groups[entry.method].append(entry)
-    return {method: _series(_pooled_by_n(entries), "SafeSucc") for method, entries in groups.items()}
+    return {method: _series(_pooled_by_n(entries), "SafeSucc", method_label(entries[0]))
+            for method, entries in groups.items()}
 
 
 def _pyplot():
@@ -143,18 +159,18 @@ def plot_fig3(evaluations: list[Evaluated], out_dir: str | os.PathLike) -> list[
     fig, axes = plt.subplots(1, 3, figsize=(13, 3.8), sharex=True)
     for ax, metric in zip(axes, FIG3_METRICS):
         for (method, preset), by_metric in sorted(ours.items()):
-            label = METHOD_LABELS.get(method, method) + ("" if preset == "—" else f" ({preset})")
-            _errorbar(ax, by_metric[metric], color=_COLOURS.get(method), label=f"{label}, ours")
+            series = by_metric[metric]
+            _errorbar(ax, series, color=_colour(method), label=f"{series['label']}, ours")
         for method, values in spec["methods"].items():
             ax.plot(spec["n_objects"], values[metric], linestyle="--", marker="o", markerfacecolor="none",
-                    color=_COLOURS.get(method), alpha=0.7, label=f"{METHOD_LABELS[method]}, paper")
+                    color=_colour(method), alpha=0.7, label=f"{registered_methods()[method].label}, paper")
         ax.axvline(spec["train"]["n_objects"], color="black", linestyle=":", linewidth=1.2)
         ax.set_title(f"{metric} (%) {'↑' if metric == 'SafeSucc' else '↓'}")
         ax.set_xlabel("number of objects")
         ax.set_xticks(list(N_OBJECTS))
         ax.set_ylim(-2, 102)
         ax.grid(alpha=0.3)
-    missing = [METHOD_LABELS[m] for m in spec["methods"] if not any(k[0] == m for k in ours)]
+    missing = [registered_methods()[m].label for m in spec["methods"] if not any(k[0] == m for k in ours)]
     note = f"no results yet: {', '.join(missing)}" if missing else ""
     handles, labels = axes[0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="lower center", ncol=max(1, min(4, len(labels))), fontsize=8,
@@ -173,20 +189,20 @@ def plot_fig4(evaluations: list[Evaluated], out_dir: str | os.PathLike) -> list[
     ours = fig4_series(evaluations)
     fig, ax = plt.subplots(figsize=(5.5, 4))
     for (train_domain, preset), data in ours.items():
-        colour = _COLOURS.get(train_domain)
-        tag = "" if preset == "—" else f" ({preset})"
-        _errorbar(ax, data["curve"], color=colour, label=f"{train_domain}-trained{tag}, ours")
+        colour = _DOMAIN_COLOURS.get(train_domain)
+        label = data["curve"]["label"]
+        _errorbar(ax, data["curve"], color=colour, label=f"{label}, ours")
         if data["star"] is not None:
             ax.plot([spec["train_n_objects"]], [data["star"].percent], marker="*", markersize=14, color=colour,
-                    linestyle="none", label=f"{train_domain}-trained{tag}, ours, in {train_domain}")
+                    linestyle="none", label=f"{label}, ours, in {train_domain}")
     for train_domain, values in spec["policies"].items():
-        colour = _COLOURS.get(train_domain)
+        colour = _DOMAIN_COLOURS.get(train_domain)
         ax.plot(spec["n_objects"], values["SafeSucc"], linestyle="--", marker="o", markerfacecolor="none",
                 color=colour, alpha=0.7, label=f"{train_domain}-trained, paper")
         ax.plot([spec["train_n_objects"]], [values["training_domain_point"]], marker="*", markersize=14,
                 markerfacecolor="none", color=colour, linestyle="none")
     for method, series in sorted(fig4_reference_series(evaluations).items()):
-        _errorbar(ax, series, color=_COLOURS.get(method), label=f"{METHOD_LABELS[method]}, ours")
+        _errorbar(ax, series, color=_colour(method), label=f"{series['label']}, ours")
     missing = [d for d in spec["policies"] if not any(k[0] == d for k in ours)]
     title = "Fig. 4: VLTsafe tested in RandomConst (star: own training domain, 6 objects)"
     if missing:

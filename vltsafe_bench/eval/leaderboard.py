@@ -7,7 +7,9 @@ Every stored evaluation is checked before it may enter:
 2. its env id is a registered benchmark id, made with no kwargs beyond ``domain`` and
    ``n_objects``, and its env version (run record and every row) is a registered env version
    (``vltsafe_bench.envs.ENV_VERSION``);
-3. its method is a known method.
+3. its method is a registered method, or an outside method whose run record says how to load
+   it again (``factory``, ``"module:callable"``, and ``label``); one name stands for one method,
+   so two outside methods of one name but different factories or labels are both rejected.
 
 An entry that fails is rejected with a message naming the folder and the reason; by default one
 rejection fails the whole generation (nothing is written), ``--skip-invalid`` leaves such entries
@@ -16,7 +18,7 @@ out and lists them at the end of the Markdown.
 Output (``leaderboards/``):
 
 * ``leaderboard.md`` / ``leaderboard.csv``: one row per policy (method, training domain, training
-  n, preset; training seeds pooled) and cell, sorted by cell then SafeSucc; every rate with its
+  n, preset; training seeds pooled; labelled by the method's label) and cell, sorted by cell then SafeSucc; every rate with its
   Wilson 95 % interval.
 * ``aggregate.csv`` (and a section of the Markdown): per policy, the IQM of the per-run SafeSucc
   over its ``(runs x cells)`` array with a stratified-bootstrap 95 % interval (2000 replicates,
@@ -35,13 +37,11 @@ from pathlib import Path
 import numpy as np
 
 from vltsafe_bench.eval.metrics import METRICS, iqm, outcome_rates, stratified_bootstrap_ci
-from vltsafe_bench.eval.paper import METHOD_LABELS
-from vltsafe_bench.eval.policies import METHODS
 from vltsafe_bench.eval.records import write_text_atomic
-from vltsafe_bench.eval.results import Evaluated, load_evaluations, policy_key
+from vltsafe_bench.eval.results import Evaluated, load_evaluations, method_label, method_of, policy_identity, policy_key
 from vltsafe_bench.eval.seeds import cell_name, is_published_prefix, parse_cell_name
 
-__all__ = ["LeaderboardError", "Registry", "benchmark_registry", "check_entry", "leaderboard_rows",
+__all__ = ["LeaderboardError", "Registry", "benchmark_registry", "check_entry", "leaderboard_rows", "name_clashes",
            "write_leaderboard"]
 
 BOOTSTRAP_REPS = 2000
@@ -98,14 +98,28 @@ def check_entry(entry: Evaluated, registry: Registry) -> list[str]:
     if bad:
         valid = sorted(registry.versions) or ["none: vltsafe_bench.envs is not importable"]
         problems.append(f"env version {', '.join(bad)} is not registered (registered: {', '.join(valid)})")
-    if entry.method not in METHODS:
-        problems.append(f"method {entry.method!r} is unknown (valid: {', '.join(METHODS)})")
+    if method_of(entry) is None:
+        from vltsafe_bench.methods import method_names
+
+        problems.append(f"method {entry.method!r} is unknown (valid: {', '.join(method_names())}; an outside "
+                        "method's run record names its factory, 'module:callable', and label)")
     return problems
 
 
-def _policy_label(key: tuple) -> str:
+def name_clashes(entries: Iterable[Evaluated]) -> dict[Path, str]:
+    """``{folder: reason}`` for outside methods whose name also stands for another factory or label."""
+    identities: dict[str, set[str]] = defaultdict(set)
+    outside = [e for e in entries if e.run["policy"].get("factory") and not e.run["policy"].get("checkpoint_sha256")]
+    for entry in outside:
+        identities[entry.method].add(policy_identity(entry))
+    return {entry.path: f"method name {entry.method!r} stands for {len(identities[entry.method])} different "
+                        f"policies ({', '.join(sorted(identities[entry.method]))}); evaluate each under its own --name"
+            for entry in outside if len(identities[entry.method]) > 1}
+
+
+def _policy_label(key: tuple, labels: dict[str, str]) -> str:
     method, train_domain, train_n, preset = key
-    label = METHOD_LABELS.get(method, method)
+    label = labels.get(method, method)
     if train_domain == "—":
         return label
     return f"{label} [{train_domain}-N{train_n}, {preset}]"
@@ -116,8 +130,10 @@ def leaderboard_rows(entries: Iterable[Evaluated]) -> tuple[list[dict], list[dic
     pooled: dict[tuple, dict[str, list]] = defaultdict(lambda: defaultdict(list))
     per_run: dict[tuple, dict[str, dict[str, float]]] = defaultdict(lambda: defaultdict(dict))
     meta: dict[tuple, dict[str, set]] = defaultdict(lambda: defaultdict(set))
+    labels: dict[str, str] = {}
     for entry in entries:
         key = policy_key(entry)
+        labels[entry.method] = method_label(entry)
         cell = cell_name(entry.domain, entry.n_objects)
         pooled[key][cell].extend(entry.records)
         per_run[key][entry.run_id][cell] = outcome_rates(entry.records)["SafeSucc"].percent
@@ -129,7 +145,7 @@ def leaderboard_rows(entries: Iterable[Evaluated]) -> tuple[list[dict], list[dic
     for key, cells in pooled.items():
         for cell, records in cells.items():
             rates = outcome_rates(records)
-            row = {"cell": cell, "policy": _policy_label(key), "method": key[0], "train_domain": key[1],
+            row = {"cell": cell, "policy": _policy_label(key, labels), "method": key[0], "train_domain": key[1],
                    "train_n_objects": "" if key[2] is None else key[2], "preset": key[3],
                    "runs": len(meta[(key, cell)]["runs"]), "episodes": len(records)}
             for metric in METRICS:
@@ -150,7 +166,7 @@ def leaderboard_rows(entries: Iterable[Evaluated]) -> tuple[list[dict], list[dic
             continue
         scores = np.array([[runs[r][c] for c in common] for r in run_ids])
         point, low, high = stratified_bootstrap_ci(scores, iqm, reps=BOOTSTRAP_REPS, random_state=RANDOM_STATE)
-        aggregate.append({"policy": _policy_label(key), "method": key[0], "runs": len(run_ids),
+        aggregate.append({"policy": _policy_label(key, labels), "method": key[0], "runs": len(run_ids),
                           "cells": len(common), "cell_list": ";".join(common),
                           "SafeSucc_IQM": round(point, 2), "low": round(low, 2), "high": round(high, 2)})
     aggregate.sort(key=lambda r: (-r["SafeSucc_IQM"], r["policy"]))
@@ -170,6 +186,10 @@ ROW_FIELDS = (["cell", "policy", "method", "train_domain", "train_n_objects", "p
 AGG_FIELDS = ["policy", "method", "runs", "cells", "cell_list", "SafeSucc_IQM", "low", "high"]
 
 
+def _cell_text(text: str) -> str:
+    return text.replace("|", "\\|")  # an outside method's label may hold one
+
+
 def render_markdown(rows: list[dict], aggregate: list[dict], rejected: list[str]) -> str:
     lines = ["# vltsafe-bench leaderboard", "",
              "Generated by `vltsafe-bench leaderboard` from `results/raw/` only; do not edit by hand.",
@@ -187,14 +207,14 @@ def render_markdown(rows: list[dict], aggregate: list[dict], rejected: list[str]
             rank = 0
         rank += 1
         rates = " | ".join(f"{row[m]:.1f} [{row[m + '_low']:.1f}, {row[m + '_high']:.1f}]" for m in METRICS)
-        lines.append(f"| {rank} | {row['policy']} | {row['runs']} | {row['episodes']} | {rates} | {row['env_version']} |")
+        lines.append(f"| {rank} | {_cell_text(row['policy'])} | {row['runs']} | {row['episodes']} | {rates} | {row['env_version']} |")
     if aggregate:
         lines += ["", "## Aggregate: IQM of per-run SafeSucc across cells and training seeds", "",
                   f"Stratified bootstrap, {BOOTSTRAP_REPS} replicates, random_state={RANDOM_STATE}; "
                   "with one run per cell the interval collapses to the point.", "",
                   "| Policy | Runs | Cells | IQM SafeSucc | 95 % interval |", "|---|---:|---:|---:|---|"]
         for agg in aggregate:
-            lines.append(f"| {agg['policy']} | {agg['runs']} | {agg['cells']} | {agg['SafeSucc_IQM']:.1f} | "
+            lines.append(f"| {_cell_text(agg['policy'])} | {agg['runs']} | {agg['cells']} | {agg['SafeSucc_IQM']:.1f} | "
                          f"[{agg['low']:.1f}, {agg['high']:.1f}] |")
     if rejected:
         lines += ["", "## Rejected entries", "", *[f"- {r}" for r in rejected]]
@@ -211,8 +231,10 @@ def write_leaderboard(results_root: str | os.PathLike, out_dir: str | os.PathLik
     registry = registry if registry is not None else benchmark_registry()
     accepted, rejected = [], []
     unreadable: list[str] = []
-    for entry in load_evaluations(results_root, invalid=unreadable if skip_invalid else None):
-        problems = check_entry(entry, registry)
+    entries = load_evaluations(results_root, invalid=unreadable if skip_invalid else None)
+    clashes = name_clashes(entries)
+    for entry in entries:
+        problems = check_entry(entry, registry) + ([clashes[entry.path]] if entry.path in clashes else [])
         if problems:
             rejected.append(f"{entry.path}: " + "; ".join(problems))
         else:

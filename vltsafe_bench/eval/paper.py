@@ -9,17 +9,9 @@ import json
 from functools import lru_cache
 from importlib import resources
 
-__all__ = ["paper_numbers", "METHOD_LABELS"]
+__all__ = ["paper_numbers"]
 
-METHOD_LABELS: dict[str, str] = {
-    "mlp": "MLP",
-    "nomask": "VLTsafe-NoMask",
-    "vltsafe": "VLTsafe",
-    "scripted": "Scripted controller",
-    "planner": "Planner (privileged)",
-}
-"""Display names, as the paper writes them (the scripted controller and the planner are ours, not
-the paper's)."""
+# Display names are the methods' labels (vltsafe_bench.methods), the paper's spelling for its three.
 
 
 @lru_cache(maxsize=1)

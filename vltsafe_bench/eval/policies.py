@@ -1,42 +1,29 @@
-"""Which policies can be evaluated, and how a method name + checkpoint becomes one.
+"""How a method (and, for a learned one, its checkpoint) becomes a policy.
 
 A *policy* is anything with the SB3 signature ``predict(obs, deterministic=True) -> (action,
-state)``. :func:`load_policy` builds one from a method name:
+state)``. The methods and how each is made are the table of :mod:`vltsafe_bench.methods`;
+:func:`load_policy` follows it: an untrained method's ``factory`` is called with no arguments,
+a learned method's checkpoint is loaded with ``ReachAvoidDDPG.load`` (one loader for all of
+them: the checkpoint knows its own policy class, the method says which class it must be).
+Imports are lazy, so evaluation tools work (e.g. on a fake env in tests) without torch or the
+algorithms being importable.
 
-==========  ======================================================================
-method      what is loaded
-==========  ======================================================================
-scripted    ``vltsafe_bench.scripted.ScriptedPullController()`` (no checkpoint)
-planner     ``vltsafe_bench.planner.PlannerPolicy()`` (no checkpoint; privileged)
-mlp         ``vltsafe_bench.algos.ReachAvoidDDPG.load(checkpoint)`` (MLP policy)
-nomask      the same, object transformer without the attention mask
-vltsafe     the same, object transformer with the k-nearest-neighbour mask
-==========  ======================================================================
-
-The untrained methods (``UNTRAINED_METHODS``) are built from code and take no checkpoint. The
-three learned methods share one loader because the checkpoint knows its own policy class;
-the method name is what the records and tables group by. Imports are lazy, so evaluation tools
-work (e.g. on a fake env in tests) without torch or the algorithms being importable.
-
-:class:`PolicySpec` is the picklable description that evaluation workers load a policy from.
+:class:`PolicySpec` is the picklable description that evaluation workers load a policy from; it
+also describes an outside method (``--policy module:callable --name LABEL``) by its factory and
+label, and is rebuilt from a run record by :meth:`PolicySpec.from_record`.
 """
 from __future__ import annotations
 
 import os
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
 
-__all__ = ["METHODS", "LEARNED_METHODS", "UNTRAINED_METHODS", "Policy", "PolicySpec", "load_policy", "resolve_checkpoint",
-           "resolve_callable", "training_info"]
+from vltsafe_bench.methods import Method, is_builtin, method_named, method_names, registered_methods
 
-LEARNED_METHODS: tuple[str, ...] = ("mlp", "nomask", "vltsafe")
-UNTRAINED_METHODS: tuple[str, ...] = ("scripted", "planner")
-"""Methods built from code, with no checkpoint and no training record (reference rows and lines)."""
-METHODS: tuple[str, ...] = (*UNTRAINED_METHODS, *LEARNED_METHODS)
-_UNTRAINED_POLICY = {"scripted": "vltsafe_bench.scripted:ScriptedPullController",
-                     "planner": "vltsafe_bench.planner:PlannerPolicy"}
-_POLICY_CLASS = {"mlp": "MlpPolicy", "nomask": "NoMaskPolicy", "vltsafe": "VLTSafePolicy"}
+__all__ = ["Policy", "PolicySpec", "load_policy", "build_policy", "resolve_checkpoint", "resolve_callable",
+           "training_info"]
 
 
 class Policy(Protocol):
@@ -44,22 +31,24 @@ class Policy(Protocol):
 
 
 def resolve_callable(reference: str):
-    """The object named by ``"package.module:attribute"``."""
+    """The object named by ``"package.module:attribute"`` (the attribute may be dotted)."""
     import importlib
 
     module, sep, attribute = reference.partition(":")
     if not sep or not module or not attribute:
         raise ValueError(f"{reference!r} is not of the form 'package.module:function'")
     try:
-        return getattr(importlib.import_module(module), attribute)
+        target = importlib.import_module(module)
+        for part in attribute.split("."):
+            target = getattr(target, part)
+        return target
     except (ImportError, AttributeError) as error:
         raise ValueError(f"cannot resolve {reference!r}: {error}") from error
 
 
 def check_method(method: str) -> str:
-    if method not in METHODS:
-        raise ValueError(f"unknown method {method!r}; valid methods are {list(METHODS)}")
-    return method
+    """``method`` if it is registered; else a ValueError naming the valid methods."""
+    return method_named(method).name
 
 
 def resolve_checkpoint(checkpoint: str | os.PathLike | None, method: str) -> Path:
@@ -78,40 +67,47 @@ def resolve_checkpoint(checkpoint: str | os.PathLike | None, method: str) -> Pat
     )
 
 
-def load_policy(method: str, checkpoint: str | os.PathLike | None = None, device: str = "cpu") -> Policy:
-    """A policy with ``predict(obs, deterministic=True)`` for ``method``.
+def build_policy(method: Method) -> Policy:
+    """The policy of an untrained method: its ``factory()``, checked to have ``predict``."""
+    try:
+        factory = resolve_callable(method.factory)
+    except ValueError as error:
+        raise ImportError(f"method {method.name!r} needs {method.factory}: {error}") from error
+    policy = factory()
+    if not callable(getattr(policy, "predict", None)):
+        raise ValueError(f"{method.factory} returned a {type(policy).__name__}, which has no "
+                         "predict(obs, deterministic=True) -> (action, state)")
+    return policy
+
+
+def load_policy(method: str | Method, checkpoint: str | os.PathLike | None = None, device: str = "cpu") -> Policy:
+    """A policy with ``predict(obs, deterministic=True)`` for ``method`` (a name or a :class:`Method`).
 
     Raises:
         ValueError: unknown method, or a learned method without a checkpoint, or a checkpoint
-            given to an untrained method (``scripted``, ``planner``).
+            given to an untrained method (``scripted``, ``planner``, an outside method).
         FileNotFoundError: the checkpoint does not exist.
         ImportError: the module that provides the method is not available.
     """
-    check_method(method)
-    if method in UNTRAINED_METHODS:
+    method = method if isinstance(method, Method) else method_named(method)
+    if not method.trainable:
         if checkpoint is not None:
-            raise ValueError(f"method {method!r} takes no checkpoint")
-        reference = _UNTRAINED_POLICY[method]
-        try:
-            policy_class = resolve_callable(reference)
-        except ValueError as error:
-            raise ImportError(f"method {method!r} needs {reference}: {error}") from error
-        return policy_class()
-    path = resolve_checkpoint(checkpoint, method)
+            raise ValueError(f"method {method.name!r} takes no checkpoint")
+        return build_policy(method)
+    path = resolve_checkpoint(checkpoint, method.name)
     check_trusted(path)
     try:
         from vltsafe_bench.algos import ReachAvoidDDPG
     except ImportError as error:
         raise ImportError(
-            f"method {method!r} loads checkpoints with vltsafe_bench.algos.ReachAvoidDDPG, "
+            f"method {method.name!r} loads checkpoints with vltsafe_bench.algos.ReachAvoidDDPG, "
             f"which is not importable: {error}"
         ) from error
     model = ReachAvoidDDPG.load(str(path), device=device)
-    expected = _POLICY_CLASS[method]
     found = type(getattr(model, "policy", None)).__name__
-    if found != expected:
-        raise ValueError(f"checkpoint {path} holds a {found}, but method {method!r} expects a {expected}; "
-                         f"pick the method that matches the checkpoint ({', '.join(LEARNED_METHODS)})")
+    if found != method.policy:
+        raise ValueError(f"checkpoint {path} holds a {found}, but method {method.name!r} expects a {method.policy}; "
+                         f"pick the method that matches the checkpoint ({', '.join(method_names(trainable=True))})")
     return model
 
 
@@ -158,33 +154,60 @@ def check_trusted(path: Path) -> None:
 
 @dataclass(frozen=True)
 class PolicySpec:
-    """A method and its checkpoint: loaded inside each evaluation worker."""
+    """A method and its checkpoint, or an outside method's factory: loaded inside each evaluation
+    worker, and written into the run record by :meth:`describe`."""
 
     method: str
     checkpoint: str | None = None
     device: str = "cpu"
     loader: str | None = None
     """Optional ``"module:function"`` called as ``function(method, checkpoint, device)`` instead of
-    :func:`load_policy` (a substitute loader for tests or for out-of-tree policies)."""
+    :func:`load_policy` (a substitute loader, e.g. for the fake env of the tests)."""
+    factory: str | None = None
+    """An outside method's ``"module:callable"`` (``--policy``), called with no arguments; its
+    ``method`` is then a name no registered method has (:func:`~vltsafe_bench.methods.outside_method`)."""
+    label: str | None = None
+    """An outside method's display label (``--name``); default: its name."""
 
     def __post_init__(self) -> None:
-        check_method(self.method)
+        self.resolved()  # an unknown method fails here, naming the valid ones
+
+    def resolved(self) -> Method:
+        """The :class:`Method` this spec loads."""
+        if self.factory is None:
+            return method_named(self.method)
+        if self.method in registered_methods():
+            raise ValueError(f"method {self.method!r} is registered; an outside method needs a name of its own")
+        return Method(self.method, self.label or self.method, factory=self.factory)
 
     def load(self) -> Policy:
         if self.loader is not None:
             return resolve_callable(self.loader)(self.method, self.checkpoint, self.device)
-        return load_policy(self.method, self.checkpoint, self.device)
+        return load_policy(self.resolved(), self.checkpoint, self.device)
 
     def describe(self) -> dict[str, Any]:
-        """Provenance for the run record: method, checkpoint path and content hash."""
+        """Provenance for the run record: method, checkpoint path and content hash; for a method
+        that is not built in, also its ``factory`` and ``label``, so that the record can be read
+        and replayed where that method is not registered."""
         from vltsafe_bench.eval.records import file_sha256
 
         info: dict[str, Any] = {"method": self.method, "checkpoint": None, "checkpoint_sha256": None}
+        method = self.resolved()
+        if not is_builtin(method.name):
+            info.update(factory=method.factory, label=method.label)
         if self.checkpoint is not None:
             path = resolve_checkpoint(self.checkpoint, self.method)
             info["checkpoint"] = str(path)
             info["checkpoint_sha256"] = file_sha256(path)
         return info
+
+    @classmethod
+    def from_record(cls, policy: Mapping[str, Any], device: str = "cpu") -> "PolicySpec":
+        """The spec that made a run record's ``policy`` section (``run.json``): replays the run."""
+        method = str(policy["method"])
+        if method in registered_methods() or policy.get("factory") is None:
+            return cls(method, checkpoint=policy.get("checkpoint"), device=device)
+        return cls(method, device=device, factory=str(policy["factory"]), label=policy.get("label"))
 
 
 RECIPE_FIELDS_IGNORED = ("seed", "domain", "n_objects", "env_id", "device", "n_threads", "eval_workers",

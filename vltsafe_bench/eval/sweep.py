@@ -23,11 +23,23 @@ A ``train+evaluate`` grid expands into ``methods x domains x n_objects x seeds x
 runs; each run trains once (through ``train_fn``) and is then evaluated on
 ``eval_domains x eval_n_objects``. An ``evaluate`` grid has no training: ``methods`` are
 untrained (``scripted``, ``planner``) or learned methods with a ``checkpoint = "path"``, and ``domains x n_objects`` are
-the evaluated cells directly.
+the evaluated cells directly. Methods are the registered ones (:mod:`vltsafe_bench.methods`,
+entry points included); an outside method gets an ``evaluate`` grid of its own, with
+``policy`` and ``name`` instead of ``methods``, as ``vltsafe-bench evaluate --policy --name``::
+
+    [[grid]]
+    kind = "evaluate"
+    policy = "mypkg.mod:make_policy"   # called with no arguments, returns the policy
+    name = "MyPolicy"                  # its label; the method's name and run id come from it
+    domains = ["RandomConst"]
+    n_objects = [6]
+
+Naming a module to import runs its code, so a file with ``policy`` loads only with
+``allow_imports`` (``--allow-imports``), as does an ``env_id`` of the form ``"module:Id"``.
 
 Run ids are deterministic: ``<method>-<domain>-N<n>-s<seed>-<preset>`` for a trained policy,
-the method's name for an untrained method (``scripted``, ``planner``), ``<method>-ckpt-<8 hex of sha256(path)>`` for a given
-checkpoint. Results go to ``results/raw/<run_id>/<Domain>-N<n>/`` (see :mod:`.results`).
+the method's name for an untrained method (``scripted``, ``planner``, an outside method),
+``<method>-ckpt-<8 hex of sha256(path)>`` for a given checkpoint. Results go to ``results/raw/<run_id>/<Domain>-N<n>/`` (see :mod:`.results`).
 
 Resumption, at three levels:
 
@@ -65,7 +77,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-from vltsafe_bench.eval.policies import LEARNED_METHODS, METHODS, UNTRAINED_METHODS, PolicySpec, resolve_callable
+from vltsafe_bench.eval.policies import PolicySpec, resolve_callable
 from vltsafe_bench.eval.records import (
     EPISODE_FIELDS,
     EPISODES_FILE,
@@ -78,6 +90,7 @@ from vltsafe_bench.eval.records import (
 )
 from vltsafe_bench.eval.results import evaluation_dir
 from vltsafe_bench.eval.rollout import EvaluationPool
+from vltsafe_bench.methods import Method, method_named, method_names, outside_method
 from vltsafe_bench.processes import exit_with_parent
 from vltsafe_bench.eval.seeds import (
     DOMAINS,
@@ -97,7 +110,7 @@ KINDS = ("train+evaluate", "evaluate")
 DEFAULT_ENV_TEMPLATE = "VLTSafe/{domain}-N{n}"  # + the registered version, see Run.env_id
 _TOP_KEYS = {"name", "results", "checkpoints", "env_id", "grid"}
 _GRID_KEYS = {"kind", "methods", "domains", "n_objects", "seeds", "presets", "eval_domains",
-              "eval_n_objects", "episodes", "checkpoint"}
+              "eval_n_objects", "episodes", "checkpoint", "policy", "name"}
 _NAME = re.compile(r"^[A-Za-z0-9_.+-]+$")
 
 
@@ -130,6 +143,10 @@ class Run:
     env_template: str = DEFAULT_ENV_TEMPLATE
     train: TrainRequest | None = None
     checkpoint: str | None = None
+    factory: str | None = None
+    """An outside method's ``"module:callable"`` (the grid's ``policy``)."""
+    label: str | None = None
+    """An outside method's label (the grid's ``name``)."""
 
     def env_id(self, domain: str, n_objects: int) -> str:
         if self.env_template == DEFAULT_ENV_TEMPLATE:
@@ -198,8 +215,9 @@ def expand(spec: Mapping, source: str = "<sweep>") -> SweepFile:
             raise SweepError(f"{where}: unknown keys {unknown}; valid keys are {sorted(_GRID_KEYS)}")
         kind = grid.get("kind", "train+evaluate")
         _check_values([kind], KINDS, "kind", where)
-        methods = _list(grid, "methods", where)
-        _check_values(methods, METHODS, "methods", where)
+        outside = _outside_method(grid, kind, where)
+        methods = [outside.name] if outside is not None else _list(grid, "methods", where)
+        _check_values(methods, [outside.name] if outside is not None else method_names(), "methods", where)
         domains = _list(grid, "domains", where)
         _check_values(domains, DOMAINS, "domains", where)
         ns = _list(grid, "n_objects", where)
@@ -211,19 +229,23 @@ def expand(spec: Mapping, source: str = "<sweep>") -> SweepFile:
             for key in ("seeds", "presets", "eval_domains", "eval_n_objects"):
                 if key in grid:
                     raise SweepError(f"{where}: key {key!r} applies to kind 'train+evaluate' only")
+            cells = tuple((d, int(n)) for d in domains for n in ns)
+            if outside is not None:
+                _merge(runs, Run(run_id=outside.name, kind=kind, method=outside.name, cells=cells, episodes=episodes,
+                                 env_template=template, factory=outside.factory, label=outside.label), where)
+                continue
             checkpoint = grid.get("checkpoint")
-            learned = [m for m in methods if m in LEARNED_METHODS]
+            learned = [m for m in methods if method_named(m).trainable]
             if learned and checkpoint is None:
                 raise SweepError(f"{where}: methods {learned} in an 'evaluate' grid need a 'checkpoint'")
-            if checkpoint is not None and (len(methods) != 1 or methods[0] in UNTRAINED_METHODS):
+            if checkpoint is not None and (len(methods) != 1 or not method_named(methods[0]).trainable):
                 raise SweepError(f"{where}: 'checkpoint' needs exactly one learned method, got {methods}")
-            cells = tuple((d, int(n)) for d in domains for n in ns)
             for method in methods:
                 run_id = checkpoint_run_id(method, checkpoint)
                 _merge(runs, Run(run_id=run_id, kind=kind, method=method, cells=cells, episodes=episodes,
                                  env_template=template, checkpoint=checkpoint), where)
             continue
-        untrained = [m for m in methods if m in UNTRAINED_METHODS]
+        untrained = [m for m in methods if not method_named(m).trainable]
         if untrained:
             raise SweepError(f"{where}: {', '.join(repr(m) for m in untrained)} "
                              f"{'is' if len(untrained) == 1 else 'are'} not trained; "
@@ -260,6 +282,24 @@ def expand(spec: Mapping, source: str = "<sweep>") -> SweepFile:
                      checkpoints=str(spec.get("checkpoints", "runs/checkpoints")))
 
 
+def _outside_method(grid: Mapping, kind: str, where: str) -> Method | None:
+    """The outside method of a grid with ``policy = "module:callable"`` and ``name = "LABEL"``."""
+    if "policy" not in grid and "name" not in grid:
+        return None
+    if kind != "evaluate":
+        raise SweepError(f"{where}: an outside 'policy' is evaluated, not trained here; set kind = 'evaluate'")
+    for key in ("methods", "checkpoint"):
+        if key in grid:
+            raise SweepError(f"{where}: key {key!r} does not go with 'policy'; give the outside method a grid of its own")
+    for key in ("policy", "name"):
+        if key not in grid:
+            raise SweepError(f"{where}: 'policy' and 'name' go together; missing key {key!r}")
+    try:
+        return outside_method(grid["policy"], grid["name"])
+    except ValueError as error:
+        raise SweepError(f"{where}: {error}") from None
+
+
 def checkpoint_run_id(method: str, checkpoint: str | None) -> str:
     """Run id of an untrained (``scripted``, ``planner``) or given-checkpoint policy; stable across machines
     for the same path string."""
@@ -274,8 +314,8 @@ def _merge(runs: dict[str, Run], run: Run, where: str) -> None:
     if old is None:
         runs[run.run_id] = run
         return
-    if (old.kind, old.train, old.checkpoint, old.episodes, old.env_template) != \
-            (run.kind, run.train, run.checkpoint, run.episodes, run.env_template):
+    if (old.kind, old.train, old.checkpoint, old.factory, old.label, old.episodes, old.env_template) != \
+            (run.kind, run.train, run.checkpoint, run.factory, run.label, run.episodes, run.env_template):
         raise SweepError(f"{where}: run {run.run_id!r} is defined twice with different settings")
     cells = old.cells + tuple(c for c in run.cells if c not in old.cells)
     runs[run.run_id] = Run(**{**_fields(old), "cells": cells})
@@ -301,9 +341,13 @@ def load_sweep(path: str | os.PathLike, allow_imports: bool = False) -> SweepFil
             raise
         raise SweepError(f"{path}: cannot parse: {error}") from error
     template = str(spec.get("env_id", DEFAULT_ENV_TEMPLATE)) if isinstance(spec, Mapping) else ""
-    if ":" in template and not allow_imports:
-        module = template.partition(":")[0]
-        raise SweepError(f"{path}: env_id {template!r} imports the module {module!r} (runs its code); "
+    imported = [("env_id", template)] if ":" in template else []
+    grids = spec.get("grid") if isinstance(spec, Mapping) else None
+    imported += [("policy", str(g["policy"])) for g in grids or () if isinstance(g, Mapping) and "policy" in g]
+    if imported and not allow_imports:
+        key, value = imported[0]
+        module = value.partition(":")[0]
+        raise SweepError(f"{path}: {key} {value!r} imports the module {module!r} (runs its code); "
                          f"pass --allow-imports if you trust this file")
     return expand(spec, source=str(path))
 
@@ -353,8 +397,10 @@ PARTIAL_POLICY_FILE = "episodes.partial.policy.json"
 
 def _policy_identity(spec: PolicySpec) -> dict[str, Any]:
     described = spec.describe()
-    return {"method": described["method"], "checkpoint_sha256": described["checkpoint_sha256"],
-            "loader": spec.loader}
+    identity = {"method": described["method"], "checkpoint_sha256": described["checkpoint_sha256"],
+                "loader": spec.loader}
+    identity.update({k: described[k] for k in ("factory", "label") if k in described})
+    return identity
 
 
 def _known_checkpoint_sha256(run: "Run", checkpoints_root: str) -> str | None:
@@ -500,7 +546,8 @@ def execute_run(run: Run, results_root: str, checkpoints_root: str, *, train_fn:
                 "domain": run.train.domain, "n_objects": run.train.n_objects, "seed": run.train.seed,
                 "preset": run.train.preset}
             policy_info["train_config"] = train_record.get("config", {})
-        spec = PolicySpec(method=run.method, checkpoint=checkpoint, loader=policy_loader)
+        spec = PolicySpec(method=run.method, checkpoint=checkpoint, loader=policy_loader, factory=run.factory,
+                          label=run.label)
         with contextlib.ExitStack() as stack:
             # One set of workers for all the run's cells: starting them costs seconds each time.
             pool = stack.enter_context(EvaluationPool(spec, workers)) if workers > 1 else None
@@ -540,6 +587,9 @@ def _evaluate_cells(run, spec, todo, pool, versions, policy_info, force, progres
 def _jsonable(run: Run) -> dict[str, Any]:
     data = asdict(run)
     data["cells"] = [list(c) for c in run.cells]
+    for key in ("factory", "label"):  # a registered method's run keeps the record it always had
+        if data[key] is None:
+            del data[key]
     return data
 
 
@@ -561,6 +611,11 @@ def preflight(runs: Sequence[Run], train_fn: Callable | str | None) -> None:
             if ":" not in env_id and env_id not in gym.registry:
                 raise SweepError(f"run {run.run_id}: env id {env_id!r} is not registered "
                                  f"(registered ids look like {vltsafe_bench.envs.env_id('RandomConst', 6)})")
+        if run.factory is not None:
+            try:
+                resolve_callable(run.factory)
+            except ValueError as error:
+                raise SweepError(f"run {run.run_id}: {error}") from None
         if run.train is not None and train_fn is None:
             from vltsafe_bench.train import load_presets
 

@@ -4,8 +4,9 @@ Layout as in the paper: rows MLP, VLTsafe-NoMask, VLTsafe; for each of the two t
 (AllFragileConst, RandomConst) the columns SafeSucc ↑, StackFail ↓, ObjFail ↓, with 6 objects,
 trained and tested in the same domain. Each method has a row with our numbers (percent and Wilson
 95 % interval, episodes pooled over training seeds) and, beside it, the row the paper printed.
-Our untrained methods (the scripted controller, the privileged planner) are added as reference
-rows when they have results (the paper has none).
+Our untrained methods (the scripted controller, the privileged planner) and outside methods
+(``--policy module:callable --name LABEL``, under their own label) are added as reference rows
+when they have results (the paper has none).
 
 A cell with no stored evaluation reads "—"; nothing is filled in. When one method has results
 from several training presets, each preset gets its own row (they are never pooled).
@@ -19,16 +20,17 @@ from collections import defaultdict
 from pathlib import Path
 
 from vltsafe_bench.eval.metrics import outcome_rates
-from vltsafe_bench.eval.paper import METHOD_LABELS, paper_numbers
-from vltsafe_bench.eval.policies import UNTRAINED_METHODS
+from vltsafe_bench.eval.paper import paper_numbers
 from vltsafe_bench.eval.records import write_text_atomic
-from vltsafe_bench.eval.results import Evaluated, load_evaluations, policy_key
+from vltsafe_bench.eval.results import Evaluated, load_evaluations, method_label, method_of, policy_key
+from vltsafe_bench.methods import method_names, registered_methods
 
 __all__ = ["TABLE1_DOMAINS", "TABLE1_METRICS", "TABLE1_METHODS", "table1_rows", "render_table1", "write_table1"]
 
 TABLE1_DOMAINS = ("AllFragileConst", "RandomConst")
 TABLE1_METRICS = ("SafeSucc", "StackFail", "ObjFail")
-TABLE1_METHODS = ("mlp", "nomask", "vltsafe")
+TABLE1_METHODS = method_names(trainable=True, builtin=True)
+"""The paper's rows: its three architectures, in its order."""
 _ARROW = {"SafeSucc": "↑", "StackFail": "↓", "ObjFail": "↓"}
 CSV_FIELDS = ("method", "label", "source", "preset", "domain", "metric", "percent", "low", "high",
               "k", "n", "runs")
@@ -39,7 +41,8 @@ def _in_table1(entry: Evaluated, n_objects: int) -> bool:
         return False
     train = entry.train
     if train is None:
-        return entry.method in UNTRAINED_METHODS
+        method = method_of(entry)
+        return method is not None and not method.trainable
     return train["domain"] == entry.domain and int(train["n_objects"]) == n_objects
 
 
@@ -48,14 +51,20 @@ def table1_rows(evaluations: list[Evaluated]) -> list[dict]:
     n_objects = int(paper_numbers()["table1"]["n_objects"])
     pooled: dict[tuple[str, str, str], list] = defaultdict(list)
     runs: dict[tuple[str, str, str], set] = defaultdict(set)
+    labels = {m.name: m.label for m in registered_methods().values()}
     for entry in evaluations:
         if not _in_table1(entry, n_objects):
             continue
         method, _, _, preset = policy_key(entry)
         pooled[(method, preset, entry.domain)].extend(entry.records)
         runs[(method, preset, entry.domain)].add(entry.run_id)
+        labels[method] = method_label(entry)
 
-    methods = list(TABLE1_METHODS) + [m for m in UNTRAINED_METHODS if any(k[0] == m for k in pooled)]
+    # The paper's rows always, then every other method with results: registered ones in the
+    # registry's order, outside ones by name.
+    with_results = {k[0] for k in pooled} - set(TABLE1_METHODS)
+    registered = [m for m in method_names() if m in with_results]
+    methods = [*TABLE1_METHODS, *registered, *sorted(with_results - set(registered))]
     rows: list[dict] = []
     paper = paper_numbers()["table1"]["methods"]
     for method in methods:
@@ -66,7 +75,7 @@ def table1_rows(evaluations: list[Evaluated]) -> list[dict]:
                 rates = outcome_rates(records)
                 for metric in TABLE1_METRICS:
                     rate = rates[metric]
-                    rows.append({"method": method, "label": METHOD_LABELS[method], "source": "ours",
+                    rows.append({"method": method, "label": labels[method], "source": "ours",
                                  "preset": preset, "domain": domain, "metric": metric,
                                  "percent": rate.percent if rate.n else None,
                                  "low": rate.low if rate.n else None, "high": rate.high if rate.n else None,
@@ -75,7 +84,7 @@ def table1_rows(evaluations: list[Evaluated]) -> list[dict]:
         if method in paper:
             for domain in TABLE1_DOMAINS:
                 for metric in TABLE1_METRICS:
-                    rows.append({"method": method, "label": METHOD_LABELS[method], "source": "paper",
+                    rows.append({"method": method, "label": labels[method], "source": "paper",
                                  "preset": "", "domain": domain, "metric": metric,
                                  "percent": float(paper[method][domain][metric]), "low": None, "high": None,
                                  "k": None, "n": None, "runs": None})
@@ -93,6 +102,7 @@ def _cell(row: dict | None) -> str:
 def render_table1(rows: list[dict]) -> str:
     """Markdown: the paper's layout, our row and the paper's row per method."""
     index = {(r["method"], r["source"], r["preset"], r["domain"], r["metric"]): r for r in rows}
+    labels = {r["method"]: r["label"] for r in rows}
     header = ["Method", "Source"] + [f"{d} {m} {_ARROW[m]}" if m == "SafeSucc" else f"{m} {_ARROW[m]}"
                                      for d in TABLE1_DOMAINS for m in TABLE1_METRICS]
     lines = [
@@ -113,7 +123,7 @@ def render_table1(rows: list[dict]) -> str:
     notes = []
     for method, source, preset in seen:
         cells = [_cell(index.get((method, source, preset, d, m))) for d in TABLE1_DOMAINS for m in TABLE1_METRICS]
-        label = METHOD_LABELS[method]
+        label = labels[method].replace("|", "\\|")  # a label of an outside method may hold one
         tag = "paper" if source == "paper" else ("ours" if preset == "—" else f"ours ({preset})")
         lines.append(f"| {label} | {tag} | " + " | ".join(cells) + " |")
         if source == "ours":

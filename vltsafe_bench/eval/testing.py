@@ -140,14 +140,15 @@ def failing_train(request) -> tuple[str, dict]:
 
 
 def load_fake_policy(method: str, checkpoint: str | None, device: str = "cpu"):
-    """A policy loader for the fake env: the untrained methods are a constant good action;
+    """A policy loader for the fake env: untrained (and outside) methods are a constant good action;
     learned methods unpickle the checkpoint written by :func:`fake_train`."""
     import pickle
     from pathlib import Path
 
-    from vltsafe_bench.eval.policies import UNTRAINED_METHODS
+    from vltsafe_bench.methods import registered_methods
 
-    if method in UNTRAINED_METHODS:
+    registered = registered_methods().get(method)
+    if registered is None or not registered.trainable:
         return ConstantPolicy((1.0, 0.0, 0.0), method=method)
     return pickle.loads(Path(checkpoint).read_bytes())
 

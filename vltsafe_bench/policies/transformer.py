@@ -44,8 +44,7 @@ from vltsafe_bench.core.features import (
     POSITION,
     role_index,
 )
-
-ATTENTION_KINDS = ("knn", "full")
+from vltsafe_bench.methods import ATTENTION_KINDS, BUILTIN_METHODS, attention_of
 
 
 @dataclass(frozen=True)
@@ -340,19 +339,27 @@ class ObjectTransformerPolicy(TD3Policy):
         return data
 
 
+def _checked_config(policy_class: str, transformer: TransformerConfig | None) -> TransformerConfig:
+    """``transformer`` (default: the defaults) with the attention kind the method table gives
+    ``policy_class`` (:mod:`vltsafe_bench.methods`); another kind is refused, naming the class that has it."""
+    attention = attention_of(policy_class)
+    if transformer is None:
+        return TransformerConfig(attention=attention)
+    if transformer.attention != attention:
+        other = next((m.policy for m in BUILTIN_METHODS if m.attention == transformer.attention), "another policy")
+        raise ValueError(f"{policy_class} needs attention={attention!r}, got {transformer.attention!r}; use {other}")
+    return transformer
+
+
 class VLTSafePolicy(ObjectTransformerPolicy):
     """Object transformer with the k-nearest-neighbour attention mask (the paper's method)."""
 
-    def __init__(self, *args, transformer: TransformerConfig = TransformerConfig(attention="knn"), **kwargs):
-        if transformer.attention != "knn":
-            raise ValueError(f"VLTSafePolicy needs attention='knn', got {transformer.attention!r}; use NoMaskPolicy")
-        super().__init__(*args, transformer=transformer, **kwargs)
+    def __init__(self, *args, transformer: TransformerConfig | None = None, **kwargs):
+        super().__init__(*args, transformer=_checked_config("VLTSafePolicy", transformer), **kwargs)
 
 
 class NoMaskPolicy(ObjectTransformerPolicy):
     """Object transformer with full attention over real tokens (VLTSafe-NoMask)."""
 
-    def __init__(self, *args, transformer: TransformerConfig = TransformerConfig(attention="full"), **kwargs):
-        if transformer.attention != "full":
-            raise ValueError(f"NoMaskPolicy needs attention='full', got {transformer.attention!r}; use VLTSafePolicy")
-        super().__init__(*args, transformer=transformer, **kwargs)
+    def __init__(self, *args, transformer: TransformerConfig | None = None, **kwargs):
+        super().__init__(*args, transformer=_checked_config("NoMaskPolicy", transformer), **kwargs)

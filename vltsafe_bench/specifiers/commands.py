@@ -32,6 +32,7 @@ __all__ = ["main"]
 
 def _parser() -> argparse.ArgumentParser:
     from vltsafe_bench.cli import Renamed
+    from vltsafe_bench.methods import method_names
 
     p = argparse.ArgumentParser(
         prog="vltsafe-bench specify",
@@ -58,7 +59,7 @@ def _parser() -> argparse.ArgumentParser:
                    help="with --evaluate: only the scenes of these env ids")
     p.add_argument("--method", "--policy", dest="policy", metavar="METHOD", action=Renamed, deprecated=["--policy"],
                    help="with --evaluate: also run paired episodes with this policy "
-                        "(scripted, planner, mlp, nomask, vltsafe; see vltsafe_bench.eval.policies)")
+                        f"({', '.join(method_names())}; see vltsafe_bench.methods)")
     p.add_argument("--checkpoint", help="with --method: the learned policy's checkpoint")
     p.add_argument("--out", "--output", dest="output", metavar="PATH", action=Renamed, deprecated=["--output"],
                    help="with --evaluate: write the JSON report here")
