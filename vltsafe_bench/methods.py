@@ -63,7 +63,7 @@ class Method:
     attention: str | None = None
     """Attention kind of a transformer policy: ``"knn"`` (VLTSafe mask) or ``"full"`` (NoMask)."""
     colour: str | None = None
-    """Matplotlib colour of its lines in the figures; None takes the next colour of the cycle."""
+    """Matplotlib colour of its lines in the figures; None: a spare colour chosen by its name."""
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not NAME_PATTERN.match(self.name):

@@ -99,6 +99,13 @@ def _parse_seeds(text: str) -> list[int]:
     return seeds
 
 
+def _search_current_folder() -> None:
+    """Let ``module:callable`` name a module in the current folder, as ``python -m`` would: a
+    console script does not search it. Appended, so it never shadows an installed module."""
+    if os.getcwd() not in sys.path:
+        sys.path.append(os.getcwd())
+
+
 def _policy_spec(args):
     """The policy to evaluate: a registered ``--method`` (with its ``--checkpoint``), or
     ``--policy module:callable --name LABEL``; what is wrong fails here, before any episode."""
@@ -112,8 +119,7 @@ def _policy_spec(args):
             raise ValueError("--policy needs --name LABEL, the label its results are listed under")
         if args.checkpoint is not None:
             raise ValueError("--policy takes no --checkpoint: the callable loads whatever it needs")
-        if os.getcwd() not in sys.path:  # a console script, unlike `python -m`, does not search it
-            sys.path.append(os.getcwd())
+        _search_current_folder()
         method = outside_method(args.policy, args.name)
         resolve_callable(method.factory)  # an unimportable module fails now, not in a worker
         return PolicySpec(method.name, factory=method.factory, label=method.label)
@@ -248,6 +254,8 @@ def _cmd_sweep(argv: list[str]) -> int:
                         "module to import, which runs its code")
     p.add_argument("--no-progress", action="store_true")
     args = p.parse_args(argv)
+    if args.allow_imports:
+        _search_current_folder()
     sweep = load_sweep(args.file, allow_imports=args.allow_imports)
     if args.dry_run:
         print(describe_runs(sweep, args.results), end="")

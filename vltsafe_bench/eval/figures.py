@@ -35,9 +35,16 @@ FIG3_METRICS = ("SafeSucc", "StackFail", "ObjFail")
 _DOMAIN_COLOURS = {"FixedConst": "tab:purple", "RandomConst": "tab:blue"}
 
 
+_SPARE_COLOURS = ("tab:brown", "tab:pink", "tab:olive", "tab:cyan")
+"""For methods without a colour of their own: the tab10 colours no method or domain here uses."""
+
+
 def _colour(method: str) -> str | None:
     registered = registered_methods().get(method)
-    return registered.colour if registered is not None else None
+    if registered is not None and registered.colour is not None:
+        return registered.colour
+    # A stable colour per name, so one outside method has the same colour in both figures.
+    return _SPARE_COLOURS[sum(method.encode()) % len(_SPARE_COLOURS)]
 
 
 def _untrained(entry: Evaluated) -> bool:
