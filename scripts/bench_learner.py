@@ -26,8 +26,9 @@ from torch.nn import functional as F
 from vltsafe_bench.algos import ReachAvoidDDPG, reach_avoid_target
 from vltsafe_bench.algos.ddpg import polyak_average
 from vltsafe_bench.core.features import FIRST_OBJECT_ROW, N_FEATURES, N_TOKENS
+from vltsafe_bench.methods import BUILTIN_METHODS
 
-POLICIES = ("VLTSafePolicy", "NoMaskPolicy", "MlpPolicy")
+POLICIES = tuple(m.policy for m in BUILTIN_METHODS if m.trainable)
 
 
 class TokenSpacesEnv(gym.Env):

@@ -16,7 +16,7 @@ from vltsafe_bench.eval.results import load_evaluations
 from vltsafe_bench.eval.rollout import evaluate
 from vltsafe_bench.eval.sweep import SweepError, expand, load_sweep, run_sweep
 from vltsafe_bench.eval.tables import table1_rows
-from vltsafe_bench.methods import Method, method_named, registered_methods
+from vltsafe_bench.methods import Method, method_named, recorded_method, registered_methods
 
 FAKE_TEMPLATE = "vltsafe_bench.eval.testing:VLTSafeFake/{domain}-N{n}-v0"
 FAKE_REGISTRY = Registry(ids=frozenset(f"VLTSafeFake/{d}-N{n}-v0" for d in ("AllFragileConst", "FixedConst", "RandomConst")
@@ -109,7 +109,11 @@ def test_a_run_is_replayed_from_its_record():
     first = evaluate(spec, fake(), episodes=4, workers=1)
     replayed = PolicySpec.from_record(json.loads(json.dumps(first.run["policy"])))
     assert replayed == spec
-    assert evaluate(replayed, fake(), episodes=4, workers=1).records == first.records
+    # Worker processes import the factory's module themselves.
+    assert evaluate(replayed, fake(), episodes=4, workers=2).records == first.records
+    # A bare policy object evaluates, but its record cannot say how to load it again.
+    bare = evaluate(FullPull(), fake(), episodes=1, workers=1).run["policy"]
+    assert bare["method"] == "FullPull" and recorded_method(bare) is None
 
 
 def test_one_name_for_two_outside_policies_keeps_both_off_the_leaderboard(tmp_path):

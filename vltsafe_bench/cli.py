@@ -27,7 +27,8 @@ class Renamed(argparse.Action):
     """An option stored like ``store`` whose earlier names still work for one version, each use
     printing a deprecation warning: ``add_argument("--env", "--env-id", action=Renamed,
     deprecated=["--env-id"], dest="env_id")``. The commands share one vocabulary: ``--env`` an env
-    id, ``--n-objects`` a count, ``--objects`` names, ``--method`` a method, ``--out`` an output."""
+    id, ``--n-objects`` a count, ``--objects`` names, ``--method`` a registered method (``--policy
+    module:callable`` and ``--name LABEL`` an outside one), ``--out`` an output."""
 
     def __init__(self, option_strings, dest, deprecated=(), **kwargs):
         super().__init__(option_strings, dest, **kwargs)
