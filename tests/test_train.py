@@ -46,7 +46,7 @@ def test_configs_are_frozen_and_checked():
 
 
 def test_unknown_method_or_preset_names_the_valid_choices(capsys):
-    with pytest.raises(ValueError, match=r"unknown method 'sac'.*'vltsafe', 'nomask', 'mlp'"):
+    with pytest.raises(ValueError, match=r"unknown method 'sac'.*'mlp', 'nomask', 'vltsafe'"):
         load_presets("sac")
     with pytest.raises(ValueError, match=r"unknown preset 'fast' for method 'mlp'.*'cpu'.*'paper'.*'smoke'"):
         get_preset("mlp", "fast")

@@ -31,9 +31,10 @@ from __future__ import annotations
 
 import re
 import warnings
+from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import Any, Mapping
+from typing import Any
 
 __all__ = ["ATTENTION_KINDS", "ENTRY_POINT_GROUP", "BUILTIN_METHODS", "Method", "registered_methods", "method_named",
            "method_names", "builtin_method", "is_builtin", "outside_method", "recorded_method", "attention_of"]
@@ -100,7 +101,7 @@ BUILTIN_METHODS: tuple[Method, ...] = (
 
 
 def _entry_points() -> list:
-    """The installed entry points of :data:`ENTRY_POINT_GROUP` (tests replace this)."""
+    """The installed entry points of :data:`ENTRY_POINT_GROUP`, looked up when first asked for."""
     from importlib.metadata import entry_points
 
     return list(entry_points(group=ENTRY_POINT_GROUP))

@@ -39,7 +39,8 @@ Naming a module to import runs its code, so a file with ``policy`` loads only wi
 
 Run ids are deterministic: ``<method>-<domain>-N<n>-s<seed>-<preset>`` for a trained policy,
 the method's name for an untrained method (``scripted``, ``planner``, an outside method),
-``<method>-ckpt-<8 hex of sha256(path)>`` for a given checkpoint. Results go to ``results/raw/<run_id>/<Domain>-N<n>/`` (see :mod:`.results`).
+``<method>-ckpt-<8 hex of sha256(path)>`` for a given checkpoint. Results go to
+``results/raw/<run_id>/<Domain>-N<n>/`` (see :mod:`.results`).
 
 Resumption, at three levels:
 
@@ -216,8 +217,11 @@ def expand(spec: Mapping, source: str = "<sweep>") -> SweepFile:
         kind = grid.get("kind", "train+evaluate")
         _check_values([kind], KINDS, "kind", where)
         outside = _outside_method(grid, kind, where)
-        methods = [outside.name] if outside is not None else _list(grid, "methods", where)
-        _check_values(methods, [outside.name] if outside is not None else method_names(), "methods", where)
+        if outside is None:
+            methods = _list(grid, "methods", where)
+            _check_values(methods, method_names(), "methods", where)
+        else:
+            methods = [outside.name]
         domains = _list(grid, "domains", where)
         _check_values(domains, DOMAINS, "domains", where)
         ns = _list(grid, "n_objects", where)
