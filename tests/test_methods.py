@@ -116,9 +116,15 @@ def test_a_run_is_replayed_from_its_record():
     assert bare["method"] == "FullPull" and recorded_method(bare) is None
 
 
-def test_one_name_for_two_outside_policies_keeps_both_off_the_leaderboard(tmp_path):
+def test_an_outside_policy_is_its_factory_and_label_when_pooling(tmp_path):
     results = tmp_path / "results"
-    assert _evaluate(results, "--policy", OWN, "--name", "Mine", episodes=2) == 0
+    assert _evaluate(results, "--policy", OWN, "--name", "Mine", episodes=3) == 0
+    # Evaluated again elsewhere: its seeds count once.
+    assert _evaluate(results, "--policy", OWN, "--name", "Mine", "--run-id", "again", episodes=2) == 0
+    _, board, _ = write_leaderboard(results, tmp_path / "lb", registry=FAKE_REGISTRY)
+    with board.open() as handle:
+        assert [(r["policy"], r["runs"], r["episodes"]) for r in csv.DictReader(handle)] == [("Mine", "1", "3")]
+    # One name for another factory: neither may enter.
     assert _evaluate(results, "--policy", "test_methods:FullPull", "--name", "Mine", "--run-id", "other",
                      episodes=2) == 0
     with pytest.raises(LeaderboardError, match="'Mine' stands for 2 different policies"):
