@@ -27,10 +27,14 @@ from pathlib import Path
 
 import numpy as np
 
-from vltsafe_bench.eval.paper import METHOD_LABELS, paper_numbers
-from vltsafe_bench.eval.policies import UNTRAINED_METHODS
+from vltsafe_bench.eval.paper import paper_numbers
 from vltsafe_bench.eval.records import write_text_atomic
 from vltsafe_bench.eval.results import Evaluated, load_evaluations, policy_key
+from vltsafe_bench.methods import builtin_method
+
+
+def _label(method: str) -> str:
+    return builtin_method(method).label
 
 __all__ = ["Policy", "Claim", "select_policy", "replicate_statistic", "probability_of_improvement",
            "verdict", "check_claims", "render_claims", "write_claims"]
@@ -119,7 +123,7 @@ def select_policy(evaluations: list[Evaluated], method: str, train_domain: str |
         if key_method != method or cell not in cells or "@" in preset:
             continue
         if train_domain is None:
-            if method not in UNTRAINED_METHODS:
+            if builtin_method(method).trainable:
                 continue
             seed = 0
         else:
@@ -134,7 +138,7 @@ def select_policy(evaluations: list[Evaluated], method: str, train_domain: str |
         return None
     preset = max(by_preset, key=lambda p: (len(by_preset[p]), newest[p], p))
     runs = tuple(by_preset[preset][seed] for seed in sorted(by_preset[preset]))
-    return Policy(label=METHOD_LABELS.get(method, method), preset=preset, runs=runs)
+    return Policy(label=_label(method), preset=preset, runs=runs)
 
 
 # --- the claims ---------------------------------------------------------------------------------
@@ -190,7 +194,7 @@ def check_claims(evaluations: list[Evaluated], random_state: int = 0) -> list[Cl
         pick = {m: select_policy(evaluations, m, domain, cell) for m in ("vltsafe", "nomask", "mlp")}
         for better, worse in (("vltsafe", "nomask"), ("nomask", "mlp")):
             paper = f"{table[better][domain]['SafeSucc']} vs {table[worse][domain]['SafeSucc']}"
-            claims.append(_compare(f"{domain}-N6: SafeSucc {METHOD_LABELS[better]} > {METHOD_LABELS[worse]}",
+            claims.append(_compare(f"{domain}-N6: SafeSucc {_label(better)} > {_label(worse)}",
                                    paper, pick[better], pick[worse], cell, _identity, rng))
 
     fig3 = paper_numbers()["fig3"]["methods"]
@@ -214,7 +218,7 @@ def check_claims(evaluations: list[Evaluated], random_state: int = 0) -> list[Cl
         cell = [(domain, 6)]
         ceiling = select_policy(evaluations, "planner", None, cell)
         for method in ("vltsafe", "nomask", "mlp"):
-            claims.append(_compare(f"{domain}-N6: the privileged planner's SafeSucc is above {METHOD_LABELS[method]}'s "
+            claims.append(_compare(f"{domain}-N6: the privileged planner's SafeSucc is above {_label(method)}'s "
                                    f"(the gap to the ceiling)", "—", ceiling,
                                    select_policy(evaluations, method, domain, cell), cell, _identity, rng))
     return claims
