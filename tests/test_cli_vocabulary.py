@@ -35,3 +35,16 @@ def test_demo_counts_objects_with_n_objects_as_evaluate_does(capsys, monkeypatch
             demo.main(argv)
         assert seen["args"].objects == 4
         assert ("--objects is deprecated" in capsys.readouterr().err) == warned
+
+
+def test_the_demo_compares_the_planner_and_the_committed_learned_policy(tmp_path, capsys):
+    from pathlib import Path
+
+    from vltsafe_bench import demo
+
+    repo = Path(demo.__file__).resolve().parents[1]
+    assert (repo / demo.SHIPPED_POLICY[1]).is_file()  # the constant names a committed checkpoint
+    labels = [label for label, _ in demo._comparisons(repo)]
+    assert labels[0] == "Planner (privileged)" and labels[1].startswith("VLTsafe (")
+    assert [label for label, _ in demo._comparisons(tmp_path)] == ["Planner (privileged)"]
+    assert "no shipped checkpoint" in capsys.readouterr().out

@@ -1,16 +1,21 @@
-"""``vltsafe-bench demo``: the scripted controller on a few seeded episodes, and a picture.
+"""``vltsafe-bench demo``: the scripted controller on a few seeded episodes, a picture, and the
+same seeds for the privileged planner and the shipped learned policy.
 
-    vltsafe-bench demo [--episodes 5] [--domain RandomConst] [--objects 6] [--seed 0]
-                       [--image demo_scene.png]
+    vltsafe-bench demo [--episodes 5] [--domain RandomConst] [--n-objects 6] [--seed 0]
+                       [--image demo_scene.png] [--no-compare]
 
-Each seed runs twice: once with the domain's constraints in force, and once with every
-clutter object ``any_contact``. The scripted controller ignores clutter, so the second run
-shows that the pull itself is solved and the first shows what safety adds to the task.
+Each seed runs twice for the scripted controller: once with the domain's constraints in force,
+and once with every clutter object ``any_contact``. The scripted controller ignores clutter, so
+the second run shows that the pull itself is solved and the first shows what safety adds to the
+task. Then the privileged planner and the VLTSafe policy shipped in ``results/checkpoints/``
+(when the demo runs in a clone of the repository) run the same seeds with the constraints in
+force.
 """
 from __future__ import annotations
 
 import argparse
 import collections
+from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
@@ -29,7 +34,28 @@ def _parser() -> argparse.ArgumentParser:
                         deprecated=["--objects"], help="clutter objects, 2..14")
     parser.add_argument("--seed", type=int, default=0, help="reset seed of the first episode")
     parser.add_argument("--image", default="demo_scene.png", help="where to write the scene picture")
+    parser.add_argument("--no-compare", dest="compare", action="store_false",
+                        help="skip the planner and the shipped learned policy")
     return parser
+
+
+SHIPPED_POLICY = ("vltsafe", "results/checkpoints/vltsafe-RandomConst-N6-s0-cpu-1a2d14/best.zip")
+"""The learned policy the demo compares: method and checkpoint, relative to the repository root."""
+
+
+def _comparisons(root: Path) -> list[tuple[str, object]]:
+    """The planner, and the shipped learned policy when its checkpoint is there."""
+    from vltsafe_bench.eval.policies import load_policy
+    from vltsafe_bench.methods import builtin_method
+
+    policies: list[tuple[str, object]] = [(builtin_method("planner").label, load_policy("planner"))]
+    method, checkpoint = SHIPPED_POLICY
+    path = root / checkpoint
+    if path.is_file():
+        policies.append((f"{builtin_method(method).label} ({path.parent.name})", load_policy(method, path)))
+    else:
+        print(f"(no shipped checkpoint at {path}: run the demo in a clone of the repository to compare it)")
+    return policies
 
 
 def _run_episode(env, controller, seed: int, options: dict | None):
@@ -70,10 +96,20 @@ def main(argv: list[str] | None = None) -> int:
     start = env.render()
     _run_episode(env, controller, args.seed, None)
     iio.imwrite(args.image, np.concatenate([start, env.render()], axis=1))
-    env.close()
     print(f"\nScripted controller, {args.domain}, {args.objects} objects, {args.episodes} seeds:")
     for name, counter in counts.items():
         summary = ", ".join(f"{outcome} {count}" for outcome, count in counter.most_common())
         print(f"  {name:<24} {summary}")
     print(f"scene of seed {args.seed} (start | end) written to {args.image}")
+    if args.compare:
+        _compare(env, args)
+    env.close()
     return 0
+
+
+def _compare(env, args) -> None:
+    seeds = range(args.seed, args.seed + args.episodes)
+    print(f"\nThe same {args.episodes} seeds, constraints in force:")
+    for label, policy in _comparisons(Path(__file__).resolve().parents[1]):
+        counter = collections.Counter(_run_episode(env, policy, seed, None)[0] for seed in seeds)
+        print(f"  {label:<48} {', '.join(f'{o} {c}' for o, c in counter.most_common())}")
