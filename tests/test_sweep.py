@@ -7,7 +7,8 @@ import pytest
 from vltsafe_bench.eval.records import read_episodes_csv, read_run_record
 from vltsafe_bench.eval.results import evaluation_dir, load_evaluations
 from vltsafe_bench.eval.rollout import evaluate
-from vltsafe_bench.eval.sweep import PARTIAL_FILE, SweepError, _PartialWriter, expand, load_sweep, run_sweep
+from vltsafe_bench.eval.sweep import (PARTIAL_FILE, SweepError, _PartialWriter, expand, load_sweep, recipe_label,
+                                      run_sweep)
 from vltsafe_bench.eval.testing import ConstantPolicy, fake_cell_id
 
 FAKE_ENV = "vltsafe_bench.eval.testing:VLTSafeFake/{domain}-N{n}-v0"
@@ -28,8 +29,10 @@ SWEEP = {
 def test_expansion_gives_deterministic_ids_and_cells():
     sweep = expand(SWEEP)
     ids = [run.run_id for run in sweep.runs]
-    assert ids == ["scripted", "vltsafe-AllFragileConst-N6-s0-smoke", "vltsafe-AllFragileConst-N6-s1-smoke",
-                   "mlp-AllFragileConst-N6-s0-smoke", "mlp-AllFragileConst-N6-s1-smoke"]
+    vltsafe, mlp = recipe_label("vltsafe", "smoke"), recipe_label("mlp", "smoke")
+    assert vltsafe.startswith("smoke-") and len(vltsafe) == len("smoke-") + 6  # the recipe's fingerprint
+    assert ids == ["scripted", f"vltsafe-AllFragileConst-N6-s0-{vltsafe}", f"vltsafe-AllFragileConst-N6-s1-{vltsafe}",
+                   f"mlp-AllFragileConst-N6-s0-{mlp}", f"mlp-AllFragileConst-N6-s1-{mlp}"]
     assert [r.run_id for r in expand(SWEEP).runs] == ids
     assert sweep.runs[0].cells == (("RandomConst", 6), ("RandomConst", 8)) and sweep.runs[0].train is None
     assert sweep.runs[1].cells == (("AllFragileConst", 2), ("AllFragileConst", 6))
@@ -134,7 +137,8 @@ def test_interrupted_evaluation_resumes_from_its_partial_file(tmp_path):
 def test_a_failed_run_never_overwrites_a_good_result(tmp_path):
     spec = {**SWEEP, "grid": [SWEEP["grid"][1]]}
     assert all(s["status"] == "done" for s in run(tmp_path, spec))
-    folder = evaluation_dir(tmp_path / "results", "vltsafe-AllFragileConst-N6-s0-smoke", "AllFragileConst", 6)
+    folder = evaluation_dir(tmp_path / "results", f"vltsafe-AllFragileConst-N6-s0-{recipe_label('vltsafe', 'smoke')}",
+                            "AllFragileConst", 6)
     good = (folder / "episodes.csv").read_bytes(), (folder / "run.json").read_bytes()
     shutil.rmtree(tmp_path / "ckpt")  # training must run again, and it fails
     statuses = run(tmp_path, spec, force=True, train_fn="vltsafe_bench.eval.testing:failing_train")
@@ -204,7 +208,7 @@ def test_ci_tiny_sweep_on_ray_with_the_real_env(tmp_path, ray_instance):
 def test_checkpoint_of_another_env_version_is_refused(tmp_path):
     spec = {**SWEEP, "grid": [{**SWEEP["grid"][1], "methods": ["vltsafe"], "seeds": [0]}]}
     assert run(tmp_path, spec)[0]["status"] == "done"
-    marker = tmp_path / "ckpt" / "vltsafe-AllFragileConst-N6-s0-smoke" / "sweep_train.json"
+    marker = tmp_path / "ckpt" / f"vltsafe-AllFragileConst-N6-s0-{recipe_label('vltsafe', 'smoke')}" / "sweep_train.json"
     record = json.loads(marker.read_text())
     record["env_version"] = "v-old"
     marker.write_text(json.dumps(record))

@@ -64,6 +64,7 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import dataclasses
 import hashlib
 import io
 import itertools
@@ -277,7 +278,7 @@ def expand(spec: Mapping, source: str = "<sweep>") -> SweepFile:
         for method, domain, n, seed, preset in itertools.product(methods, domains, ns, seeds, presets):
             cells = tuple((d, int(m)) for d in (_list(grid, "eval_domains", where) if eval_domains else [domain])
                           for m in (_list(grid, "eval_n_objects", where) if eval_ns else [n]))
-            run_id = f"{method}-{domain}-N{n}-s{seed}-{preset}"
+            run_id = f"{method}-{domain}-N{n}-s{seed}-{recipe_label(method, preset)}"
             request = TrainRequest(method=method, domain=domain, n_objects=int(n), seed=int(seed), preset=preset,
                                    out_dir="")  # filled in by run_sweep, which knows the checkpoints root
             _merge(runs, Run(run_id=run_id, kind=kind, method=method, cells=cells, episodes=episodes,
@@ -302,6 +303,21 @@ def _outside_method(grid: Mapping, kind: str, where: str) -> Method | None:
         return outside_method(grid["policy"], grid["name"])
     except ValueError as error:
         raise SweepError(f"{where}: {error}") from None
+
+
+def recipe_label(method: str, preset: str) -> str:
+    """``<preset>-<recipe fingerprint>`` for a preset of the package (the label tables and
+    ``scripts/publish_run.py`` give its runs), so a run of a changed recipe gets a new run id
+    instead of being taken for the finished run of the old one; the plain ``preset`` for a name
+    the package does not know (a custom ``train_fn``'s own presets)."""
+    from vltsafe_bench.eval.policies import recipe_fingerprint
+    from vltsafe_bench.train import load_presets
+
+    try:
+        config = load_presets(method).get(preset)
+    except (ValueError, FileNotFoundError):
+        return preset
+    return preset if config is None else f"{preset}-{recipe_fingerprint(dataclasses.asdict(config))}"
 
 
 def checkpoint_run_id(method: str, checkpoint: str | None) -> str:
