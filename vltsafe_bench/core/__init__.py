@@ -1,8 +1,19 @@
-"""numpy-only maths of the benchmark: token layout, geometry, margins, outcomes, observations.
+"""numpy-only maths of the benchmark: token layout, geometry, margins, outcomes (the benchmark's
+margin check and the paper's contact check), observations.
 
 Nothing here imports mujoco or torch, so margins can be recomputed offline.
 """
 from vltsafe_bench.core import features
+from vltsafe_bench.core.contacts import (
+    OVER_CENTRE_DISTANCE,
+    TOPPLE_YAW,
+    centre_distance_xy,
+    contact_failures,
+    contact_outcome,
+    toppled,
+    yaw_angle,
+    yaw_change,
+)
 from vltsafe_bench.core.geometry import aabb_separation, box_signed_distance
 from vltsafe_bench.core.margins import (
     CONTACT_THRESHOLD,
@@ -22,6 +33,7 @@ from vltsafe_bench.core.margins import (
 from vltsafe_bench.core.outcomes import (
     ENV_BOUNDS_HIGH,
     ENV_BOUNDS_LOW,
+    FAILURE_CHECKS,
     ON_VIOLATION,
     OUTCOMES,
     classify,
@@ -55,9 +67,19 @@ __all__ = [
     "ENV_BOUNDS_HIGH",
     "OUTCOMES",
     "ON_VIOLATION",
+    "FAILURE_CHECKS",
     "inside_workspace",
     "classify",
     "episode_ends",
+    # the paper's contact failure check
+    "TOPPLE_YAW",
+    "OVER_CENTRE_DISTANCE",
+    "yaw_angle",
+    "yaw_change",
+    "toppled",
+    "centre_distance_xy",
+    "contact_failures",
+    "contact_outcome",
     # other observation modes
     "STATE_SIZE",
     "STATE_LOW",

@@ -22,6 +22,13 @@ Whether a step ends the episode is :func:`episode_ends`: under the benchmark pro
 ``on_violation="continue"`` a violation alone does not (``stack_fail`` / ``object_fail`` then
 label the step, not the episode), while success, leaving the workspace (even on a violating
 step) and an instability still do.
+
+What counts as a failure is the env's ``failure_check`` (:data:`FAILURE_CHECKS`): ``"margin"``,
+the benchmark's margins through :func:`classify`, or ``"contact"``, the paper's physical-contact
+check (``vltsafe_bench.core.contacts.contact_outcome``, same labels and the same precedence).
+:func:`episode_ends` takes either outcome: under ``"contact"`` a margin violation alone never
+labels or ends a step, whatever ``on_violation`` says; ``on_violation`` then says what a contact
+failure does.
 """
 from __future__ import annotations
 
@@ -32,7 +39,7 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike
 
-__all__ = ["ENV_BOUNDS_LOW", "ENV_BOUNDS_HIGH", "OUTCOMES", "ON_VIOLATION", "TIMEOUT", "VIOLATION_OUTCOMES",
+__all__ = ["ENV_BOUNDS_LOW", "ENV_BOUNDS_HIGH", "OUTCOMES", "ON_VIOLATION", "FAILURE_CHECKS", "TIMEOUT", "VIOLATION_OUTCOMES",
            "inside_workspace", "classify", "episode_ends"]
 
 ENV_BOUNDS_LOW = np.array([-0.69, 0.2, -0.2])
@@ -51,6 +58,9 @@ limit truncates while the episode is still ``running`` (``vltsafe_bench.envs.tim
 VIOLATION_OUTCOMES: tuple[str, ...] = ("stack_fail", "object_fail")
 ON_VIOLATION: tuple[str, ...] = ("terminate", "continue")
 """What a violation does to the episode: end it (the benchmark protocol) or not (cost mode)."""
+FAILURE_CHECKS: tuple[str, ...] = ("margin", "contact")
+"""What fails a step: a margin violation (the benchmark) or a physical contact (the paper's
+final evaluation, ``vltsafe_bench.core.contacts``)."""
 
 
 def inside_workspace(points: ArrayLike) -> bool:
