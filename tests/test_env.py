@@ -16,7 +16,7 @@ from vltsafe_bench.sim.objects import kind_of
 INFO_TYPES = {
     "l_x": float, "g_x": float, "g_stack": float, "g_objects": np.ndarray, "constraint_types": tuple,
     "observed_constraint_types": tuple, "object_names": tuple, "target": str, "cost": float,
-    "is_success": bool, "outcome": str, "violated": str,
+    "is_success": bool, "outcome": str, "violated": str, "failure_check": str, "failed": str,
 }
 
 

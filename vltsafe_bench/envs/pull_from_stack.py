@@ -94,13 +94,30 @@ it), on leaving the workspace (also on a violating step), on an instability, or 
 limit. `outcome` then labels the step, not the episode: a violating step reads `stack_fail` or
 `object_fail` with `terminated=False`. Benchmark results use the default, `"terminate"`.
 
+With `failure_check="contact"` (the paper's final evaluation, the reference's "real" check;
+`vltsafe_bench.core.contacts`) a failure is a physical contact, not a margin violation: the
+top box outside its safety box (`g_stack < 0`, as in the benchmark) is `stack_fail`; else,
+objects in slot order, a MuJoCo contact between the bottom box and a `no_contact` object, a
+contact with a `soft_contact` object that has also turned by more than 15° about world z since
+the end of `reset`, or a contact with a `no_over` object or their centres closer than 5 mm in
+x-y, is `object_fail`; `any_contact` objects never fail. Success (`l_x > 0` with no such
+failure on that step), leaving the workspace and an instability end the episode as usual. A
+margin violation alone then never labels or ends a step, whatever `on_violation` says; it still
+costs (`cost`, `violation_*` and `violated` keep their margin meaning in both checks).
+`on_violation` says what a contact failure does: `"terminate"` ends the episode on it,
+`"continue"` only labels the step. Starts are drawn and resampled by the margins in both
+checks, so a seed gives the same scene under either.
+
 ## Info
 
 `l_x`, `g_x`, `g_stack` (float), `g_objects` (float32 (14,), +inf on padding),
 `constraint_types`, `observed_constraint_types`, `object_names` (tuples of str in slot order),
 `target`, `cost` (1.0 if `g_x < 0`), `is_success`, `outcome` (running, success, stack_fail,
 object_fail, out_of_bounds, sim_unstable, and timeout on a truncated step), `violated`
-("stack", an object name or "").
+("stack", an object name or "": what the margins violate), `failure_check` ("margin" or
+"contact", the env's argument), `failed` (what the failure check failed on this step, the cause
+of a `stack_fail` / `object_fail` outcome: "stack", an object name or ""; under "margin" it
+equals `violated`).
 
 Which constraints this step violates, and by how much (the same keys in both `on_violation`
 modes; all zero on a step that violates nothing and on a `sim_unstable` step):
@@ -124,6 +141,8 @@ object names).
 - `on_violation`: "terminate" (default, the benchmark protocol: the first violation ends the
   episode) | "continue" (the episode goes on with a cost on every violating step; see Episode
   end).
+- `failure_check`: "margin" (default, the benchmark: a margin violation is a failure) |
+  "contact" (the paper's evaluation: a physical contact is; see Episode end).
 - `width`, `height`: pixels of `render()` and of the "rgb" observation (default 256 × 256).
 - `camera_name`: "front" (default) | "side".
 - `uncrowded`: also reject starts that crowd the slide path or put clutter in the goal
@@ -160,6 +179,9 @@ that editing it changes this env only (until a reset draws other kinds).
   registered ids; a step after termination, a reset whose 10 starts all fail, numpy integer
   seeds (now accepted), other bad seeds, actions, reset options and physics values now raise
   clear errors instead of passing silently or failing inside gymnasium or numpy.
+- v0 (same dynamics, margins and default results): keyword argument `failure_check` ("margin",
+  the default, as before; "contact", the paper's contact check) and the info keys
+  `failure_check` and `failed`.
 """
 from __future__ import annotations
 
@@ -174,7 +196,8 @@ from vltsafe_bench import domains
 from vltsafe_bench.core import features as F
 from vltsafe_bench.core.margins import GOAL_REGIONS, constraint_codes, object_margins, stack_region, target_margin
 from vltsafe_bench.core.observations import N_ONE_HOTS, STATE_HIGH, STATE_LOW, state_vector, token_one_hots
-from vltsafe_bench.core.outcomes import ON_VIOLATION, classify, episode_ends, inside_workspace
+from vltsafe_bench.core.contacts import centre_distance_xy, contact_outcome, yaw_angle, yaw_change
+from vltsafe_bench.core.outcomes import FAILURE_CHECKS, ON_VIOLATION, classify, episode_ends, inside_workspace
 from vltsafe_bench.core.placement import sample_placement
 from vltsafe_bench.core.tokens import build_tokens
 from vltsafe_bench.sim.objects import TRAINING_KINDS, object_kind
@@ -307,8 +330,8 @@ class PullFromStackEnv(gym.Env):
 
     def __init__(self, domain: str = "RandomConst", n_objects: int = 6, render_mode: str | None = None,
                  uncrowded: bool = False, physics: SceneOptions | Mapping | None = None, *,
-                 obs_mode: str = "tokens", on_violation: str = "terminate", width: int = 256,
-                 height: int = 256, camera_name: str = "front"):
+                 obs_mode: str = "tokens", on_violation: str = "terminate", failure_check: str = "margin",
+                 width: int = 256, height: int = 256, camera_name: str = "front"):
         domains.check_domain(domain)
         if isinstance(n_objects, bool) or not isinstance(n_objects, (int, np.integer)) \
                 or not F.MIN_OBJECTS <= n_objects <= F.MAX_OBJECTS:
@@ -318,11 +341,14 @@ class PullFromStackEnv(gym.Env):
             _check_choice("render_mode", render_mode, self.metadata["render_modes"])
         _check_choice("obs_mode", obs_mode, OBS_MODES)
         _check_choice("on_violation", on_violation, ON_VIOLATION)
+        _check_choice("failure_check", failure_check, FAILURE_CHECKS)
         _check_choice("camera_name", camera_name, CAMERAS)
         self.width, self.height = _positive_int("width", width), _positive_int("height", height)
         self.camera_name = camera_name
         self.obs_mode = obs_mode
         self.on_violation = on_violation
+        self.failure_check = failure_check
+        self._contact_check = failure_check == "contact"  # the default path reads no contacts
         self._tokens_mode = obs_mode == "tokens"  # one test per step keeps the default path as it was
         self.domain = domain
         self.n_objects = int(n_objects)
@@ -459,10 +485,14 @@ class PullFromStackEnv(gym.Env):
             self.sim = episode["sim"]
             self._episode = episode
             self._start(episode)
+            if self._contact_check:  # objects turn from where the episode starts
+                episode["start_yaw"] = yaw_angle(self.sim.object_rotations())
             self._prev_ee = self.sim.ee_position
             self._violation_steps = 0
             observation, info, _ = self._observe(np.zeros(3))
-            if info["outcome"] == "running":
+            # By the margins under either check (a margin-clear start passes the contact check),
+            # so that a seed draws the same scene under both.
+            if info["outcome"] == "running" and not info["violated"]:
                 break
         else:
             raise RuntimeError(
@@ -490,7 +520,7 @@ class PullFromStackEnv(gym.Env):
         if not sim.stable():
             # The state is garbage: report the last valid observation (a copy: callers keep them).
             observation, info = self._last
-            info = dict(info, g_objects=info["g_objects"].copy(), outcome="sim_unstable", violated="",
+            info = dict(info, g_objects=info["g_objects"].copy(), outcome="sim_unstable", violated="", failed="",
                         is_success=False, cost=0.0, violation_stack=0.0,
                         violation_objects=np.zeros(F.MAX_OBJECTS, np.float32))
             self._refuse_step = "the episode ended (outcome 'sim_unstable'); call reset() before step()"
@@ -520,6 +550,12 @@ class PullFromStackEnv(gym.Env):
         ee = state.ee_position
         in_workspace = inside_workspace(state.stack_points)
         outcome, violated = classify(l_x, g_stack, g_objects, episode["names"], in_workspace, True)
+        failed = violated
+        if self._contact_check:
+            outcome, failed = contact_outcome(
+                l_x, g_stack, episode["type_codes"], self.sim.bottom_box_contacts(),
+                yaw_change(yaw_angle(self.sim.object_rotations()), episode["start_yaw"]),
+                centre_distance_xy(bottom, state.object_centre), episode["names"], in_workspace)
         tokens, mask = build_tokens(ee, ee_velocity, state.box_centre, state.box_velocity, state.box_half,
                                     state.object_centre, state.object_velocity, state.object_half,
                                     episode["observed"], episode["target"])
@@ -532,6 +568,7 @@ class PullFromStackEnv(gym.Env):
             "object_names": episode["names"], "target": episode["target"],
             "cost": cost, "is_success": outcome == "success",
             "outcome": outcome, "violated": violated,
+            "failure_check": self.failure_check, "failed": failed,
             # -(+inf) padding gives 0; the arithmetic is skipped on the (usual) safe step
             "violation_stack": max(-g_stack, 0.0) if cost else 0.0,
             "violation_objects": np.maximum(-padded, 0.0) if cost else np.zeros(F.MAX_OBJECTS, np.float32),

@@ -97,6 +97,11 @@ class Simulator:
         self._is_gripper_geom = np.zeros(m.ngeom, dtype=bool)
         self._is_gripper_geom[_ids(m, mujoco.mjtObj.mjOBJ_GEOM, scene.GRIPPER_COLLISION_GEOMS)] = True
         self._is_bottom_geom = m.geom_bodyid == self._box_bodies[0]
+        # Clutter instance of every geom (-1: none), through the root body so that a geom on a
+        # child body still belongs to its object; mapped to slots by set_object_order.
+        instance_of_root = np.full(m.nbody, -1)
+        instance_of_root[self._object_bodies] = np.arange(len(self._object_bodies))
+        self._geom_instance = instance_of_root[m.body_rootid[m.geom_bodyid]]
         # Views into MjData, taken once: each attribute access through the bindings allocates.
         d = self.data
         self._qpos, self._qvel, self._xpos = d.qpos, d.qvel, d.xpos
@@ -122,6 +127,9 @@ class Simulator:
         jnt = m.body_jntadr[self._free_bodies]
         self._qpos_adr = m.jnt_qposadr[jnt]
         self._qvel_index = m.jnt_dofadr[jnt][:, None] + np.arange(3)
+        slot_of_instance = np.full(len(self.instances) + 1, -1)  # the extra entry maps -1 to -1
+        slot_of_instance[np.asarray(order, int)] = np.arange(len(order))
+        self._geom_slot = slot_of_instance[self._geom_instance]
         # Collision geoms of every free body, grouped by body in token order, for the AABBs.
         groups = [np.flatnonzero((m.geom_bodyid == b) & ((m.geom_contype | m.geom_conaffinity) > 0))
                   for b in self._free_bodies]
@@ -261,6 +269,28 @@ class Simulator:
             object_velocity=velocity[2:],
             object_centre=centre[2:], object_half=half[2:], stack_points=position[:3],
         )
+
+    def bottom_box_contacts(self) -> np.ndarray:
+        """``(N,)`` bool in slot order: whether MuJoCo's contact list (``data.contact``) holds a
+        contact between a geom of the bottom box and a geom of that clutter object.
+
+        Geoms are matched by body (precomputed per model), not by the reference's substring
+        match of geom names. Not part of :meth:`read`: only the paper's contact check needs it.
+        """
+        touching = np.zeros(len(self.instances), dtype=bool)
+        d = self.data
+        if d.ncon == 0:
+            return touching
+        geom = d.contact.geom[: d.ncon]
+        bottom = self._is_bottom_geom[geom]
+        slot = self._geom_slot[geom]
+        other = np.where(bottom[:, 0], slot[:, 1], np.where(bottom[:, 1], slot[:, 0], -1))
+        touching[other[other >= 0]] = True
+        return touching
+
+    def object_rotations(self) -> np.ndarray:
+        """``(N, 3, 3)`` rotation matrices (body to world) of the clutter objects, in slot order."""
+        return self.data.xmat[self._free_bodies[2:]].reshape(-1, 3, 3)
 
     def resting_boxes(self) -> tuple[np.ndarray, np.ndarray]:
         """At identity orientation, per box and object (slot order): the half-extents (N+2, 3) of
