@@ -112,3 +112,22 @@ def test_the_margin_check_reads_no_contacts(monkeypatch):
 def test_unknown_failure_check_names_the_choices(value):
     with pytest.raises(ValueError, match=rf"unknown failure_check {value!r}; valid choices: margin, contact"):
         make(value)
+
+
+def test_evaluate_command_runs_the_paper_protocol_into_its_own_folder(tmp_path):
+    from vltsafe_bench.eval.commands import main
+    from vltsafe_bench.eval.records import read_episodes_csv, read_run_record
+    from vltsafe_bench.eval.results import evaluation_dir
+
+    common = ["evaluate", "--method", "scripted", "--env", "VLTSafe/AllFragileConst-N2-v0", "--seeds", str(SEED),
+              "--workers", "1", "--no-progress", "--results", str(tmp_path)]
+    assert main(common) == 0 and main(common + ["--protocol", "paper"]) == 0
+    outcomes = {}
+    for protocol in ("benchmark", "paper"):
+        folder = evaluation_dir(tmp_path, "scripted", "AllFragileConst", 2, protocol)
+        run = read_run_record(folder / "run.json")
+        assert run["protocol"] == protocol
+        (record,) = read_episodes_csv(folder / "episodes.csv")
+        outcomes[protocol] = (record.outcome, record.length, record.violation_step, record.violation_cause)
+    assert outcomes == {"benchmark": ("object_fail", NEAR_MISS_STEP, NEAR_MISS_STEP, "blue_mug"),
+                        "paper": ("object_fail", NEAR_MISS_STEP + 1, NEAR_MISS_STEP, "blue_mug")}

@@ -9,6 +9,7 @@ Public API (heavy pieces such as matplotlib, Ray and torch are imported only whe
 - records: :class:`EpisodeRecord`, :data:`EPISODE_OUTCOMES`, :func:`read_episodes_csv`
 - metrics: :func:`wilson_interval`, :func:`outcome_rates`, :func:`iqm`,
   :func:`stratified_bootstrap_ci`
+- protocols: :data:`PROTOCOLS` (``"benchmark"``, the default, and ``"paper"``)
 - results: :func:`load_evaluations`
 - generators: :func:`write_table1`, :func:`write_figures`, :func:`write_leaderboard`
 - sweeps: :func:`load_sweep`, :func:`run_sweep`
@@ -24,6 +25,7 @@ from vltsafe_bench.eval.metrics import (
     wilson_interval,
 )
 from vltsafe_bench.eval.policies import METHODS, PolicySpec, load_policy
+from vltsafe_bench.eval.protocols import PROTOCOLS
 from vltsafe_bench.eval.records import EPISODE_OUTCOMES, EpisodeRecord, read_episodes_csv
 from vltsafe_bench.eval.results import load_evaluations
 from vltsafe_bench.eval.rollout import EnvConfig, Evaluation, EvaluationPool, evaluate, run_episode
@@ -31,7 +33,7 @@ from vltsafe_bench.eval.seeds import eval_seeds, is_published_prefix
 
 __all__ = [
     "EPISODE_OUTCOMES", "METHODS", "METRICS", "EnvConfig", "EpisodeRecord", "Evaluation", "EvaluationPool",
-    "PolicySpec",
+    "PROTOCOLS", "PolicySpec",
     "eval_seeds", "evaluate", "iqm", "is_published_prefix", "load_evaluations", "load_policy",
     "load_sweep", "outcome_counts", "outcome_rates", "read_episodes_csv", "record_rollout", "run_episode",
     "run_sweep", "stratified_bootstrap", "stratified_bootstrap_ci", "wilson_interval", "write_figures",

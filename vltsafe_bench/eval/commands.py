@@ -19,6 +19,7 @@ COMMANDS = ("evaluate", "table", "plot", "leaderboard", "sweep")
 
 def _evaluate_parser() -> argparse.ArgumentParser:
     from vltsafe_bench.eval.policies import METHODS
+    from vltsafe_bench.eval.protocols import DEFAULT_PROTOCOL, PROTOCOLS
     from vltsafe_bench.eval.results import USER_RESULTS
     from vltsafe_bench.eval.seeds import DOMAINS, SEEDS_PER_CELL
 
@@ -33,6 +34,9 @@ def _evaluate_parser() -> argparse.ArgumentParser:
     p.add_argument("--episodes", type=int, default=None,
                    help=f"first K published seeds of the cell (default all {SEEDS_PER_CELL})")
     p.add_argument("--seeds", help="explicit comma-separated reset seeds (the result is then not leaderboard-eligible)")
+    p.add_argument("--protocol", choices=PROTOCOLS, default=DEFAULT_PROTOCOL,
+                   help="what fails an episode: benchmark (default; a margin violation) or paper (a physical "
+                        "contact, the paper's evaluation; stored in its own <cell>-paper folder)")
     p.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
     p.add_argument("--results", default=USER_RESULTS,
                    help=f"results root (default {USER_RESULTS}/; name results to add to the committed results)")
@@ -93,7 +97,7 @@ def _parse_seeds(text: str) -> list[int]:
 def _cmd_evaluate(argv: list[str]) -> int:
     from vltsafe_bench.eval.policies import UNTRAINED_METHODS, PolicySpec
     from vltsafe_bench.eval.results import complete_evaluation, evaluation_dir
-    from vltsafe_bench.eval.rollout import evaluate, resolve_env
+    from vltsafe_bench.eval.rollout import evaluate, protocol_env, resolve_env
     from vltsafe_bench.eval.sweep import checkpoint_run_id
 
     args = _evaluate_parser().parse_args(argv)
@@ -107,7 +111,8 @@ def _cmd_evaluate(argv: list[str]) -> int:
     env = resolve_env(_env_choice(args))
     seeds = _parse_seeds(args.seeds) if args.seeds else None
     run_id = args.run_id or checkpoint_run_id(args.method, args.checkpoint)
-    folder = Path(args.out) if args.out else evaluation_dir(args.results, run_id, env.domain, env.n_objects)
+    folder = Path(args.out) if args.out else evaluation_dir(args.results, run_id, env.domain, env.n_objects,
+                                                            args.protocol)
     if complete_evaluation(folder) and not args.force and not args.record_only:
         raise FileExistsError(f"{folder} already holds a complete evaluation; pass --force to replace it "
                               f"(it is replaced only when the new one is complete), or choose --results/--out")
@@ -119,7 +124,7 @@ def _cmd_evaluate(argv: list[str]) -> int:
 
         seed = args.record_seed if args.record_seed is not None else \
             (seeds[0] if seeds else eval_seeds(env.domain, env.n_objects)[0])
-        path, record = record_rollout(spec, env, seed, args.record, fps=args.record_fps,
+        path, record = record_rollout(spec, protocol_env(env, args.protocol), seed, args.record, fps=args.record_fps,
                                       max_steps=args.record_steps, camera_name=args.record_camera)
         print(f"wrote {path}: seed {seed}, {record.outcome} after {record.length} steps")
         if args.record_only:
@@ -129,14 +134,15 @@ def _cmd_evaluate(argv: list[str]) -> int:
     train = training_info(spec.checkpoint) if spec.checkpoint else None
     evaluation = evaluate(spec, env, seeds, episodes=args.episodes, workers=args.workers,
                           progress=not args.no_progress, policy_info={"train": train} if train else None,
-                          config={"command": "evaluate", "argv": argv})
+                          config={"command": "evaluate", "argv": argv}, protocol=args.protocol)
     evaluation.run["run_id"] = run_id
     evaluation.save(folder)
     from vltsafe_bench.eval.metrics import outcome_rates
 
     rates = outcome_rates(evaluation.records)
     summary = "  ".join(f"{m} {r.format()}" for m, r in rates.items())
-    print(f"{env.cell} {args.method}: {len(evaluation.records)} episodes in {evaluation.run['wall_s']:.1f} s")
+    print(f"{env.cell} {args.method} ({args.protocol} protocol): {len(evaluation.records)} episodes "
+          f"in {evaluation.run['wall_s']:.1f} s")
     print(summary)
     print(f"wrote {folder}/episodes.csv and run.json")
     return 0

@@ -16,7 +16,9 @@ and makes one env that it reuses across seeds. As with any spawn pool, a script 
 warning.
 
 Outcome of an episode: the env's ``info["outcome"]`` of the last step; an episode truncated by
-the ``TimeLimit`` while still ``"running"`` is ``"timeout"``.
+the ``TimeLimit`` while still ``"running"`` is ``"timeout"``. Which failure check decides it is the
+evaluation's protocol (:mod:`vltsafe_bench.eval.protocols`): the benchmark's margins by default,
+the paper's contacts with ``protocol="paper"``.
 """
 from __future__ import annotations
 
@@ -33,7 +35,7 @@ import time
 import warnings
 from collections.abc import Iterator, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
@@ -41,6 +43,7 @@ from typing import Any
 import numpy as np
 
 from vltsafe_bench.eval.policies import Policy, PolicySpec
+from vltsafe_bench.eval.protocols import DEFAULT_PROTOCOL, FAILURE_CHECK, check_protocol
 from vltsafe_bench.eval.records import (
     EPISODES_FILE,
     RUN_FILE,
@@ -53,7 +56,7 @@ from vltsafe_bench.eval.seeds import BANK_NAME, cell_name, eval_seeds, is_publis
 from vltsafe_bench.processes import exit_with_parent
 
 __all__ = ["DEFAULT_ENV_ID", "EnvConfig", "Evaluation", "EvaluationPool", "evaluate", "run_episode",
-           "resolve_env"]
+           "resolve_env", "protocol_env"]
 
 DEFAULT_ENV_ID = "VLTSafe/PullFromStack-v0"
 _CELL_ID = re.compile(r"^(?:[\w.]+:)?VLTSafe\w*/(?P<domain>\w+)-N(?P<n>\d+)-v\d+$")
@@ -163,6 +166,27 @@ def resolve_env(env: str | Mapping[str, Any] | EnvConfig) -> EnvConfig:
         domain = domain or match.group("domain")
         n = n if n is not None else int(match.group("n"))
     return EnvConfig(id=env_id, kwargs=kwargs, domain=domain, n_objects=None if n is None else int(n))
+
+
+def protocol_env(env_config: EnvConfig, protocol: str = DEFAULT_PROTOCOL) -> EnvConfig:
+    """The env an evaluation under ``protocol`` runs: ``env_config`` with the protocol's
+    ``failure_check``. The benchmark's is the env default and is left out of the kwargs (a
+    benchmark record looks as it did before the option existed).
+
+    Raises:
+        ValueError: an unknown protocol, or kwargs whose ``failure_check`` is another protocol's.
+    """
+    check_protocol(protocol)
+    kwargs = dict(env_config.kwargs)
+    given = kwargs.pop("failure_check", FAILURE_CHECK[protocol])
+    if given != FAILURE_CHECK[protocol]:
+        implied = [p for p, check in FAILURE_CHECK.items() if check == given]
+        raise ValueError(f"env kwargs failure_check={given!r} contradict protocol {protocol!r} (which runs "
+                         f"failure_check={FAILURE_CHECK[protocol]!r})"
+                         + (f"; pass protocol={implied[0]!r} instead" if implied else ""))
+    if protocol != DEFAULT_PROTOCOL:
+        kwargs["failure_check"] = FAILURE_CHECK[protocol]
+    return replace(env_config, kwargs=kwargs)
 
 
 def _as_float(value: Any) -> float:
@@ -365,6 +389,7 @@ def evaluate(
     skip_records: Sequence[EpisodeRecord] = (),
     on_record: Any = None,
     pool: "EvaluationPool | None" = None,
+    protocol: str = DEFAULT_PROTOCOL,
 ) -> Evaluation:
     """Evaluate ``policy`` on ``env`` with one episode per reset seed.
 
@@ -383,14 +408,18 @@ def evaluate(
             files); records may arrive out of seed order.
         pool: an :class:`EvaluationPool` already holding ``policy`` (reused across cells);
             ``workers`` is then ignored.
+        protocol: ``"benchmark"`` (default: an episode fails on a margin violation) or
+            ``"paper"`` (on a physical contact, the paper's final evaluation); see
+            :mod:`vltsafe_bench.eval.protocols`. Stored in the run record.
 
     Returns:
         an :class:`Evaluation`: records in the order of ``seeds`` and the run record.
     """
-    env_config = resolve_env(env)
+    env_config = protocol_env(resolve_env(env), protocol)
     if env_config.kwargs.get("on_violation", "terminate") != "terminate":
         # Records score the episode by its last outcome, which in cost mode labels only a step.
-        raise ValueError(f"evaluation follows the benchmark protocol, on_violation='terminate'; "
+        raise ValueError(f"evaluation ends an episode on its first failure (under either protocol), "
+                         f"on_violation='terminate'; "
                          f"got on_violation={env_config.kwargs['on_violation']!r}")
     if seeds is None:
         if env_config.domain is None or env_config.n_objects is None:
@@ -451,6 +480,7 @@ def evaluate(
     run = {
         "schema": 1,
         "kind": "evaluation",
+        "protocol": protocol,
         "policy": info,
         "env": env_config.describe(),
         "seeds": {"bank": BANK_NAME if published else "custom", "published_prefix": published,

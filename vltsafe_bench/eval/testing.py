@@ -5,7 +5,9 @@
 ``constraint_types``, ``observed_constraint_types``, ``target``) but its dynamics are a scripted
 draw: at reset the seed picks an outcome and the step at which it happens. A policy whose first
 action coordinate is large (``>= 0.5``) turns failures into successes, so the tests can tell a
-good policy from a bad one. ``timeout`` episodes simply run into the ``TimeLimit``.
+good policy from a bad one. ``timeout`` episodes simply run into the ``TimeLimit``. With
+``failure_check="contact"`` (the paper's protocol) a drawn ``object_fail`` is a near miss that
+touches nothing: the episode succeeds instead, so the two protocols give different numbers.
 
 Importing this module registers ``VLTSafeFake/PullFromStack-v0`` (kwargs ``domain``,
 ``n_objects``) and ``VLTSafeFake/<Domain>-N<n>-v0`` with ``max_episode_steps=40``; use the id
@@ -35,8 +37,12 @@ def fake_cell_id(domain: str, n_objects: int) -> str:
 class FakePullEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 20}
 
-    def __init__(self, domain: str = "RandomConst", n_objects: int = 6, render_mode: str | None = None):
+    def __init__(self, domain: str = "RandomConst", n_objects: int = 6, render_mode: str | None = None,
+                 failure_check: str = "margin"):
+        if failure_check not in ("margin", "contact"):
+            raise ValueError(f"unknown failure_check {failure_check!r}; valid choices: margin, contact")
         self.domain, self.n_objects, self.render_mode = domain, int(n_objects), render_mode
+        self.failure_check = failure_check
         self.observation_space = spaces.Box(-np.inf, np.inf, (4,), np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, (3,), np.float32)
         self._names = tuple(f"object_{i}" for i in range(self.n_objects))
@@ -54,7 +60,8 @@ class FakePullEnv(gym.Env):
                 "g_objects": g_objects, "cost": 1.0 if g_x < 0 else 0.0,
                 "is_success": outcome == "success", "outcome": outcome, "violated": violated,
                 "object_names": self._names, "constraint_types": self._types,
-                "observed_constraint_types": self._types, "target": self._target}
+                "observed_constraint_types": self._types, "target": self._target,
+                "failure_check": self.failure_check, "failed": violated}
 
     def _obs(self) -> np.ndarray:
         return np.array([self._t, self._u, self._end, self.n_objects], np.float32)
@@ -64,6 +71,8 @@ class FakePullEnv(gym.Env):
         self._t = 0
         self._u = float(self.np_random.random())
         self._outcome = str(self.np_random.choice(_DRAWN, p=_PROBS))
+        if self._outcome == "object_fail" and self.failure_check == "contact":
+            self._outcome = "success"  # drawn after the choice: both checks draw the same episodes
         self._end = int(self.np_random.integers(3, 30))
         self._target = str(self.np_random.choice(["bottom_goal", "top_goal"]))
         self._types = tuple(str(t) for t in self.np_random.choice(
