@@ -41,7 +41,10 @@ def test_run_record_states_its_protocol():
 
 def test_records_without_the_key_are_the_benchmarks():
     assert run_protocol({}) == "benchmark"
-    assert {entry.protocol for entry in load_evaluations(ROOT / "results", protocols=PROTOCOLS)} == {"benchmark"}
+    committed = load_evaluations(ROOT / "results", protocols=PROTOCOLS)
+    older = [entry for entry in committed if "protocol" not in entry.run]
+    assert older and {entry.protocol for entry in older} == {"benchmark"}
+    assert {entry.protocol for entry in load_evaluations(ROOT / "results")} == {"benchmark"}
 
 
 def test_unknown_protocols_are_refused_by_name(tmp_path):
