@@ -29,7 +29,7 @@ import numpy as np
 
 import vltsafe_bench  # noqa: F401 - registers the env ids
 from vltsafe_bench.envs.safety import CostPenaltyWrapper, SafetyGymnasiumWrapper
-from vltsafe_bench.train import EVAL_SEED_BASE
+from vltsafe_bench.training.config import EVAL_SEED_BASE
 
 ALGOS = ("sac", "ppo")
 

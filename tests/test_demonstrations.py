@@ -9,7 +9,6 @@ import torch
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import configure
 
-from vltsafe_bench import train as train_module
 from vltsafe_bench.algos.buffer import ReachAvoidReplayBuffer
 from vltsafe_bench.algos.demo_losses import behaviour_cloning_loss, preactivation_penalty, q_filter, saturation_stats
 from vltsafe_bench.demonstrations import (
@@ -20,7 +19,9 @@ from vltsafe_bench.demonstrations import (
     record_episode,
     save_demonstrations,
 )
-from vltsafe_bench.train import TrainConfig, main, train
+from vltsafe_bench.training import TrainConfig, train
+from vltsafe_bench.training.cli import main
+from vltsafe_bench.training.run import make_model
 
 TOY_ID = "VLTSafeTest/Point-v0"
 if TOY_ID not in gym.registry:
@@ -174,7 +175,7 @@ def _toy_model(**overrides):
     from vltsafe_bench.algos.toy import PointReachAvoidEnv
 
     env = PointReachAvoidEnv()
-    model = train_module.make_model(dataclasses.replace(TOY, **overrides), env)
+    model = make_model(dataclasses.replace(TOY, **overrides), env)
     model.set_logger(configure(None, []))
     return model, env
 

@@ -70,7 +70,7 @@ def test_record_a_gif_of_the_scripted_controller(tmp_path):
 
 @pytest.mark.slow
 def test_sweep_trains_a_smoke_checkpoint_with_vltsafe_bench_train_and_evaluates_it(tmp_path):
-    pytest.importorskip("vltsafe_bench.train")
+    pytest.importorskip("vltsafe_bench.training")
     from vltsafe_bench.eval.results import load_evaluations
     from vltsafe_bench.eval.sweep import expand, run_sweep
 
@@ -81,7 +81,7 @@ def test_sweep_trains_a_smoke_checkpoint_with_vltsafe_bench_train_and_evaluates_
     assert statuses[0]["status"] == "done", statuses[0]["error"]
     (entry,) = load_evaluations(tmp_path / "results")
     from vltsafe_bench.eval.policies import recipe_fingerprint
-    from vltsafe_bench.train import load_presets
+    from vltsafe_bench.training.presets import load_presets
 
     smoke = load_presets("mlp")["smoke"]
     label = f"smoke-{recipe_fingerprint(json.loads(json.dumps(dataclasses.asdict(smoke))))}"
@@ -89,7 +89,7 @@ def test_sweep_trains_a_smoke_checkpoint_with_vltsafe_bench_train_and_evaluates_
     assert entry.run["policy"]["train_config"]["policy"] == "MlpPolicy"
     checkpoint = entry.run["policy"]["checkpoint"]
     assert list(entry.records) == evaluate(PolicySpec("mlp", checkpoint), ENV, episodes=2, workers=1).records
-    # The command reads the training record beside the checkpoint (train.json of vltsafe_bench.train).
+    # The command reads the training record beside the checkpoint (train.json of vltsafe_bench.training).
     assert main(["evaluate", "--method", "mlp", "--checkpoint", checkpoint, "--env", ENV, "--episodes", "2",
                  "--workers", "1", "--results", str(tmp_path / "cli"), "--no-progress"]) == 0
     (again,) = load_evaluations(tmp_path / "cli")

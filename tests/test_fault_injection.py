@@ -16,8 +16,9 @@ pytestmark = pytest.mark.slow
 CHILD = textwrap.dedent('''
     import os, sys
     import gymnasium as gym
-    from vltsafe_bench import train as t
+    from vltsafe_bench import training as t
     from vltsafe_bench.eval import records
+    from vltsafe_bench.training import checkpoints
     TOY_ID = "VLTSafeTest/Point-v0"
     gym.register(TOY_ID, entry_point="vltsafe_bench.algos.toy:PointReachAvoidEnv", max_episode_steps=20)
     CONFIG = t.TrainConfig(policy="MlpPolicy", env_id=TOY_ID, total_steps=400, batch_size=16, start_steps=50,
@@ -38,8 +39,8 @@ CHILD = textwrap.dedent('''
                     os._exit(9)
             return real(path, write)
 
-        records.write_atomic = dying_write
-        t.write_atomic = dying_write
+        records.write_atomic = dying_write  # state.json (through write_json_atomic)
+        checkpoints.write_atomic = dying_write  # model.zip, replay_buffer.pkl
     t.train(CONFIG, out, resume=stage == "none" and os.path.exists(out), progress_bar=False)
 ''')
 

@@ -6,8 +6,10 @@ import gymnasium as gym
 import pytest
 from stable_baselines3.common.callbacks import BaseCallback
 
-from vltsafe_bench import train as train_module
-from vltsafe_bench.train import METHODS, CosineSchedule, TrainConfig, get_preset, load_presets, main, train
+from vltsafe_bench.training import METHODS, CosineSchedule, TrainConfig, get_preset, load_presets, train
+from vltsafe_bench.training.callbacks import actor_snapshot
+from vltsafe_bench.training.cli import main
+from vltsafe_bench.training.run import make_model
 
 TOY_ID = "VLTSafeTest/Point-v0"
 if TOY_ID not in gym.registry:
@@ -140,10 +142,10 @@ def test_periodic_check_rolls_the_same_episodes_as_the_evaluation_loop(tmp_path)
     from vltsafe_bench.eval.periodic import PeriodicChecker
     from vltsafe_bench.eval.rollout import run_episode
 
-    model = train_module.make_model(TOY, PointReachAvoidEnv())
+    model = make_model(TOY, PointReachAvoidEnv())
     checker = PeriodicChecker(TOY_ID, episodes=20, seed_base=900_000, workers=2)
     try:
-        result = checker.check(train_module.actor_snapshot(model))
+        result = checker.check(actor_snapshot(model))
     finally:
         checker.close()
     env = gym.make(TOY_ID)
@@ -159,7 +161,7 @@ def test_periodic_check_rolls_the_same_episodes_as_the_evaluation_loop(tmp_path)
 
 
 def test_progress_line_for_runs_without_a_terminal():
-    from vltsafe_bench.train import progress_line
+    from vltsafe_bench.training.callbacks import progress_line
 
     assert progress_line(25_000, 250_000, 600.0, 24_000) == "train: 25,000/250,000 steps (10%), 40.0 steps/s, 1h34m left"
     assert progress_line(0, 100, 0.0, 0) == "train: 0/100 steps (0%), 0.0 steps/s, time left unknown"
@@ -168,7 +170,7 @@ def test_progress_line_for_runs_without_a_terminal():
 def test_an_interrupted_checkpoint_swap_still_resumes_from_a_complete_checkpoint(tmp_path):
     import shutil
 
-    from vltsafe_bench.train import complete_checkpoint
+    from vltsafe_bench.training.checkpoints import complete_checkpoint
 
     with pytest.raises(KeyboardInterrupt):
         train(TOY, tmp_path, progress_bar=False, extra_callbacks=[Interrupt(at=250)])
@@ -209,3 +211,30 @@ def test_a_truncated_replay_buffer_is_a_clear_error(tmp_path):
     buffer.write_bytes(buffer.read_bytes()[:100])
     with pytest.raises(RuntimeError, match="replay buffer of checkpoint .* cannot be read.*damaged"):
         train(TOY, tmp_path, resume=True, progress_bar=False)
+
+
+def test_the_train_module_still_exports_the_training_names():
+    import importlib
+
+    from vltsafe_bench import train as compat
+
+    homes = [importlib.import_module(f"vltsafe_bench.training.{m}")
+             for m in ("config", "presets", "checkpoints", "callbacks", "run", "cli")]
+    for name in compat.__all__:
+        assert any(getattr(home, name, None) is getattr(compat, name) for home in homes), name
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_a_baseline_file_runs_the_package_presets(method, monkeypatch, capsys):
+    import runpy
+    import sys
+    from pathlib import Path
+
+    path = str(Path(__file__).resolve().parents[1] / "baselines" / f"{method}.py")
+    assert runpy.run_path(path)["PRESETS"] == load_presets(method)  # not as __main__: only its imports
+    monkeypatch.setattr(sys, "argv", [path, "--list"])
+    with pytest.raises(SystemExit) as stopped:
+        runpy.run_path(path, run_name="__main__")
+    assert stopped.value.code == 0
+    listed = capsys.readouterr().out
+    assert all(f"{name}: {config}" in listed for name, config in load_presets(method).items())

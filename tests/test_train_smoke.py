@@ -5,7 +5,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from vltsafe_bench.train import METHODS, get_preset, train
+from vltsafe_bench.training import METHODS, get_preset, train
 
 
 @pytest.mark.slow

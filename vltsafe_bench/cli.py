@@ -13,7 +13,7 @@ import sys
 # name -> (module, one-line help). Kept in one table so ``--help`` lists every command.
 COMMANDS: dict[str, tuple[str, str]] = {
     "demo": ("vltsafe_bench.demo", "run the scripted controller on seeded episodes and save a picture"),
-    "train": ("vltsafe_bench.train", "train a reach-avoid DDPG policy from a named preset"),
+    "train": ("vltsafe_bench.training.cli", "train a reach-avoid DDPG policy from a named preset"),
     "evaluate": ("vltsafe_bench.eval.commands", "evaluate a policy on the published seed bank"),
     "table": ("vltsafe_bench.eval.commands", "regenerate Table 1 from results/"),
     "plot": ("vltsafe_bench.eval.commands", "regenerate Fig. 3 and Fig. 4 from results/"),

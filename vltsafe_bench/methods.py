@@ -56,7 +56,8 @@ class Method:
     label: str
     """Display name in tables, figures and the leaderboard."""
     trainable: bool = False
-    """Trained by ``vltsafe-bench train`` from ``baselines/<name>.py`` and loaded from a checkpoint."""
+    """Trained by ``vltsafe-bench train`` from its presets (``vltsafe_bench.training.presets.<name>``)
+    and loaded from a checkpoint."""
     factory: str | None = None
     """``"module:callable"`` returning the policy when called with no arguments (untrained methods)."""
     policy: str | None = None

@@ -14,7 +14,7 @@ Sweep file (TOML or JSON, same keys)::
     domains = ["AllFragileConst", "RandomConst"]
     n_objects = [6]
     seeds = [0, 1, 2]              # training seeds, < 10**6
-    presets = ["cpu"]              # training presets of vltsafe_bench.train
+    presets = ["cpu"]              # training presets of vltsafe_bench.training
     eval_domains = ["RandomConst"] # optional; default: the training domain
     eval_n_objects = [2, 6, 10]    # optional; default: the training n
     episodes = 200                 # optional; first k published seeds (default 200)
@@ -375,22 +375,16 @@ def load_sweep(path: str | os.PathLike, allow_imports: bool = False) -> SweepFil
 # --- execution -----------------------------------------------------------------------------
 
 def default_train(request: TrainRequest) -> tuple[str, dict[str, Any]]:
-    """Train through ``vltsafe_bench.train.train_run(request)`` (the training module's entry).
-
-    The training module must provide ``train_run(method, domain, n_objects, seed, preset, out_dir,
-    resume) -> (checkpoint_path, resolved_config)``.
-    """
+    """Train through :func:`vltsafe_bench.training.train_run` (the training package's entry):
+    ``train_run(method, domain, n_objects, seed, preset, out_dir, resume) -> (checkpoint_path,
+    resolved_config)``. A ``train_fn`` given instead takes the :class:`TrainRequest` itself."""
     try:
-        from vltsafe_bench import train as train_module
+        from vltsafe_bench.training import train_run
     except ImportError as error:
-        raise RuntimeError(f"training needs the module vltsafe_bench.train, which is not importable: {error}") from error
-    entry = getattr(train_module, "train_run", None)
-    if entry is None:
-        raise RuntimeError("vltsafe_bench.train has no train_run(method, domain, n_objects, seed, preset, out_dir, "
-                           "resume) -> (checkpoint, config); pass --train-fn module:function")
-    checkpoint, config = entry(method=request.method, domain=request.domain, n_objects=request.n_objects,
-                               seed=request.seed, preset=request.preset, out_dir=request.out_dir,
-                               resume=request.resume)
+        raise RuntimeError(f"training needs vltsafe_bench.training, which is not importable: {error}") from error
+    checkpoint, config = train_run(method=request.method, domain=request.domain, n_objects=request.n_objects,
+                                   seed=request.seed, preset=request.preset, out_dir=request.out_dir,
+                                   resume=request.resume)
     return str(checkpoint), dict(config)
 
 
@@ -637,7 +631,7 @@ def preflight(runs: Sequence[Run], train_fn: Callable | str | None) -> None:
             except ValueError as error:
                 raise SweepError(f"run {run.run_id}: {error}") from None
         if run.train is not None and train_fn is None:
-            from vltsafe_bench.train import load_presets
+            from vltsafe_bench.training.presets import load_presets
 
             presets = load_presets(run.method)
             if run.train.preset not in presets:

@@ -1,0 +1,253 @@
+"""The SB3 callbacks of a training run: periodic outcome checks (and ``best.zip``), pre-training
+on demonstrations, checkpoints, an early stop, torch threads and a progress bar; and the
+actor-saturation report the checks log.
+"""
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from stable_baselines3.common.callbacks import BaseCallback
+
+from vltsafe_bench.eval.records import write_json_atomic
+from vltsafe_bench.training.checkpoints import CHECKPOINT_DIR, save_checkpoint, save_model
+
+if TYPE_CHECKING:
+    from vltsafe_bench.training.config import TrainConfig
+
+__all__ = ["METRIC_NAMES", "SATURATED_SHARE", "actor_snapshot", "saturation_report", "saturation_warning", "RunClock",
+           "OutcomeEvalCallback", "DemonstrationCallback", "CheckpointCallback", "StopAtCallback", "ThreadsCallback",
+           "ProgressBarCallback", "progress_line"]
+
+METRIC_NAMES = {"success": "safe_succ", "stack_fail": "stack_fail", "object_fail": "obj_fail"}
+"""TensorBoard names of the paper's metrics (SafeSucc, StackFail, ObjFail); other outcomes keep theirs."""
+
+
+SATURATED_SHARE = 0.9
+"""An actor with at least this share of its action entries at ±1 is reported as saturated."""
+
+
+def actor_snapshot(model):
+    """A CPU copy of the model's actor (an SB3 policy with ``predict``), without its optimizer:
+    what the periodic checks send to their workers."""
+    import copy
+
+    optimizer, model.actor.optimizer = model.actor.optimizer, None
+    try:
+        actor = copy.deepcopy(model.actor)
+    finally:
+        model.actor.optimizer = optimizer
+    actor.set_training_mode(False)
+    return actor.to("cpu")
+
+
+def saturation_report(model, batch_size: int = 1024) -> dict[str, Any]:
+    """The actor's saturation on states from its replay buffer (or its demonstrations before it
+    has any): ``share_at_bound``, pre-tanh magnitudes and ``saturated`` (share ≥ SATURATED_SHARE)."""
+    buffer = model.replay_buffer if model.replay_buffer.size() > 0 else model.demo_buffer
+    if buffer is None or buffer.size() == 0:
+        return {}
+    stats = model.saturation(buffer.sample(batch_size).observations)
+    return {**stats, "saturated": stats["share_at_bound"] >= SATURATED_SHARE}
+
+
+def saturation_warning(step: int, report: dict[str, Any]) -> str:
+    return (f"warning: the actor is saturated at step {step:,}: {100 * report['share_at_bound']:.0f}% of its "
+            f"action entries are at ±1 (mean |pre-tanh| {report['preactivation_abs_mean']:.1f}); tanh's gradient "
+            f"vanishes there, so the actor has almost stopped learning")
+
+
+class RunClock:
+    """Wall time of a run across sessions: the time recorded at its checkpoint plus this session's."""
+
+    def __init__(self, before: float = 0.0):
+        self.before, self.start = float(before), time.perf_counter()
+
+    def seconds(self) -> float:
+        return self.before + time.perf_counter() - self.start
+
+
+class OutcomeEvalCallback(BaseCallback):
+    """Every ``every`` env steps (and at the start when ``at_start``): a periodic check of
+    ``checker.episodes`` episodes on worker processes. Logs ``eval/safe_succ``,
+    ``eval/stack_fail``, ``eval/obj_fail`` (and the other outcomes), the actor's saturation,
+    appends to ``evaluations.json`` (rates, Wilson intervals, env step, run wall time) and keeps
+    ``best.zip``.
+
+    Rule for ``best.zip``: the check with the highest SafeSucc; a tie keeps the earlier one. All
+    checks have the same episodes, so this is also the highest Wilson lower bound. Choosing the
+    best of several checks is optimistic by a few points, which is why a policy's score is its
+    evaluation on the published seeds, never its best check."""
+
+    def __init__(self, checker, every: int, out_dir: Path, clock: RunClock, at_start: bool = False):
+        super().__init__()
+        self.checker, self.every, self.out_dir, self.clock, self.at_start = checker, every, out_dir, clock, at_start
+        self.path = out_dir / "evaluations.json"
+        self.history: list[dict] = []
+        self.next_at = every
+
+    def _on_training_start(self) -> None:
+        # On resume, keep the evaluations up to the checkpoint; later ones are redone.
+        if self.path.is_file():
+            self.history = [h for h in json.loads(self.path.read_text()) if h["step"] <= self.num_timesteps]
+        self.next_at = (self.history[-1]["step"] if self.history else 0) + self.every
+        if self.at_start and not self.history:
+            self.run_check()
+
+    def run_check(self) -> dict[str, Any]:
+        start = time.perf_counter()
+        result = self.checker.check(actor_snapshot(self.model))
+        result.update(step=int(self.num_timesteps), seconds=time.perf_counter() - start,
+                      wall_seconds=self.clock.seconds(), saturation=saturation_report(self.model))
+        for outcome, rate in result["rates"].items():
+            self.logger.record(f"eval/{METRIC_NAMES.get(outcome, outcome)}", rate)
+        self.logger.record("eval/mean_length", result["mean_length"])
+        self.logger.record("eval/actions_at_bound", result["actions_at_bound"])
+        if result["saturation"]:
+            self.logger.record("eval/actor_saturated", float(result["saturation"]["saturated"]))
+            if result["saturation"]["saturated"]:
+                print(saturation_warning(self.num_timesteps, result["saturation"]), file=sys.stderr, flush=True)
+        best = max((h["rates"].get("success", 0.0) for h in self.history), default=-1.0)
+        self.history.append(result)
+        write_json_atomic(self.path, self.history)
+        if result["rates"].get("success", 0.0) > best:
+            save_model(self.model, self.out_dir / "best.zip")
+        if self.num_timesteps == 0:  # a check before any env step has no rollout to be logged with
+            self.logger.dump(0)
+        return result
+
+    def _on_step(self) -> bool:
+        if self.every and self.num_timesteps >= self.next_at:
+            self.next_at += self.every
+            self.run_check()
+        return True
+
+
+class DemonstrationCallback(BaseCallback):
+    """Before the first env step of a fresh run: behaviour cloning and critic pre-training on
+    the demonstrations (:meth:`ReachAvoidDDPG.pretrain`), then a checkpoint, so that a resume
+    never repeats them."""
+
+    def __init__(self, config: TrainConfig, checkpoint_dir: Path, clock: RunClock):
+        super().__init__()
+        self.config, self.checkpoint_dir, self.clock = config, checkpoint_dir, clock
+
+    def _on_training_start(self) -> None:
+        if self.num_timesteps > 0:
+            return
+        config, model = self.config, self.model
+        rate = config.pretrain_learning_rate or config.learning_rate
+        for optimizer in (model.actor.optimizer, model.critic.optimizer):
+            for group in optimizer.param_groups:
+                group["lr"] = rate  # train() sets the schedule's rate again on its first call
+        start = time.perf_counter()
+        losses = model.pretrain(config.bc_pretrain_steps, config.critic_pretrain_steps,
+                                config.pretrain_batch_size or config.batch_size)
+        print(f"pre-trained on the demonstrations: {config.bc_pretrain_steps} cloning and "
+              f"{config.critic_pretrain_steps} critic steps in {time.perf_counter() - start:.0f} s "
+              f"({', '.join(f'{k} {v:.4g}' for k, v in sorted(losses.items()))})", file=sys.stderr, flush=True)
+        save_checkpoint(model, self.checkpoint_dir, self.clock.seconds())
+
+    def _on_step(self) -> bool:
+        return True
+
+
+class CheckpointCallback(BaseCallback):
+    """Every ``every`` steps, at the start of a rollout (when the buffer, the counters and the
+    optimizers agree: the previous rollout's updates are done), save everything ``--resume``
+    needs into ``checkpoint/`` as one unit (:func:`save_checkpoint`)."""
+
+    def __init__(self, out_dir: Path, every: int, clock: RunClock):
+        super().__init__()
+        self.dir, self.every, self.clock = out_dir / CHECKPOINT_DIR, every, clock
+        self.last = None
+
+    def _on_training_start(self) -> None:
+        self.last = self.num_timesteps
+
+    def _on_rollout_start(self) -> None:
+        if self.every and self.num_timesteps - self.last >= self.every:
+            save_checkpoint(self.model, self.dir, self.clock.seconds())
+            self.last = self.num_timesteps
+
+    def _on_step(self) -> bool:
+        return True
+
+
+class StopAtCallback(BaseCallback):
+    """Ends ``learn()`` once ``stop_at`` env steps are done (see ``train``'s ``stop_at``)."""
+
+    def __init__(self, stop_at: int):
+        super().__init__()
+        self.stop_at = stop_at
+
+    def _on_step(self) -> bool:
+        return self.num_timesteps < self.stop_at
+
+
+class ThreadsCallback(BaseCallback):
+    """One torch thread while collecting (batch-1 forward passes), ``n_threads`` for updates."""
+
+    def __init__(self, n_threads: int):
+        super().__init__()
+        self.n_threads = n_threads
+
+    def _on_rollout_start(self) -> None:
+        import torch
+
+        torch.set_num_threads(1)
+
+    def _on_rollout_end(self) -> None:
+        import torch
+
+        torch.set_num_threads(self.n_threads)
+
+    def _on_step(self) -> bool:
+        return True
+
+
+def progress_line(done: int, total: int, seconds: float, steps_this_process: int) -> str:
+    """``"train: 25,000/250,000 steps (10%), 38.2 steps/s, 1h39m left"`` (rate of this process)."""
+    rate = steps_this_process / seconds if seconds > 0 else 0.0
+    left = f"{_hours_minutes((total - done) / rate)} left" if rate > 0 else "time left unknown"
+    return f"train: {done:,}/{total:,} steps ({100 * done / total:.0f}%), {rate:.1f} steps/s, {left}"
+
+
+def _hours_minutes(seconds: float) -> str:
+    minutes = int(round(seconds / 60))
+    return f"{minutes // 60}h{minutes % 60:02d}m"
+
+
+class ProgressBarCallback(BaseCallback):
+    """tqdm bar over env steps (SB3's own bar needs ``rich``). Without a terminal (a run in the
+    background with its output in a log file) it prints a plain line every ``lines_every`` steps
+    instead: steps done, rate since the start of this process, and the time left at that rate."""
+
+    def __init__(self, total: int, lines_every: int = 5_000):
+        super().__init__()
+        self.total, self.bar, self.lines_every = total, None, lines_every
+        self._next_line, self._start = 0, (0.0, 0)
+
+    def _on_training_start(self) -> None:
+        from tqdm import tqdm
+
+        interactive = sys.stderr.isatty()
+        self.bar = tqdm(total=self.total, initial=self.num_timesteps, unit="step", dynamic_ncols=True,
+                        disable=not interactive)
+        self._start = (time.perf_counter(), self.num_timesteps)
+        self._next_line = math.inf if interactive else (self.num_timesteps // self.lines_every + 1) * self.lines_every
+
+    def _on_step(self) -> bool:
+        self.bar.update(self.num_timesteps - self.bar.n)
+        if self.num_timesteps >= self._next_line:
+            self._next_line += self.lines_every
+            print(progress_line(self.num_timesteps, self.total, time.perf_counter() - self._start[0],
+                                self.num_timesteps - self._start[1]), file=sys.stderr, flush=True)
+        return True
+
+    def _on_training_end(self) -> None:
+        self.bar.close()

@@ -1,0 +1,229 @@
+"""The training config: :class:`TrainConfig` (the paper's recipe as its defaults), the
+demonstration-seeded recipe :data:`DEMO_SEEDED` that the ``cpu`` presets share, and the
+learning-rate schedule.
+
+A preset (:mod:`vltsafe_bench.training.presets`) is a :class:`TrainConfig` value that states only
+what it changes from these defaults.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+from vltsafe_bench.methods import attention_of, builtin_method, method_names
+from vltsafe_bench.policies.transformer import TransformerConfig
+
+__all__ = ["METHODS", "POLICIES", "EVAL_SEED_BASE", "TrainConfig", "DEMO_SEEDED", "CosineSchedule"]
+
+METHODS = method_names(trainable=True, builtin=True)
+"""The methods ``vltsafe-bench train`` trains: the built-in trainable ones, whose presets are in
+:mod:`vltsafe_bench.training.presets`."""
+POLICIES = tuple(builtin_method(m).policy for m in METHODS)
+EVAL_SEED_BASE = 900_000
+"""Periodic evaluations reset with seeds EVAL_SEED_BASE + i: inside the training seed range
+(< 10**6) and far from the run seeds, so the published evaluation bank is never looked at."""
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """One training run. Defaults are the paper's recipe (docs/reference.md §6; App. Table 2)."""
+
+    policy: str = "VLTSafePolicy"
+    """SB3 policy alias of ReachAvoidDDPG: ``VLTSafePolicy``, ``NoMaskPolicy`` or ``MlpPolicy``."""
+    domain: str = "RandomConst"
+    """Training domain: AllFragileConst, FixedConst or RandomConst."""
+    n_objects: int = 6
+    """Clutter objects in the training scenes."""
+    env_id: str | None = None
+    """Overrides ``VLTSafe/<domain>-N<n_objects>-v0`` (e.g. a test env)."""
+    total_steps: int = 3_000_000
+    """Env steps (paper: 3 M; the reference code configures 4.8 M)."""
+    batch_size: int = 200
+    """Transitions per gradient step, drawn uniformly with replacement."""
+    learning_rate: float = 1e-4
+    """AdamW learning rate of the actor and the critic."""
+    min_learning_rate: float | None = 1e-5
+    """Cosine decay from ``learning_rate`` to this over the run; None keeps it constant. (The
+    reference's timm schedule also ramps down from 5e-4 over its first 10 epochs; not copied.)"""
+    weight_decay: float = 0.01
+    """AdamW weight decay (on every parameter, as in the reference)."""
+    adam_eps: float = 1e-8
+    """AdamW epsilon."""
+    max_grad_norm: float | None = 5.0
+    """Gradient-norm clip per network step."""
+    polyak: float = 0.995
+    """Target-network averaging: target <- polyak * target + (1 - polyak) * online."""
+    action_noise: float = 0.1
+    """Std of the Gaussian exploration noise added to the actor's action (no decay)."""
+    gamma: float = 0.99
+    """Discount of the reach-avoid backup."""
+    start_steps: int = 10_000
+    """Env steps with uniform random actions."""
+    update_after: int = 1_000
+    """Env steps before the first gradient step."""
+    update_every: int = 50
+    """Env steps between rounds of gradient steps."""
+    updates_per_round: int = 50
+    """Gradient steps per round (updates per env step = updates_per_round / update_every)."""
+    buffer_size: int = 1_000_000
+    """Replay capacity in transitions (the paper says 100 k, the reference code 1 M)."""
+    margin_scale: float = 1000.0
+    """Margins (metres) are multiplied by this in the backup: the critic works in millimetres."""
+    q_loss_scale: float = 1000.0
+    """Factor on the critic's squared error (the reference's ``scale_q_loss``)."""
+    transformer: TransformerConfig = field(default_factory=TransformerConfig)
+    """Transformer sizes and mask (transformer policies only; ``attention`` must match the policy)."""
+    mlp_hidden: tuple[int, ...] = (256, 256, 256, 256)
+    """Hidden widths of the MLP actor and critic (MlpPolicy only)."""
+    eval_every: int = 40_000
+    """Env steps between periodic evaluations (0: none)."""
+    eval_episodes: int = 80
+    """Deterministic episodes per periodic evaluation (the reference tests 80)."""
+    eval_workers: int = 2
+    """Worker processes that roll the periodic evaluations (each steps a batch of envs)."""
+    demo_episodes: int = 0
+    """Episodes of ``demo_method`` collected at the start of the run on training-range seeds
+    (``demonstrations.DEMO_SEED_BASE + i``) into ``<out>/demonstrations/``; their successful
+    episodes seed learning. 0: no demonstrations (the paper's pure recipe)."""
+    demo_method: str = "planner"
+    """The demonstrator: an evaluable method without a checkpoint (``planner``, ``scripted``)."""
+    demo_options: tuple[tuple[str, Any], ...] = ()
+    """``(field, value)`` pairs that replace the planner's ``PlannerConfig`` defaults in the
+    demonstrator (and the relabelling expert); empty: the ``planner`` method as evaluated."""
+    demonstrations: str | None = None
+    """A dataset folder to use instead of collecting (``vltsafe-bench train --demonstrations``)."""
+    demo_share: float = 0.0
+    """Fraction of every batch drawn from the demonstrations."""
+    bc_weight: float = 0.0
+    """Weight of the Q-filtered behaviour-cloning term in the actor loss (the Q term is then
+    normalised by its mean magnitude, as in TD3+BC, so the weight does not depend on units)."""
+    q_filter: bool = True
+    """Clone a labelled action only where the critic values it above the actor's own; False
+    clones every labelled row (TD3+BC). A critic that over-values the actor's own actions
+    switches a Q-filter off almost everywhere."""
+    bc_pretrain_steps: int = 0
+    """Actor steps of pure behaviour cloning on the demonstrations before the first env step."""
+    critic_pretrain_steps: int = 0
+    """Critic steps of the reach-avoid backup on the demonstrations, after the cloning."""
+    pretrain_learning_rate: float | None = None
+    """Learning rate of the pre-training steps (None: ``learning_rate``)."""
+    pretrain_batch_size: int | None = None
+    """Batch size of the pre-training steps (None: ``batch_size``)."""
+    preactivation_penalty: float = 0.0
+    """Weight of ``mean(u²)`` on the actor's pre-tanh outputs ``u``: keeps it off the tanh plateau."""
+    expert_relabel: bool = False
+    """Label every state the run visits with ``demo_method``'s action (DAgger-style; the expert
+    runs only while collecting, never in the learned policy), so the Q-filtered cloning term
+    also covers the learner's own states. Needs ``bc_weight > 0``."""
+    checkpoint_every: int = 50_000
+    """Env steps between checkpoints for ``--resume`` (0: only at the end)."""
+    seed: int = 0
+    """Run seed (< 10**6): seeds torch, numpy, the action space and the env's first reset."""
+    device: str = "auto"
+    """Torch device; "auto" takes a GPU when there is one."""
+    n_threads: int | None = None
+    """Torch CPU threads for gradient updates (None: torch's default). Acting (batch-1 forward
+    passes) always uses one thread on CPU. On a 2-core machine shared with other jobs, two
+    threads made ``predict`` 30x slower (5.7 vs 206 ms) and a cpu-preset update 3-10x slower
+    (0.2 vs 0.7-2.3 s) than one thread (measured): OpenMP threads wait on each other."""
+
+    def __post_init__(self):
+        from vltsafe_bench.core.features import MAX_OBJECTS, MIN_OBJECTS
+        from vltsafe_bench.demonstrations import check_demonstrator
+        from vltsafe_bench.domains import check_domain
+
+        check_domain(self.domain)
+        if isinstance(self.n_objects, bool) or not isinstance(self.n_objects, int) \
+                or not MIN_OBJECTS <= self.n_objects <= MAX_OBJECTS:
+            raise ValueError(f"n_objects must be an integer in {MIN_OBJECTS}..{MAX_OBJECTS}, got {self.n_objects!r}")
+        if self.policy not in POLICIES:
+            raise ValueError(f"unknown policy {self.policy!r}; choose one of {list(POLICIES)}")
+        expected = attention_of(self.policy)
+        if expected and self.transformer.attention != expected:
+            raise ValueError(f"policy {self.policy} needs transformer.attention={expected!r}, "
+                             f"got {self.transformer.attention!r}")
+        if not 0.0 < self.polyak <= 1.0:
+            raise ValueError(f"polyak must lie in (0, 1], got {self.polyak}")
+        if self.pretrain_batch_size is not None and self.pretrain_batch_size <= 0:
+            raise ValueError(f"pretrain_batch_size must be > 0 or None, got {self.pretrain_batch_size}")
+        for name in ("total_steps", "batch_size", "update_every", "buffer_size", "eval_workers"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+        if not 0.0 <= self.demo_share <= 1.0:
+            raise ValueError(f"demo_share must lie in [0, 1], got {self.demo_share!r}")
+        for name in ("demo_episodes", "bc_pretrain_steps", "critic_pretrain_steps", "bc_weight",
+                     "preactivation_penalty"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)!r}")
+        if self.uses_demonstrations and self.demonstrations is None and self.demo_episodes == 0:
+            raise ValueError("demo_share, bc_weight or pre-training steps need demonstrations: set "
+                             "demo_episodes > 0 or give a demonstrations folder")
+        check_demonstrator(self.demo_method, self.demo_options)
+        if self.expert_relabel and not self.bc_weight:
+            raise ValueError("expert_relabel needs bc_weight > 0: the labels only enter the cloning term")
+        if not self.uses_demonstrations and (self.demonstrations is not None or self.demo_episodes):
+            raise ValueError("demonstrations are given but this config does not learn from them (demo_share, "
+                             "bc_weight and the pre-training steps are all 0); pick a preset that uses them")
+
+    @property
+    def uses_demonstrations(self) -> bool:
+        return bool(self.demo_share or self.bc_weight or self.bc_pretrain_steps or self.critic_pretrain_steps)
+
+    def resolved_env_id(self) -> str:
+        return self.env_id or f"VLTSafe/{self.domain}-N{self.n_objects}-v0"
+
+
+DEMO_SEEDED: dict[str, Any] = dict(
+    demo_episodes=1_500,
+    demo_method="planner",
+    demo_options=(("lag_feedback", 0.5),),
+    demo_share=0.25,
+    bc_weight=1.0,
+    q_filter=False,
+    expert_relabel=True,
+    bc_pretrain_steps=20_000,
+    critic_pretrain_steps=3_000,
+    pretrain_batch_size=256,
+    preactivation_penalty=1e-3,
+)
+"""The demonstration-seeded recipe the ``cpu`` presets share (the ``paper`` presets stay pure).
+
+- 1 500 privileged-planner episodes on training-range seeds (about 4 minutes on two worker
+  processes; 84 % successful in AllFragileConst-N6). More scenes help the cloned actor: on
+  held-out planner states of AllFragileConst-N6 its squared action error after 20 k cloning
+  steps was 0.14 with 3 000 episodes against 0.15 with 500, and it solved 17 % of 100
+  training-range checks against 6-11 %.
+- The demonstrator is the planner with ``lag_feedback=0.5``: it makes up for half of the
+  end-effector's lag instead of all of it. Its actions change half as much from step to step
+  (0.06 against 0.12 in x), which the actor can follow: after 2 500 cloning steps the held-out
+  error was 0.12 against 0.17 for the default planner. It costs the demonstrator little (on 60
+  training-range scenes of N = 6: 88 % against 95 % in AllFragileConst, 97 % against 95 % in
+  RandomConst), while no lag feedback at all (``lag_feedback=0``, 77 % in AllFragileConst) lets
+  the box run on into objects after the pull-out.
+- A quarter of each batch from them: enough that the critic keeps valuing solved states while
+  the run's own data is poor, little enough that three quarters of every batch is on-policy.
+- Every state the run visits is labelled with the demonstrator's action (DAgger-style), and the
+  actor's loss adds the cloning error on all labelled rows, weighted 1 against a Q term
+  normalised to magnitude 1 (TD3+BC). Cloning only the demonstrator's own states compounds
+  errors: the cloned actor reached 6-11 % SafeSucc on the training-range checks of N = 6.
+- No Q-filter: with it, the critic (which over-values the actor's own actions) kept cloning on
+  only 5-12 % of the demonstration rows of a run, so cloning was all but switched off.
+- 20 k cloning steps at batch 256, then 3 k critic steps under the cloned actor: the cloning
+  error still falls at 20 k steps, and the first env step is taken by an actor that already
+  imitates the planner.
+- A pre-activation penalty of 1e-3 on ``mean(u²)``: negligible for ``|u|`` near 1, but about 1
+  at the ``|u| ≈ 30`` of a saturated actor, so it pulls such an actor back where tanh has slope.
+"""
+
+
+@dataclass(frozen=True)
+class CosineSchedule:
+    """SB3 learning-rate schedule: cosine from ``start`` (progress 1) to ``end`` (progress 0)."""
+
+    start: float
+    end: float
+
+    def __call__(self, progress_remaining: float) -> float:
+        return self.end + 0.5 * (self.start - self.end) * (1.0 + math.cos(math.pi * (1.0 - progress_remaining)))
+

@@ -1,0 +1,78 @@
+"""VLTSafe: ReachAvoidDDPG with the masked object-centric transformer (the paper's method).
+
+Actor and critic are independent transformers over one token per body (end-effector, both
+boxes, clutter). The stack attends to the k = 3 clutter objects nearest the end-effector, minus
+those observed as ``any_contact``; objects see only the stack and themselves (docs/reference.md §7.3).
+Network: :mod:`vltsafe_bench.policies.transformer`; algorithm: :mod:`vltsafe_bench.algos.ddpg`.
+
+Presets (``TrainConfig`` defaults are the paper's recipe, so each preset states what it changes):
+
+- ``paper``: docs/reference.md §6 / App. Table 2 (batch 200, AdamW 1e-4, 3 M steps, 50 updates every 50
+  steps). On this project's 2-core CPU one update costs 0.2-0.6 s, so 3 M updates take about a
+  week: run it on a GPU (``device="auto"`` picks one).
+- ``cpu``: demonstration-seeded, under two hours on this project's 2-core CPU. The same
+  networks with a transformer half as wide (128 -> 64 embedding, feed-forward 128), batch 64,
+  one update per 2 env steps, 75 k env steps (37.5 k updates), and the demonstration recipe
+  ``vltsafe_bench.training.config.DEMO_SEEDED``, whose docstring gives each value and why:
+
+  1. 1 500 episodes of the privileged planner with half lag feedback (smoother actions than
+     the ``planner`` method's, so easier to clone) on training-range seeds, collected into
+     ``<out>/demonstrations/`` on two worker processes;
+  2. behaviour cloning of their successful episodes (20 k steps at batch 256, lr 3e-4), then
+     the critic pre-trained with the reach-avoid backup under the cloned actor (3 k steps);
+  3. DDPG with a quarter of every batch from the demonstrations, every visited state labelled
+     with the demonstrator's action and the cloning error of all labelled rows in the actor's
+     loss (DAgger-style, next to a Q term normalised as in TD3+BC), a small penalty on the
+     actor's pre-tanh outputs against saturation, no random-action phase (the cloned actor
+     explores, with the usual 0.1 noise), and the paper's learning rate 1e-4 decaying to 1e-5;
+  4. a check of 100 training-range episodes right after pre-training and every 15 k steps;
+     ``best.zip`` is the best check.
+
+  Measured run times are in the README's Status section.
+- ``smoke``: a few hundred steps, for tests and for checking an installation.
+
+Run: ``vltsafe-bench train --method vltsafe --preset cpu --out runs/vltsafe-cpu-s0 --seed 0``
+(or ``python baselines/vltsafe.py --preset cpu --out ...``; same arguments).
+"""
+from vltsafe_bench.methods import builtin_method
+from vltsafe_bench.policies.transformer import TransformerConfig
+from vltsafe_bench.training.config import DEMO_SEEDED, TrainConfig
+
+METHOD = "vltsafe"
+POLICY = builtin_method(METHOD).policy  # the SB3 policy class, from the method table
+
+PRESETS: dict[str, TrainConfig] = {
+    "paper": TrainConfig(policy=POLICY),
+    "cpu": TrainConfig(
+        policy=POLICY,
+        transformer=TransformerConfig(n_embd=64, ff_hidden=128),
+        **DEMO_SEEDED,
+        total_steps=75_000,
+        batch_size=64,
+        learning_rate=1e-4,
+        min_learning_rate=1e-5,
+        pretrain_learning_rate=3e-4,
+        start_steps=0,
+        update_after=1_000,
+        update_every=50,
+        updates_per_round=25,
+        buffer_size=100_000,
+        eval_every=15_000,
+        eval_episodes=100,
+        checkpoint_every=15_000,
+        n_threads=1,  # 2 threads on a busy 2-core machine: 3-10x slower updates (measured)
+    ),
+    "smoke": TrainConfig(
+        policy=POLICY,
+        total_steps=300,
+        batch_size=16,
+        start_steps=100,
+        update_after=100,
+        update_every=50,
+        updates_per_round=2,
+        buffer_size=1_000,
+        eval_every=300,
+        eval_episodes=1,
+        checkpoint_every=100,
+    ),
+}

@@ -1,0 +1,240 @@
+"""One training run: ReachAvoidDDPG on one config, into one run folder.
+
+A run writes into its output folder:
+
+- ``tb/``: TensorBoard logs (SB3's ``train/``, ``rollout/`` and the callbacks' ``eval/`` keys);
+- ``evaluations.json``: every periodic evaluation (SafeSucc / StackFail / ObjFail and the rest,
+  from ``info["outcome"]``, on fixed training-range reset seeds, never the published bank);
+- ``checkpoint/``: the latest consistent state (model with optimizers, replay buffer, counters),
+  written at the start of a rollout so that no collected step or gradient update is lost;
+  ``--resume`` continues from it;
+- ``config.json``: the resolved config, written when the run starts; ``--resume`` refuses a
+  different one;
+- ``demonstrations/``: the collected demonstrations, for configs that learn from them;
+- ``best.zip`` (highest SafeSucc so far), ``model.zip`` (final) and ``train.json`` (resolved
+  config, versions, timings) at the end. Every file is written atomically (temporary file and
+  ``os.replace``).
+"""
+from __future__ import annotations
+
+import dataclasses
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from vltsafe_bench.demonstrations import check_metadata, read_metadata, success_rate
+from vltsafe_bench.eval.periodic import PeriodicChecker
+from vltsafe_bench.eval.records import software_versions, write_json_atomic
+from vltsafe_bench.training.callbacks import (
+    CheckpointCallback,
+    DemonstrationCallback,
+    OutcomeEvalCallback,
+    ProgressBarCallback,
+    RunClock,
+    StopAtCallback,
+    ThreadsCallback,
+)
+from vltsafe_bench.training.checkpoints import (
+    CHECKPOINT_DIR,
+    TRAIN_FILE,
+    check_same_config,
+    complete_checkpoint,
+    load_checkpoint,
+    save_checkpoint,
+    save_model,
+    steps_recorded,
+)
+from vltsafe_bench.training.config import EVAL_SEED_BASE, CosineSchedule, TrainConfig
+from vltsafe_bench.training.presets import get_preset
+
+__all__ = ["DEMONSTRATIONS_DIR", "make_env", "make_model", "train", "train_run", "run_demonstrations",
+           "demonstration_buffer"]
+
+DEMONSTRATIONS_DIR = "demonstrations"
+
+
+def make_env(config: TrainConfig) -> gym.Env:
+    import vltsafe_bench  # noqa: F401  (registers the ids)
+
+    return gym.make(config.resolved_env_id())
+
+
+def make_model(config: TrainConfig, env: gym.Env, tensorboard_log: str | None = None):
+    import torch
+    from stable_baselines3.common.noise import NormalActionNoise
+
+    from vltsafe_bench.algos import ReachAvoidDDPG
+
+    policy_kwargs: dict[str, Any] = dict(
+        optimizer_class=torch.optim.AdamW,
+        optimizer_kwargs=dict(eps=config.adam_eps, weight_decay=config.weight_decay, foreach=True),
+    )
+    if config.policy == "MlpPolicy":
+        policy_kwargs["net_arch"] = list(config.mlp_hidden)
+    else:
+        policy_kwargs["transformer"] = config.transformer
+    n_actions = env.action_space.shape[0]
+    lr = (config.learning_rate if config.min_learning_rate is None
+          else CosineSchedule(config.learning_rate, config.min_learning_rate))
+    from vltsafe_bench import policies
+
+    return ReachAvoidDDPG(
+        getattr(policies, config.policy), env,
+        learning_rate=lr,
+        buffer_size=config.buffer_size,
+        learning_starts=config.update_after,
+        start_steps=config.start_steps,
+        batch_size=config.batch_size,
+        tau=1.0 - config.polyak,
+        gamma=config.gamma,
+        train_freq=(config.update_every, "step"),
+        gradient_steps=config.updates_per_round,
+        action_noise=NormalActionNoise(np.zeros(n_actions), config.action_noise * np.ones(n_actions)),
+        margin_scale=config.margin_scale,
+        q_loss_scale=config.q_loss_scale,
+        demo_share=config.demo_share,
+        bc_weight=config.bc_weight,
+        use_q_filter=config.q_filter,
+        preactivation_penalty=config.preactivation_penalty,
+        max_grad_norm=config.max_grad_norm,
+        policy_kwargs=policy_kwargs,
+        tensorboard_log=tensorboard_log,
+        seed=config.seed,
+        device=config.device,
+    )
+
+
+def train(config: TrainConfig, out_dir: str | os.PathLike, resume: bool = False, method: str | None = None,
+          preset_name: str | None = None, progress_bar: bool = True, extra_callbacks: list | None = None,
+          stop_at: int | None = None) -> Path:
+    """Train one run into ``out_dir``; returns the path of the final ``model.zip``.
+
+    With ``resume`` a finished run is returned as is and an unfinished one continues from its
+    checkpoint (starting afresh if it has none). Without it, an existing run folder is an error.
+
+    ``stop_at`` ends the run after that many env steps although it was planned for
+    ``config.total_steps``: the learning-rate schedule keeps spanning the planned total, and
+    ``train.json`` records both numbers, so a shortened run is never mistaken for a full one.
+    It can be resumed later (without ``stop_at``) to the planned total.
+    """
+    import torch
+    from stable_baselines3.common.callbacks import CallbackList
+
+    from vltsafe_bench.eval.seeds import assert_not_training_seed
+
+    out = Path(out_dir)
+    final = out / "model.zip"
+    if stop_at is not None and not 0 < stop_at <= config.total_steps:
+        raise ValueError(f"stop_at must lie in 1..total_steps ({config.total_steps}), got {stop_at}")
+    goal = config.total_steps if stop_at is None else stop_at
+    if resume and final.is_file() and steps_recorded(out) >= goal:
+        return final
+    if not resume and complete_checkpoint(out / CHECKPOINT_DIR) is not None:
+        raise FileExistsError(f"{out} already holds a run; pass --resume to continue it or choose another --out")
+    assert_not_training_seed(config.seed)
+    if config.demonstrations is not None:  # checked before anything of the run is written
+        check_metadata(read_metadata(config.demonstrations), config.resolved_env_id(), config.demonstrations,
+                       config.demo_method, config.demo_options)
+    check_same_config(out, config)
+    n_threads = config.n_threads or torch.get_num_threads()
+
+    env = make_env(config)
+    tb = str(out / "tb")
+    model, state = load_checkpoint(out / CHECKPOINT_DIR, env, config, tb) if resume else (None, {})
+    clock = RunClock(state.get("wall_seconds", 0.0))
+    resumed_from = None if model is None else int(model.num_timesteps)
+    if model is None:
+        model = make_model(config, env, tensorboard_log=tb)
+        model.set_random_seed(config.seed)
+    demo_record = None
+    if config.uses_demonstrations:
+        demos = run_demonstrations(config, out)
+        model.set_demonstrations(demonstration_buffer(demos, env, model.device))
+        demo_record = {"path": str(demos_path(config, out)), "episodes": len(demos.lengths),
+                       "success_rate": success_rate(demos), "sha256": demos.meta["episodes_sha256"]}
+    if config.expert_relabel:
+        from vltsafe_bench.demonstrations import make_demonstrator
+
+        model.set_expert(make_demonstrator(config.demo_method, config.demo_options))
+    checker = PeriodicChecker(config.resolved_env_id(), config.eval_episodes, EVAL_SEED_BASE, config.eval_workers)
+    callbacks = [ThreadsCallback(n_threads) if model.device.type == "cpu" else None,
+                 DemonstrationCallback(config, out / CHECKPOINT_DIR, clock) if config.uses_demonstrations else None,
+                 CheckpointCallback(out, config.checkpoint_every, clock),
+                 OutcomeEvalCallback(checker, config.eval_every, out, clock, at_start=config.uses_demonstrations)
+                 if config.eval_every else None]
+    if progress_bar:
+        callbacks.append(ProgressBarCallback(goal))
+    if stop_at is not None:
+        callbacks.append(StopAtCallback(stop_at))
+    callbacks = [c for c in callbacks if c is not None] + (extra_callbacks or [])
+    start, steps_before = time.perf_counter(), int(model.num_timesteps)
+    try:
+        if model.num_timesteps < goal:
+            # learn() always gets the planned total, so that the schedule does not depend on stop_at
+            model.learn(total_timesteps=config.total_steps - model.num_timesteps, callback=CallbackList(callbacks),
+                        reset_num_timesteps=resumed_from is None, tb_log_name="run")
+    finally:
+        checker.close()
+    seconds = time.perf_counter() - start
+    save_checkpoint(model, out / CHECKPOINT_DIR, clock.seconds())
+    save_model(model, final)
+    record = {
+        "method": method, "preset": preset_name, "config": dataclasses.asdict(config),
+        "env_id": config.resolved_env_id(), "num_timesteps": int(model.num_timesteps),
+        "planned_steps": config.total_steps, "stopped_at": stop_at,
+        "final_learning_rate": float(model.lr_schedule(model._current_progress_remaining)),
+        "n_updates": int(model._n_updates), "resumed_from": resumed_from, "device": str(model.device),
+        "torch_threads": n_threads, "seconds_this_session": seconds, "wall_seconds": clock.seconds(),
+        "steps_per_second_this_session": (model.num_timesteps - steps_before) / max(seconds, 1e-9),
+        "demonstrations": demo_record,
+        "versions": software_versions(), "checkpoint": str(final),
+    }
+    write_json_atomic(out / TRAIN_FILE, record)
+    env.close()
+    return final
+
+
+def demos_path(config: TrainConfig, out: Path) -> Path:
+    return Path(config.demonstrations) if config.demonstrations is not None else out / DEMONSTRATIONS_DIR
+
+
+def run_demonstrations(config: TrainConfig, out: Path):
+    """The run's demonstrations: the given dataset, the one collected earlier into the run folder,
+    or a new collection of ``config.demo_episodes`` episodes of ``config.demo_method``."""
+    from vltsafe_bench.demonstrations import (
+        collect_demonstrations,
+        load_demonstrations,
+        save_demonstrations,
+    )
+
+    path = demos_path(config, out)
+    if config.demonstrations is None and not (path / "dataset.json").is_file():
+        start = time.perf_counter()
+        demos = collect_demonstrations(config.resolved_env_id(), config.demo_method, config.demo_episodes,
+                                       workers=config.eval_workers, progress=sys.stderr.isatty(),
+                                       options=config.demo_options)
+        save_demonstrations(demos, path)
+        print(f"collected {len(demos.lengths)} {config.demo_method} episodes in {time.perf_counter() - start:.0f} s "
+              f"({100 * success_rate(demos):.0f}% successful) into {path}", file=sys.stderr, flush=True)
+    return load_demonstrations(path, config.resolved_env_id())
+
+
+def demonstration_buffer(demos, env: gym.Env, device="cpu"):
+    """A replay buffer of the successful demonstration episodes' transitions."""
+    from vltsafe_bench.algos.buffer import ReachAvoidReplayBuffer
+
+    rows = demos.transitions(("success",))
+    return ReachAvoidReplayBuffer.from_transitions(env.observation_space, env.action_space, device=device, **rows)
+
+
+def train_run(method: str, domain: str, n_objects: int, seed: int, preset: str, out_dir: str,
+              resume: bool = True) -> tuple[str, dict[str, Any]]:
+    """Entry for ``vltsafe_bench.eval.sweep``: (checkpoint path, resolved config)."""
+    config = get_preset(method, preset, domain=domain, n_objects=n_objects, seed=seed)
+    path = train(config, out_dir, resume=resume, method=method, preset_name=preset, progress_bar=False)
+    return str(path), {"method": method, "preset": preset, **dataclasses.asdict(config)}
