@@ -64,7 +64,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--out", "--output", dest="output", metavar="PATH", action=Renamed, deprecated=["--output"],
                    help="with --evaluate: write the JSON report here")
     vlm = p.add_argument_group("vlm backend")
-    from .vlm import DEFAULT_MODEL  # pydantic and numpy only; openai is imported on first use
+    from .vlm import DEFAULT_MODEL  # numpy only; openai and pydantic are imported on first use
 
     vlm.add_argument("--model", help=f"model name (default: $VLTSAFE_VLM_MODEL, else {DEFAULT_MODEL})")
     vlm.add_argument("--base-url", help="OpenAI-compatible base URL (default: $OPENAI_BASE_URL)")

@@ -44,16 +44,16 @@ from __future__ import annotations
 
 import base64
 import dataclasses
+import importlib
 import io
 import os
 import re
 import threading
 import time
 import warnings
-from typing import Any, Literal, Sequence
+from typing import TYPE_CHECKING, Any, Literal, Sequence
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, create_model
 
 from vltsafe_bench.core.features import CONSTRAINT_TYPES, TARGETS
 
@@ -61,6 +61,9 @@ from .interface import ConstraintSpecifier
 from .prompts import PROMPT_VERSION, system_prompt, user_prompt
 from .result import FALLBACK_SOURCE, SpecifierError, SpecifierResult, SpecifierWarning, printable
 from .scene import SceneDescription
+
+if TYPE_CHECKING:
+    from pydantic import BaseModel, ValidationError
 
 __all__ = ["DEFAULT_MODEL", "MAX_ANSWER_CHARS", "MAX_DESCRIPTION_CHARS", "MAX_EXPLANATION_CHARS",
            "VLMSpecifier", "answer_model", "encode_image", "object_keys", "response_schema"]
@@ -75,6 +78,9 @@ MAX_EXPLANATION_CHARS = 1_000  # each object's, and the goal's
 RETRY_STATUSES = (408, 409, 429)  # and every 5xx
 BACKOFF_S = 0.5  # wait before the first retry of a failed request; doubles, at most BACKOFF_MAX_S
 BACKOFF_MAX_S = 8.0
+
+EXTRA = "vlm"
+"""The package extra that installs this backend's dependencies (openai, pydantic)."""
 
 ConstraintType = Literal[CONSTRAINT_TYPES]  # type: ignore[valid-type]
 Target = Literal[TARGETS]  # type: ignore[valid-type]
@@ -101,17 +107,30 @@ def object_keys(names: Sequence[str]) -> tuple[str, ...]:
     return tuple(keys)
 
 
+def _require(module: str):
+    """``module`` imported; if it is missing, an ImportError that names the extra to install.
+    openai and pydantic are imported only when the VLM backend is used, so the rest of the
+    package works without them."""
+    try:
+        return importlib.import_module(module)
+    except ImportError as error:
+        raise ImportError(f"the VLM specifier needs the {module!r} package, which is not installed: "
+                          f"pip install 'vltsafe-bench[{EXTRA}]'") from error
+
+
 def answer_model(keys: Sequence[str]) -> type[BaseModel]:
     """The pydantic model of a valid answer for objects with these schema ``keys``.
 
     Python field names are positional (``type_0``); the JSON names are the keys (aliases), so any
     object name works, including ones that shadow pydantic attributes.
     """
+    pydantic = _require("pydantic")
+    Field, create_model = pydantic.Field, pydantic.create_model
     fields: dict[str, Any] = {}
     for i, key in enumerate(keys):
         fields[f"explanation_{i}"] = (str, Field(alias=f"{_EXPLANATION_PREFIX}{key}"))
         fields[f"type_{i}"] = (ConstraintType, Field(alias=key))
-    forbid = ConfigDict(extra="forbid")
+    forbid = pydantic.ConfigDict(extra="forbid")
     objects = create_model("ObjectConstraints", __config__=forbid, **fields)
     return create_model(
         "ConstraintAnswer", __config__=forbid,
@@ -269,11 +288,7 @@ class VLMSpecifier(ConstraintSpecifier):
             raise SpecifierError("no API key for the OpenAI API: set OPENAI_API_KEY (or "
                                  "VLTSAFE_VLM_API_KEY), or point OPENAI_BASE_URL at a local "
                                  "OpenAI-compatible server")
-        try:
-            import openai
-        except ImportError as exc:  # pragma: no cover - openai is a dependency
-            raise SpecifierError("the vlm specifier needs the 'openai' package "
-                                 "(pip install 'openai>=1.40')") from exc
+        openai = _require("openai")
         # Retries are made here, within the deadline, not by the client.
         self._client = openai.OpenAI(api_key=self._api_key or _LOCAL_PLACEHOLDER_KEY,
                                      base_url=self.base_url, timeout=self.timeout, max_retries=0)
@@ -292,7 +307,7 @@ class VLMSpecifier(ConstraintSpecifier):
     def _call(self, request: dict[str, Any], deadline: float):
         """One request, answered before ``deadline`` (``time.monotonic()``), or raise
         :class:`_DeadlinePassed`, :class:`_Retryable` or :class:`SpecifierError`."""
-        import openai
+        openai = _require("openai")
 
         client = self._get_client()
         result: dict[str, Any] = {}
@@ -352,9 +367,10 @@ class VLMSpecifier(ConstraintSpecifier):
         if len(content) > MAX_ANSWER_CHARS:
             raise ValueError(f"the answer is {len(content)} characters, more than the "
                              f"{MAX_ANSWER_CHARS} allowed")
+        model = answer_model(keys)
         try:
-            answer = answer_model(keys).model_validate_json(content)
-        except ValidationError as err:
+            answer = model.model_validate_json(content)
+        except _require("pydantic").ValidationError as err:
             raise ValueError(_describe_validation_error(err, keys)) from None
         per_object = answer.constraint_types
         n = len(keys)
