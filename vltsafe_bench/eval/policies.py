@@ -228,7 +228,7 @@ def recipe_fingerprint(config: dict[str, Any]) -> str:
 
 
 def training_info(checkpoint: str | os.PathLike) -> dict[str, Any] | None:
-    """What a checkpoint was trained on, from the ``train.json`` that ``vltsafe_bench.train``
+    """What a checkpoint was trained on, from the ``train.json`` that ``vltsafe_bench.training``
     writes beside ``model.zip``: ``{"domain", "n_objects", "seed", "preset"}``, or ``None`` when
     there is no such record (the evaluation then counts as trained on an unknown setting and
     stays out of Table 1 and the figures). ``preset`` is the preset's name and its recipe's

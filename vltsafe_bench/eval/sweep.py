@@ -92,8 +92,6 @@ from vltsafe_bench.eval.records import (
 )
 from vltsafe_bench.eval.results import evaluation_dir
 from vltsafe_bench.eval.rollout import EvaluationPool
-from vltsafe_bench.methods import Method, method_named, method_names, outside_method
-from vltsafe_bench.processes import exit_with_parent
 from vltsafe_bench.eval.seeds import (
     DOMAINS,
     N_OBJECTS,
@@ -102,6 +100,8 @@ from vltsafe_bench.eval.seeds import (
     cell_name,
     eval_seeds,
 )
+from vltsafe_bench.methods import Method, method_named, method_names, outside_method
+from vltsafe_bench.processes import exit_with_parent
 
 __all__ = ["SweepError", "TrainRequest", "Run", "SweepFile", "load_sweep", "expand", "run_sweep",
            "execute_run", "default_train", "checkpoint_run_id", "describe_runs", "PARTIAL_FILE"]
@@ -295,7 +295,8 @@ def _outside_method(grid: Mapping, kind: str, where: str) -> Method | None:
         raise SweepError(f"{where}: an outside 'policy' is evaluated, not trained here; set kind = 'evaluate'")
     for key in ("methods", "checkpoint"):
         if key in grid:
-            raise SweepError(f"{where}: key {key!r} does not go with 'policy'; give the outside method a grid of its own")
+            raise SweepError(f"{where}: key {key!r} does not go with 'policy'; "
+                             "give the outside method a grid of its own")
     for key in ("policy", "name"):
         if key not in grid:
             raise SweepError(f"{where}: 'policy' and 'name' go together; missing key {key!r}")
@@ -311,11 +312,11 @@ def recipe_label(method: str, preset: str) -> str:
     instead of being taken for the finished run of the old one; the plain ``preset`` for a name
     the package does not know (a custom ``train_fn``'s own presets)."""
     from vltsafe_bench.eval.policies import recipe_fingerprint
-    from vltsafe_bench.train import load_presets
+    from vltsafe_bench.training.presets import load_presets
 
     try:
         config = load_presets(method).get(preset)
-    except (ValueError, FileNotFoundError):
+    except ValueError:
         return preset
     return preset if config is None else f"{preset}-{recipe_fingerprint(dataclasses.asdict(config))}"
 
