@@ -165,7 +165,8 @@ def two_core_table(steps: int, n_objects: int, repeats: int = 3) -> None:
             rates[name][0].append(one())
             rates[name][1].append(two())
     after = _cpu_times()
-    steal = "" if before is None else f"; the host took {100 * (after[1] - before[1]) / max(after[0] - before[0], 1):.0f} % of the CPU time (steal)"
+    stolen = None if before is None else 100 * (after[1] - before[1]) / max(after[0] - before[0], 1)
+    steal = "" if stolen is None else f"; the host took {stolen:.0f} % of the CPU time (steal)"
     print(f"\nTwo processes, n_objects={n_objects}, resets included, wall time, median of {repeats}{steal}")
     print("| runner | 1 process steps/s | 2 processes steps/s | speed-up (runs) |")
     print("|---|---|---|---|")

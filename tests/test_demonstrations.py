@@ -114,7 +114,8 @@ def _copy_with_meta(path, tmp_path, **changes):
 
 def test_a_dataset_of_another_env_version_or_layout_is_refused(dataset, tmp_path):
     path, _ = dataset
-    with pytest.raises(DemonstrationError, match="recorded on 'VLTSafe/RandomConst-N2-v0'.*'VLTSafe/RandomConst-N2-v1'"):
+    with pytest.raises(DemonstrationError,
+                       match="recorded on 'VLTSafe/RandomConst-N2-v0'.*'VLTSafe/RandomConst-N2-v1'"):
         load_demonstrations(path, "VLTSafe/RandomConst-N2-v1")
     other_layout = _copy_with_meta(path, tmp_path, layout={"n_tokens": 9, "n_features": 18, "feature_names": []})
     with pytest.raises(DemonstrationError, match="token layout"):

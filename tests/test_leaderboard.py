@@ -11,8 +11,9 @@ from vltsafe_bench.eval.sweep import expand, run_sweep
 from vltsafe_bench.eval.tables import table1_rows, write_table1
 
 FAKE_ENV = "vltsafe_bench.eval.testing:VLTSafeFake/{domain}-N{n}-v0"
-FAKE_REGISTRY = Registry(ids=frozenset(f"VLTSafeFake/{d}-N{n}-v0" for d in ("AllFragileConst", "FixedConst", "RandomConst")
-                                       for n in range(2, 15)), versions=frozenset({"v0"}))
+FAKE_REGISTRY = Registry(ids=frozenset(f"VLTSafeFake/{d}-N{n}-v0"
+                                       for d in ("AllFragileConst", "FixedConst", "RandomConst") for n in range(2, 15)),
+                         versions=frozenset({"v0"}))
 
 
 @pytest.fixture(scope="module")

@@ -138,7 +138,8 @@ def test_object_margins_batched_over_states():
     got = M.object_margins(types, b_c, BOTTOM_HALF, b_v, centres, halves, vels)
     assert got.shape == (5, 6)
     for k in range(5):
-        np.testing.assert_array_equal(got[k], M.object_margins(types, b_c[k], BOTTOM_HALF, b_v[k], centres, halves, vels))
+        want = M.object_margins(types, b_c[k], BOTTOM_HALF, b_v[k], centres, halves, vels)
+        np.testing.assert_array_equal(got[k], want)
 
 
 def test_object_margins_empty():

@@ -19,8 +19,9 @@ from vltsafe_bench.eval.tables import table1_rows
 from vltsafe_bench.methods import Method, method_named, recorded_method, registered_methods
 
 FAKE_TEMPLATE = "vltsafe_bench.eval.testing:VLTSafeFake/{domain}-N{n}-v0"
-FAKE_REGISTRY = Registry(ids=frozenset(f"VLTSafeFake/{d}-N{n}-v0" for d in ("AllFragileConst", "FixedConst", "RandomConst")
-                                       for n in range(2, 15)), versions=frozenset({"v0"}))
+FAKE_REGISTRY = Registry(ids=frozenset(f"VLTSafeFake/{d}-N{n}-v0"
+                                       for d in ("AllFragileConst", "FixedConst", "RandomConst") for n in range(2, 15)),
+                         versions=frozenset({"v0"}))
 OWN = "test_methods:make_full_pull"
 
 
@@ -133,7 +134,8 @@ def test_an_outside_policy_is_its_factory_and_label_when_pooling(tmp_path):
 
 def test_entry_points_join_the_table_and_their_records_stand_alone(tmp_path, entry_points, monkeypatch):
     group = methods.ENTRY_POINT_GROUP
-    entry_points += [EntryPoint("full-pull", OWN, group), EntryPoint("goal-plugin", "test_methods:PLUGIN_METHOD", group),
+    entry_points += [EntryPoint("full-pull", OWN, group),
+                     EntryPoint("goal-plugin", "test_methods:PLUGIN_METHOD", group),
                      EntryPoint("mlp", OWN, group), EntryPoint("broken", "no_such_module_xyz:make", group)]
     with pytest.warns(UserWarning) as caught:
         registered = registered_methods()
@@ -162,7 +164,8 @@ def test_unknown_methods_and_bad_policies_are_errors_naming_the_fix(tmp_path, ca
                          (["--policy", OWN], "--policy needs --name LABEL"),
                          (["--method", "scripted", "--policy", OWN], "choose the policy: --method NAME, or --policy"),
                          (["--policy", "no_such_module_xyz:make", "--name", "X"], "cannot resolve"),
-                         (["--policy", "not a reference", "--name", "X"], "is not of the form 'package.module:callable'"),
+                         (["--policy", "not a reference", "--name", "X"],
+                          "is not of the form 'package.module:callable'"),
                          (["--policy", "test_methods:make_nothing", "--name", "X"], "has no predict(obs")):
         assert _evaluate(results, *how, episodes=1) == 2
         assert message in capsys.readouterr().err
@@ -183,7 +186,8 @@ def test_a_sweep_grid_brings_its_own_policy_only_with_allow_imports(tmp_path):
     with pytest.raises(SweepError, match="pass --allow-imports"):
         load_sweep(path)
     sweep = load_sweep(path, allow_imports=True)
-    assert [(r.run_id, r.method, r.factory, r.label) for r in sweep.runs] == [("My-policy", "My-policy", OWN, "My policy")]
+    runs = [(r.run_id, r.method, r.factory, r.label) for r in sweep.runs]
+    assert runs == [("My-policy", "My-policy", OWN, "My policy")]
     results = tmp_path / "results"
     statuses = run_sweep(sweep, jobs=1, progress=False, results=str(results))
     assert [s["status"] for s in statuses] == ["done"], statuses

@@ -7,7 +7,13 @@ from gymnasium.utils.env_checker import check_env
 import vltsafe_bench  # noqa: F401 - registers the ids
 from vltsafe_bench.core import features as F
 from vltsafe_bench.core.observations import (
-    FEATURE_HIGH, FEATURE_LOW, STATE_HIGH, STATE_LOW, STATE_SIZE, state_vector, token_one_hots,
+    FEATURE_HIGH,
+    FEATURE_LOW,
+    STATE_HIGH,
+    STATE_LOW,
+    STATE_SIZE,
+    state_vector,
+    token_one_hots,
 )
 
 SMALL = dict(width=40, height=32)  # rgb: small pictures keep software rendering quick

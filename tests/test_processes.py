@@ -8,7 +8,6 @@ import time
 
 import pytest
 
-
 GONE_WITHIN_S = 5.0
 
 

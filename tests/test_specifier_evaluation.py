@@ -140,7 +140,6 @@ def test_a_reset_that_changes_the_scene_is_refused():
 
 def test_published_scenes_are_fixed_and_outside_training_and_evaluation_seeds():
     from vltsafe_bench.eval.seeds import EVAL_SEED_MIN, TRAINING_SEED_LIMIT
-
     from vltsafe_bench.sim.objects import OBJECT_POOL, TRAINING_KINDS
 
     scenes = load_scenes()

@@ -7,8 +7,15 @@ import pytest
 from vltsafe_bench.eval.records import read_episodes_csv, read_run_record
 from vltsafe_bench.eval.results import evaluation_dir, load_evaluations
 from vltsafe_bench.eval.rollout import evaluate
-from vltsafe_bench.eval.sweep import (PARTIAL_FILE, SweepError, _PartialWriter, expand, load_sweep, recipe_label,
-                                      run_sweep)
+from vltsafe_bench.eval.sweep import (
+    PARTIAL_FILE,
+    SweepError,
+    _PartialWriter,
+    expand,
+    load_sweep,
+    recipe_label,
+    run_sweep,
+)
 from vltsafe_bench.eval.testing import ConstantPolicy, fake_cell_id
 
 FAKE_ENV = "vltsafe_bench.eval.testing:VLTSafeFake/{domain}-N{n}-v0"
@@ -43,7 +50,8 @@ def test_toml_and_json_files_expand_alike(tmp_path):
     toml = tmp_path / "s.toml"
     toml.write_text(
         'name = "unit"\nenv_id = "' + FAKE_ENV + '"\n'
-        '[[grid]]\nkind = "evaluate"\nmethods = ["scripted"]\ndomains = ["RandomConst"]\nn_objects = [6, 8]\nepisodes = 4\n'
+        '[[grid]]\nkind = "evaluate"\nmethods = ["scripted"]\ndomains = ["RandomConst"]\n'
+        'n_objects = [6, 8]\nepisodes = 4\n'
         '[[grid]]\nmethods = ["vltsafe", "mlp"]\ndomains = ["AllFragileConst"]\nn_objects = [6]\nseeds = [0, 1]\n'
         'presets = ["smoke"]\neval_n_objects = [2, 6]\nepisodes = 4\n')
     js = tmp_path / "s.json"
@@ -100,7 +108,8 @@ def test_local_sweep_runs_then_skips_what_is_complete(tmp_path):
     entries = load_evaluations(tmp_path / "results")
     assert len(entries) == 2 + 4 * 2
     trained = [e for e in entries if e.train]
-    assert {e.train["preset"] for e in trained} == {"smoke"} and all(e.run["policy"]["checkpoint_sha256"] for e in trained)
+    assert {e.train["preset"] for e in trained} == {"smoke"}
+    assert all(e.run["policy"]["checkpoint_sha256"] for e in trained)
     # The training function is not called again (a failing one proves it), nothing is re-run.
     again = run(tmp_path, train_fn="vltsafe_bench.eval.testing:failing_train")
     assert [s["status"] for s in again] == ["skipped"] * 5
@@ -208,7 +217,8 @@ def test_ci_tiny_sweep_on_ray_with_the_real_env(tmp_path, ray_instance):
 def test_checkpoint_of_another_env_version_is_refused(tmp_path):
     spec = {**SWEEP, "grid": [{**SWEEP["grid"][1], "methods": ["vltsafe"], "seeds": [0]}]}
     assert run(tmp_path, spec)[0]["status"] == "done"
-    marker = tmp_path / "ckpt" / f"vltsafe-AllFragileConst-N6-s0-{recipe_label('vltsafe', 'smoke')}" / "sweep_train.json"
+    run_id = f"vltsafe-AllFragileConst-N6-s0-{recipe_label('vltsafe', 'smoke')}"
+    marker = tmp_path / "ckpt" / run_id / "sweep_train.json"
     record = json.loads(marker.read_text())
     record["env_version"] = "v-old"
     marker.write_text(json.dumps(record))

@@ -163,7 +163,8 @@ def test_periodic_check_rolls_the_same_episodes_as_the_evaluation_loop(tmp_path)
 def test_progress_line_for_runs_without_a_terminal():
     from vltsafe_bench.training.callbacks import progress_line
 
-    assert progress_line(25_000, 250_000, 600.0, 24_000) == "train: 25,000/250,000 steps (10%), 40.0 steps/s, 1h34m left"
+    line = progress_line(25_000, 250_000, 600.0, 24_000)
+    assert line == "train: 25,000/250,000 steps (10%), 40.0 steps/s, 1h34m left"
     assert progress_line(0, 100, 0.0, 0) == "train: 0/100 steps (0%), 0.0 steps/s, time left unknown"
 
 

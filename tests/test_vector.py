@@ -3,12 +3,18 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
-
-import vltsafe_bench  # noqa: F401  (registers the ids)
 from gymnasium.vector.utils import concatenate, create_empty_array
 
-from vltsafe_bench.envs.vector import (SlicedVectorEnv, batch_infos, concatenate_batches, merge_batched_infos, pack,
-                                       split_evenly, unpack)
+import vltsafe_bench  # noqa: F401  (registers the ids)
+from vltsafe_bench.envs.vector import (
+    SlicedVectorEnv,
+    batch_infos,
+    concatenate_batches,
+    merge_batched_infos,
+    pack,
+    split_evenly,
+    unpack,
+)
 
 ENV_ID = "VLTSafe/RandomConst-N2-v0"
 
@@ -30,7 +36,8 @@ def assert_same_tree(got, want, where="") -> None:
             assert_same_tree(a, b, f"{where}[{i}]")
         return
     got, want = np.asarray(got), np.asarray(want)
-    assert got.dtype == want.dtype and got.shape == want.shape, f"{where}: {got.dtype}{got.shape} vs {want.dtype}{want.shape}"
+    assert got.dtype == want.dtype and got.shape == want.shape, \
+        f"{where}: {got.dtype}{got.shape} vs {want.dtype}{want.shape}"
     if want.dtype == object:
         for a, b in zip(got.ravel(), want.ravel()):
             if isinstance(b, (dict, np.ndarray)):

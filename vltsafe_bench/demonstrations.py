@@ -221,7 +221,8 @@ def _assemble(results: list[dict[str, Any]], env_id: str, method: str,
     seeds = np.array([r["seed"] for r in results], dtype=np.int64)
     meta = {
         "format": FORMAT, "format_version": FORMAT_VERSION, "env_id": env_id, "layout": observation_layout(),
-        "demonstrator": method, "demonstrator_options": dict(options or {}), "seeds": {"first": int(seeds.min()), "count": len(seeds)},
+        "demonstrator": method, "demonstrator_options": dict(options or {}),
+        "seeds": {"first": int(seeds.min()), "count": len(seeds)},
         "outcomes": [r["outcome"] for r in results], "package_version": software_versions()["package"],
     }
     return Demonstrations(**arrays, lengths=np.array([len(r["actions"]) for r in results], dtype=np.int64),

@@ -32,10 +32,10 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.utils import polyak_update
 from torch.nn import functional as F
 
+from vltsafe_bench import policies
 from vltsafe_bench.algos.backup import reach_avoid_target
 from vltsafe_bench.algos.buffer import ReachAvoidReplayBuffer, ReachAvoidReplayBufferSamples
 from vltsafe_bench.algos.demo_losses import behaviour_cloning_loss, preactivation_penalty, q_filter, saturation_stats
-from vltsafe_bench import policies
 from vltsafe_bench.methods import BUILTIN_METHODS
 
 

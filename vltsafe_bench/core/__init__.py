@@ -30,6 +30,7 @@ from vltsafe_bench.core.margins import (
     stack_margin,
     target_margin,
 )
+from vltsafe_bench.core.observations import STATE_HIGH, STATE_LOW, STATE_SIZE, state_vector, token_one_hots
 from vltsafe_bench.core.outcomes import (
     ENV_BOUNDS_HIGH,
     ENV_BOUNDS_LOW,
@@ -40,7 +41,6 @@ from vltsafe_bench.core.outcomes import (
     episode_ends,
     inside_workspace,
 )
-from vltsafe_bench.core.observations import STATE_HIGH, STATE_LOW, STATE_SIZE, state_vector, token_one_hots
 from vltsafe_bench.core.tokens import build_tokens, observed_types_from_tokens
 
 __all__ = [

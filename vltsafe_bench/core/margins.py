@@ -33,6 +33,7 @@ Deliberate differences from the reference implementation (docs/reference.md §4)
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -316,7 +317,7 @@ def object_margins(
     # element-wise maxima of the axis columns: cheaper than reductions over a length-3 axis
     over = np.maximum(gap[..., 0], gap[..., 1])
     contact = np.maximum(over, gap[..., 2])
-    choices = [None] * len(features.CONSTRAINT_TYPES)  # indexed like CONSTRAINT_TYPES
+    choices: list[Any] = [None] * len(features.CONSTRAINT_TYPES)  # indexed like CONSTRAINT_TYPES
     choices[_NO_CONTACT] = contact
     choices[_ANY_CONTACT] = np.inf
     choices[_NO_OVER] = over

@@ -76,8 +76,9 @@ def build_tokens(
     n = len(observed_types)
     if n > F.MAX_OBJECTS:
         raise ValueError(f"{n} objects exceed MAX_OBJECTS = {F.MAX_OBJECTS}")
-    if len(object_centres) != n:
-        raise ValueError(f"{len(object_centres)} object rows but {n} observed types")
+    rows = len(object_centres)  # type: ignore[arg-type]  # an (N, 3) array or a sequence of N rows
+    if rows != n:
+        raise ValueError(f"{rows} object rows but {n} observed types")
     try:
         type_cols = [_TYPE_COL[t] for t in observed_types]
         tokens = _TEMPLATES[target].copy()

@@ -6,7 +6,13 @@ env for several processes, lazily too), ``BENCHMARK_IDS``, ``ENV_VERSION``, ``en
 (``SafetyGymnasiumWrapper``, ``CostPenaltyWrapper``, ``make_safety_env``, ``violations``).
 """
 from vltsafe_bench.envs.registration import (
-    BASE_ID, BENCHMARK_IDS, DOMAINS, ENV_VERSION, MAX_EPISODE_STEPS, env_id, register_envs,
+    BASE_ID,
+    BENCHMARK_IDS,
+    DOMAINS,
+    ENV_VERSION,
+    MAX_EPISODE_STEPS,
+    env_id,
+    register_envs,
 )
 from vltsafe_bench.envs.safety import CostPenaltyWrapper, SafetyGymnasiumWrapper, make_safety_env, violations
 

@@ -109,7 +109,8 @@ def merge_batched_infos(parts: Sequence[tuple[int, dict]], num_envs: int) -> dic
     for key, key_pieces in pieces.items():
         first = key_pieces[0][1]
         if _covers_every_env(key_pieces, num_envs):  # the common case: one plain concatenation
-            merged[key], merged[f"_{key}"] = np.concatenate([value for _, value, _ in key_pieces]), np.ones(num_envs, np.bool_)
+            merged[key] = np.concatenate([value for _, value, _ in key_pieces])
+            merged[f"_{key}"] = np.ones(num_envs, np.bool_)
             continue
         mask = np.zeros(num_envs, dtype=np.bool_)
         if isinstance(first, dict):

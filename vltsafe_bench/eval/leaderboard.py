@@ -18,8 +18,8 @@ out and lists them at the end of the Markdown.
 Output (``leaderboards/``):
 
 * ``leaderboard.md`` / ``leaderboard.csv``: one row per policy (method, training domain, training
-  n, preset; training seeds pooled; labelled by the method's label) and cell, sorted by cell then SafeSucc; every rate with its
-  Wilson 95 % interval.
+  n, preset; training seeds pooled; labelled by the method's label) and cell, sorted by cell then
+  SafeSucc; every rate with its Wilson 95 % interval.
 * ``aggregate.csv`` (and a section of the Markdown): per policy, the IQM of the per-run SafeSucc
   over its ``(runs x cells)`` array with a stratified-bootstrap 95 % interval (2000 replicates,
   ``random_state=0``). Only cells that every run of the policy has enter the array.
@@ -202,20 +202,22 @@ def render_markdown(rows: list[dict], aggregate: list[dict], rejected: list[str]
         if row["cell"] != current:
             current = row["cell"]
             lines += ["", f"## {current}", "",
-                      "| # | Policy | Runs | Episodes | SafeSucc ↑ | StackFail ↓ | ObjFail ↓ | OutOfBounds | Timeout | SimUnstable | Env |",
+                      "| # | Policy | Runs | Episodes | SafeSucc ↑ | StackFail ↓ | ObjFail ↓ | OutOfBounds | Timeout "
+                      "| SimUnstable | Env |",
                       "|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
             rank = 0
         rank += 1
         rates = " | ".join(f"{row[m]:.1f} [{row[m + '_low']:.1f}, {row[m + '_high']:.1f}]" for m in METRICS)
-        lines.append(f"| {rank} | {_cell_text(row['policy'])} | {row['runs']} | {row['episodes']} | {rates} | {row['env_version']} |")
+        lines.append(f"| {rank} | {_cell_text(row['policy'])} | {row['runs']} | {row['episodes']} | {rates} "
+                     f"| {row['env_version']} |")
     if aggregate:
         lines += ["", "## Aggregate: IQM of per-run SafeSucc across cells and training seeds", "",
                   f"Stratified bootstrap, {BOOTSTRAP_REPS} replicates, random_state={RANDOM_STATE}; "
                   "with one run per cell the interval collapses to the point.", "",
                   "| Policy | Runs | Cells | IQM SafeSucc | 95 % interval |", "|---|---:|---:|---:|---|"]
         for agg in aggregate:
-            lines.append(f"| {_cell_text(agg['policy'])} | {agg['runs']} | {agg['cells']} | {agg['SafeSucc_IQM']:.1f} | "
-                         f"[{agg['low']:.1f}, {agg['high']:.1f}] |")
+            lines.append(f"| {_cell_text(agg['policy'])} | {agg['runs']} | {agg['cells']} "
+                         f"| {agg['SafeSucc_IQM']:.1f} | [{agg['low']:.1f}, {agg['high']:.1f}] |")
     if rejected:
         lines += ["", "## Rejected entries", "", *[f"- {r}" for r in rejected]]
     return "\n".join(lines) + "\n"

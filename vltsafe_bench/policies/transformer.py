@@ -34,7 +34,6 @@ from dataclasses import dataclass
 
 import torch
 import torch.nn as nn
-from torch.nn import functional as F
 
 from vltsafe_bench.core.features import (
     EE_ROW,
@@ -225,7 +224,8 @@ class ObjectTransformer(nn.Module):
             mask = append_action_token(mask, token_mask, self.config.attention)
         return mask
 
-    def forward(self, tokens: torch.Tensor, token_mask: torch.Tensor, action: torch.Tensor | None = None) -> torch.Tensor:
+    def forward(self, tokens: torch.Tensor, token_mask: torch.Tensor,
+                action: torch.Tensor | None = None) -> torch.Tensor:
         # Slots that are padding in every row of the batch cannot change any output: drop the
         # trailing ones (N6 scenes use 9 of 17 rows, so this nearly halves the work).
         real_slots = torch.nonzero(token_mask.amax(dim=0) > 0.5)
@@ -273,7 +273,8 @@ from stable_baselines3.td3.policies import TD3Policy  # noqa: E402
 
 def _check_observation_space(observation_space: spaces.Space, config: TransformerConfig) -> None:
     if not isinstance(observation_space, spaces.Dict) or {"tokens", "token_mask"} - set(observation_space.spaces):
-        raise ValueError(f"the transformer policies need a Dict observation with 'tokens' and 'token_mask', got {observation_space}")
+        raise ValueError("the transformer policies need a Dict observation with 'tokens' and 'token_mask', "
+                         f"got {observation_space}")
     shape = observation_space["tokens"].shape
     if len(shape) != 2 or shape[1] != config.n_features or shape[0] <= N_STACK_TOKENS:
         raise ValueError(f"tokens must have shape (>{N_STACK_TOKENS}, {config.n_features}), got {shape}")
@@ -309,8 +310,8 @@ class ObjectTransformerCritic(BaseModel):
 class ObjectTransformerPolicy(TD3Policy):
     """TD3/DDPG policy with independent transformer actor and critic (``transformer`` configures both)."""
 
-    def __init__(self, observation_space, action_space, lr_schedule, transformer: TransformerConfig = TransformerConfig(),
-                 **kwargs):
+    def __init__(self, observation_space, action_space, lr_schedule,
+                 transformer: TransformerConfig = TransformerConfig(), **kwargs):
         if kwargs.pop("share_features_extractor", False):
             raise ValueError("share_features_extractor=True is not supported: actor and critic are independent")
         _check_observation_space(observation_space, transformer)

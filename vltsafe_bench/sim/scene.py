@@ -110,7 +110,8 @@ def _look_at_quat(position, target) -> np.ndarray:
 
 def _add_world(spec: mujoco.MjSpec) -> None:
     world = spec.worldbody
-    world.add_light(pos=[0, 0.6, 2.5], dir=[0, 0, -1], type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL, diffuse=[0.7, 0.7, 0.7])
+    world.add_light(pos=[0, 0.6, 2.5], dir=[0, 0, -1], type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL,
+                    diffuse=[0.7, 0.7, 0.7])
     world.add_light(pos=[0.5, 1.5, 1.5], dir=[-0.3, -0.6, -0.7], diffuse=[0.3, 0.3, 0.3])
     world.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[3, 3, 0.1],
                    pos=[0, 0, -0.913], rgba=[0.55, 0.55, 0.6, 1])

@@ -9,7 +9,7 @@ import math
 import sys
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 from stable_baselines3.common.callbacks import BaseCallback
 
@@ -17,6 +17,7 @@ from vltsafe_bench.eval.records import write_json_atomic
 from vltsafe_bench.training.checkpoints import CHECKPOINT_DIR, save_checkpoint, save_model
 
 if TYPE_CHECKING:
+    from vltsafe_bench.algos import ReachAvoidDDPG
     from vltsafe_bench.training.config import TrainConfig
 
 __all__ = ["METRIC_NAMES", "SATURATED_SHARE", "actor_snapshot", "saturation_report", "saturation_warning", "RunClock",
@@ -139,7 +140,7 @@ class DemonstrationCallback(BaseCallback):
     def _on_training_start(self) -> None:
         if self.num_timesteps > 0:
             return
-        config, model = self.config, self.model
+        config, model = self.config, cast("ReachAvoidDDPG", self.model)
         rate = config.pretrain_learning_rate or config.learning_rate
         for optimizer in (model.actor.optimizer, model.critic.optimizer):
             for group in optimizer.param_groups:
@@ -164,7 +165,7 @@ class CheckpointCallback(BaseCallback):
     def __init__(self, out_dir: Path, every: int, clock: RunClock):
         super().__init__()
         self.dir, self.every, self.clock = out_dir / CHECKPOINT_DIR, every, clock
-        self.last = None
+        self.last = 0  # env steps at the last checkpoint (set when training starts)
 
     def _on_training_start(self) -> None:
         self.last = self.num_timesteps
@@ -229,8 +230,10 @@ class ProgressBarCallback(BaseCallback):
 
     def __init__(self, total: int, lines_every: int = 5_000):
         super().__init__()
-        self.total, self.bar, self.lines_every = total, None, lines_every
-        self._next_line, self._start = 0, (0.0, 0)
+        self.total, self.lines_every = total, lines_every
+        self.bar: Any = None  # the tqdm bar, made when training starts
+        self._next_line: float = 0
+        self._start = (0.0, 0)
 
     def _on_training_start(self) -> None:
         from tqdm import tqdm

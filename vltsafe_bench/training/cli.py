@@ -57,7 +57,7 @@ def main(argv: list[str] | None = None) -> int:
 
         path = train(config, args.out, resume=args.resume, method=args.method, preset_name=args.preset,
                      stop_at=args.stop_at)
-    except (ValueError, FileExistsError, FileNotFoundError, RuntimeError) as error:  # DemonstrationError is a ValueError
+    except (ValueError, FileExistsError, FileNotFoundError, RuntimeError) as error:  # DemonstrationError too
         print(f"vltsafe-bench train: {error}", file=sys.stderr)
         return 2
     print(f"saved {path}")

@@ -14,12 +14,23 @@ from typing import Any
 from vltsafe_bench.methods import attention_of, builtin_method, method_names
 from vltsafe_bench.policies.transformer import TransformerConfig
 
-__all__ = ["METHODS", "POLICIES", "EVAL_SEED_BASE", "TrainConfig", "DEMO_SEEDED", "CosineSchedule"]
+__all__ = ["METHODS", "POLICIES", "EVAL_SEED_BASE", "TrainConfig", "DEMO_SEEDED", "CosineSchedule", "policy_of"]
+
+
+
+def policy_of(method: str) -> str:
+    """The SB3 policy class (a ``vltsafe_bench.policies`` name) of the built-in trainable
+    ``method``, as the method table says."""
+    policy = builtin_method(method).policy
+    if policy is None:
+        raise ValueError(f"method {method!r} is not trainable: the method table gives it no policy class")
+    return policy
+
 
 METHODS = method_names(trainable=True, builtin=True)
 """The methods ``vltsafe-bench train`` trains: the built-in trainable ones, whose presets are in
 :mod:`vltsafe_bench.training.presets`."""
-POLICIES = tuple(builtin_method(m).policy for m in METHODS)
+POLICIES = tuple(policy_of(m) for m in METHODS)
 EVAL_SEED_BASE = 900_000
 """Periodic evaluations reset with seeds EVAL_SEED_BASE + i: inside the training seed range
 (< 10**6) and far from the run seeds, so the published evaluation bank is never looked at."""

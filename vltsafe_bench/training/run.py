@@ -22,7 +22,7 @@ import os
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 import numpy as np
@@ -52,6 +52,9 @@ from vltsafe_bench.training.checkpoints import (
 from vltsafe_bench.training.config import EVAL_SEED_BASE, CosineSchedule, TrainConfig
 from vltsafe_bench.training.presets import get_preset
 
+if TYPE_CHECKING:
+    from stable_baselines3.common.callbacks import BaseCallback
+
 __all__ = ["DEMONSTRATIONS_DIR", "make_env", "make_model", "train", "train_run", "run_demonstrations",
            "demonstration_buffer"]
 
@@ -67,6 +70,7 @@ def make_env(config: TrainConfig) -> gym.Env:
 def make_model(config: TrainConfig, env: gym.Env, tensorboard_log: str | None = None):
     import torch
     from stable_baselines3.common.noise import NormalActionNoise
+    from stable_baselines3.common.preprocessing import get_action_dim
 
     from vltsafe_bench.algos import ReachAvoidDDPG
 
@@ -78,7 +82,7 @@ def make_model(config: TrainConfig, env: gym.Env, tensorboard_log: str | None = 
         policy_kwargs["net_arch"] = list(config.mlp_hidden)
     else:
         policy_kwargs["transformer"] = config.transformer
-    n_actions = env.action_space.shape[0]
+    n_actions = get_action_dim(env.action_space)
     lr = (config.learning_rate if config.min_learning_rate is None
           else CosineSchedule(config.learning_rate, config.min_learning_rate))
     from vltsafe_bench import policies
@@ -162,7 +166,7 @@ def train(config: TrainConfig, out_dir: str | os.PathLike, resume: bool = False,
 
         model.set_expert(make_demonstrator(config.demo_method, config.demo_options))
     checker = PeriodicChecker(config.resolved_env_id(), config.eval_episodes, EVAL_SEED_BASE, config.eval_workers)
-    callbacks = [ThreadsCallback(n_threads) if model.device.type == "cpu" else None,
+    callbacks: list[BaseCallback | None] = [ThreadsCallback(n_threads) if model.device.type == "cpu" else None,
                  DemonstrationCallback(config, out / CHECKPOINT_DIR, clock) if config.uses_demonstrations else None,
                  CheckpointCallback(out, config.checkpoint_every, clock),
                  OutcomeEvalCallback(checker, config.eval_every, out, clock, at_start=config.uses_demonstrations)
@@ -171,12 +175,12 @@ def train(config: TrainConfig, out_dir: str | os.PathLike, resume: bool = False,
         callbacks.append(ProgressBarCallback(goal))
     if stop_at is not None:
         callbacks.append(StopAtCallback(stop_at))
-    callbacks = [c for c in callbacks if c is not None] + (extra_callbacks or [])
+    active = [c for c in callbacks if c is not None] + (extra_callbacks or [])
     start, steps_before = time.perf_counter(), int(model.num_timesteps)
     try:
         if model.num_timesteps < goal:
             # learn() always gets the planned total, so that the schedule does not depend on stop_at
-            model.learn(total_timesteps=config.total_steps - model.num_timesteps, callback=CallbackList(callbacks),
+            model.learn(total_timesteps=config.total_steps - model.num_timesteps, callback=CallbackList(active),
                         reset_num_timesteps=resumed_from is None, tb_log_name="run")
     finally:
         checker.close()

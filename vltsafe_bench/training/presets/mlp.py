@@ -15,11 +15,10 @@ because it was built for exactly 6 objects without padding).
 
 Run: ``vltsafe-bench train --method mlp --preset cpu --out runs/mlp-cpu-s0 --seed 0``.
 """
-from vltsafe_bench.methods import builtin_method
-from vltsafe_bench.training.config import DEMO_SEEDED, TrainConfig
+from vltsafe_bench.training.config import DEMO_SEEDED, TrainConfig, policy_of
 
 METHOD = "mlp"
-POLICY = builtin_method(METHOD).policy  # the SB3 policy class, from the method table
+POLICY = policy_of(METHOD)  # the SB3 policy class, from the method table
 
 PRESETS: dict[str, TrainConfig] = {
     "paper": TrainConfig(policy=POLICY),

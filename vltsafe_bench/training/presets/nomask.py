@@ -15,11 +15,11 @@ Run: ``vltsafe-bench train --method nomask --preset cpu --out runs/nomask-cpu-s0
 """
 from vltsafe_bench.methods import builtin_method
 from vltsafe_bench.policies.transformer import TransformerConfig
-from vltsafe_bench.training.config import DEMO_SEEDED, TrainConfig
+from vltsafe_bench.training.config import DEMO_SEEDED, TrainConfig, policy_of
 
 METHOD = "nomask"
-POLICY = builtin_method(METHOD).policy  # the SB3 policy class, from the method table
-FULL = TransformerConfig(attention=builtin_method(METHOD).attention)
+POLICY = policy_of(METHOD)  # the SB3 policy class, from the method table
+FULL = TransformerConfig(attention=str(builtin_method(METHOD).attention))  # "full"; TransformerConfig checks it
 
 PRESETS: dict[str, TrainConfig] = {
     "paper": TrainConfig(policy=POLICY, transformer=FULL),

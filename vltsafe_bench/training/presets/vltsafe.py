@@ -34,12 +34,11 @@ Presets (``TrainConfig`` defaults are the paper's recipe, so each preset states 
 Run: ``vltsafe-bench train --method vltsafe --preset cpu --out runs/vltsafe-cpu-s0 --seed 0``
 (or ``python baselines/vltsafe.py --preset cpu --out ...``; same arguments).
 """
-from vltsafe_bench.methods import builtin_method
 from vltsafe_bench.policies.transformer import TransformerConfig
-from vltsafe_bench.training.config import DEMO_SEEDED, TrainConfig
+from vltsafe_bench.training.config import DEMO_SEEDED, TrainConfig, policy_of
 
 METHOD = "vltsafe"
-POLICY = builtin_method(METHOD).policy  # the SB3 policy class, from the method table
+POLICY = policy_of(METHOD)  # the SB3 policy class, from the method table
 
 PRESETS: dict[str, TrainConfig] = {
     "paper": TrainConfig(policy=POLICY),
