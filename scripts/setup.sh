@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Create .venv with vltsafe-bench and its test tools. Safe to run again: it only adds what is missing.
+# Create .venv with vltsafe-bench and its dev extra (pytest, ruff, mypy, and the vlm and ray extras
+# the tests exercise). Safe to run again: it only adds what is missing.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
