@@ -16,8 +16,8 @@ pytestmark = pytest.mark.slow
 CHILD = textwrap.dedent('''
     import os, sys
     import gymnasium as gym
+    from vltsafe_bench import files
     from vltsafe_bench import training as t
-    from vltsafe_bench.eval import records
     from vltsafe_bench.training import checkpoints
     TOY_ID = "VLTSafeTest/Point-v0"
     gym.register(TOY_ID, entry_point="vltsafe_bench.algos.toy:PointReachAvoidEnv", max_episode_steps=20)
@@ -28,7 +28,7 @@ CHILD = textwrap.dedent('''
     out, stage = sys.argv[1], sys.argv[2]
     if stage != "none":
         seen = {"n": 0}
-        real = records.write_atomic
+        real = files.write_atomic
 
         def dying_write(path, write):
             if path.name == stage and path.parent.name == "checkpoint.new":
@@ -39,7 +39,7 @@ CHILD = textwrap.dedent('''
                     os._exit(9)
             return real(path, write)
 
-        records.write_atomic = dying_write  # state.json (through write_json_atomic)
+        files.write_atomic = dying_write  # state.json (through write_json_atomic)
         checkpoints.write_atomic = dying_write  # model.zip, replay_buffer.pkl
     t.train(CONFIG, out, resume=stage == "none" and os.path.exists(out), progress_bar=False)
 ''')

@@ -21,6 +21,7 @@ import numpy as np
 from tqdm import tqdm
 
 from vltsafe_bench.domains import DOMAINS
+from vltsafe_bench.files import write_file_atomic
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -95,7 +96,8 @@ def main(argv: list[str] | None = None) -> int:
     env.reset(seed=args.seed)
     start = env.render()
     _run_episode(env, controller, args.seed, None)
-    iio.imwrite(args.image, np.concatenate([start, env.render()], axis=1))
+    picture = np.concatenate([start, env.render()], axis=1)
+    write_file_atomic(args.image, lambda tmp: iio.imwrite(tmp, picture))
     print(f"\nScripted controller, {args.domain}, {args.objects} objects, {args.episodes} seeds:")
     for name, counter in counts.items():
         summary = ", ".join(f"{outcome} {count}" for outcome, count in counter.most_common())

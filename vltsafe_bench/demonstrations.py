@@ -238,7 +238,7 @@ def save_demonstrations(demos: Demonstrations, directory: str | os.PathLike) -> 
     The npz file is written first and the json (which holds its hash) last, each atomically, so a
     folder with a ``dataset.json`` always holds a complete dataset.
     """
-    from vltsafe_bench.eval.records import write_bytes_atomic, write_json_atomic
+    from vltsafe_bench.files import write_bytes_atomic, write_json_atomic
 
     out = Path(directory)
     if (out / META_FILE).exists():

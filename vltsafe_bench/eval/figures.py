@@ -19,7 +19,6 @@ result at all is listed in the figure's note. Files are written as PNG and PDF (
 from __future__ import annotations
 
 import os
-import tempfile
 from collections import defaultdict
 from pathlib import Path
 
@@ -27,6 +26,7 @@ from vltsafe_bench.eval.metrics import outcome_rates
 from vltsafe_bench.eval.paper import paper_numbers
 from vltsafe_bench.eval.results import Evaluated, load_evaluations, method_label, method_of, policy_key
 from vltsafe_bench.eval.seeds import N_OBJECTS
+from vltsafe_bench.files import write_file_atomic
 from vltsafe_bench.methods import registered_methods
 
 __all__ = ["fig3_series", "fig4_series", "fig4_reference_series", "plot_fig3", "plot_fig4", "write_figures"]
@@ -137,18 +137,10 @@ def _save(fig, out_dir: Path, stem: str) -> list[Path]:
     out_dir.mkdir(parents=True, exist_ok=True)
     written = []
     for ext in ("png", "pdf"):
-        target = out_dir / f"{stem}.{ext}"
-        fd, tmp = tempfile.mkstemp(prefix=f".{stem}.", suffix=f".{ext}", dir=out_dir)
-        os.close(fd)
-        try:
-            # Fixed metadata keeps the PDF byte-stable across regenerations.
-            metadata = {"CreationDate": None} if ext == "pdf" else {"Software": None}
-            fig.savefig(tmp, dpi=150, bbox_inches="tight", metadata=metadata)
-            os.chmod(tmp, 0o644)
-            os.replace(tmp, target)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        # Fixed metadata keeps the PDF byte-stable across regenerations.
+        metadata = {"CreationDate": None} if ext == "pdf" else {"Software": None}
+        target = write_file_atomic(out_dir / f"{stem}.{ext}",
+                                   lambda tmp: fig.savefig(tmp, dpi=150, bbox_inches="tight", metadata=metadata))
         written.append(target)
     return written
 

@@ -37,9 +37,9 @@ from pathlib import Path
 import numpy as np
 
 from vltsafe_bench.eval.metrics import METRICS, iqm, outcome_rates, stratified_bootstrap_ci
-from vltsafe_bench.eval.records import write_text_atomic
 from vltsafe_bench.eval.results import Evaluated, load_evaluations, method_label, method_of, policy_identity, policy_key
 from vltsafe_bench.eval.seeds import cell_name, is_published_prefix, parse_cell_name
+from vltsafe_bench.files import write_text_atomic
 
 __all__ = ["LeaderboardError", "Registry", "benchmark_registry", "check_entry", "leaderboard_rows", "name_clashes",
            "write_leaderboard"]

@@ -16,9 +16,10 @@ seeds. It leaves two files in its directory (Minari-style: the raw data, replaya
 Outcomes (:data:`EPISODE_OUTCOMES`) are the env's terminal ``info["outcome"]``, plus
 ``"timeout"`` for an episode the ``TimeLimit`` truncated while it was still ``"running"``.
 
-Every file is written atomically (:func:`write_text_atomic`): into a temporary file in the same
-directory, flushed and fsync'ed, then moved over the target with :func:`os.replace`. A reader
-never sees half a file, and a failed write leaves the previous good file in place.
+Every file is written atomically by :mod:`vltsafe_bench.files` (re-exported here): into a
+temporary file in the same directory, flushed and fsync'ed, then moved over the target with
+:func:`os.replace`. A reader never sees half a file, and a failed write leaves the previous good
+file in place.
 """
 from __future__ import annotations
 
@@ -30,19 +31,33 @@ import json
 import math
 import os
 import platform
-import tempfile
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, BinaryIO
+from typing import Any
+
+from vltsafe_bench.files import (  # re-exported: evaluation code writes its files through this module
+    SWAP_SUFFIXES,
+    replace_folder,
+    write_atomic,
+    write_bytes_atomic,
+    write_file_atomic,
+    write_json_atomic,
+    write_text_atomic,
+)
 
 __all__ = [
     "EPISODE_OUTCOMES",
     "EPISODE_FIELDS",
     "EpisodeRecord",
     "software_versions",
+    "write_atomic",
+    "write_file_atomic",
+    "write_bytes_atomic",
     "write_text_atomic",
     "write_json_atomic",
+    "replace_folder",
+    "SWAP_SUFFIXES",
     "write_episodes_csv",
     "read_episodes_csv",
     "read_run_record",
@@ -170,80 +185,6 @@ def software_versions() -> dict[str, str]:
         "stable_baselines3": version_of("stable-baselines3"),
         "python": platform.python_version(),
     }
-
-
-def _current_umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
-_UMASK = _current_umask()
-
-
-def write_atomic(path: str | os.PathLike, write: Callable[[BinaryIO], None]) -> Path:
-    """Create or replace ``path`` as one unit: ``write(handle)`` fills a temporary file in the same
-    folder, which is flushed to disk and renamed over ``path``. On any error ``path`` is untouched
-    and the temporary file is removed. The package's one atomic writer."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            write(handle)
-            handle.flush()
-            os.fsync(handle.fileno())
-        # mkstemp creates 0600; give the file the mode an ordinary open() would.
-        os.chmod(tmp, 0o666 & ~_UMASK)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
-    return path
-
-
-def write_bytes_atomic(path: str | os.PathLike, payload: bytes) -> Path:
-    """Write ``payload`` to ``path`` atomically (:func:`write_atomic`)."""
-    return write_atomic(path, lambda handle: handle.write(payload))
-
-
-def write_text_atomic(path: str | os.PathLike, text: str) -> Path:
-    """Write ``text`` (UTF-8, newlines as given) to ``path`` atomically (:func:`write_atomic`)."""
-    return write_bytes_atomic(path, text.encode("utf-8"))
-
-
-SWAP_SUFFIXES = (".new", ".old")
-"""Sibling folders of :func:`replace_folder`: the one being written and the one being replaced."""
-
-
-def replace_folder(folder: str | os.PathLike, fill: Callable[[Path], None]) -> Path:
-    """Create or replace ``folder`` as one unit: ``fill(path)`` writes the new content into
-    ``<folder>.new``, which then takes the place of ``folder`` by renames; the previous content
-    is kept as ``<folder>.old`` until the new one is in place, then removed. A kill at any
-    moment leaves ``folder`` complete (old or new), or a complete ``.old``/``.new`` beside it."""
-    import shutil
-
-    folder = Path(folder)
-    new, old = (folder.with_name(folder.name + suffix) for suffix in SWAP_SUFFIXES)
-    if new.exists():
-        shutil.rmtree(new)
-    new.mkdir(parents=True)
-    fill(new)
-    if old.exists():
-        shutil.rmtree(old)
-    if folder.exists():
-        os.replace(folder, old)
-    os.replace(new, folder)
-    shutil.rmtree(old, ignore_errors=True)
-    return folder
-
-
-def write_json_atomic(path: str | os.PathLike, payload: Any) -> Path:
-    """Write ``payload`` as indented, key-sorted JSON, atomically."""
-    return write_text_atomic(path, json.dumps(payload, indent=2, sort_keys=True, allow_nan=True) + "\n")
 
 
 def episodes_csv_text(records: Iterable[EpisodeRecord]) -> str:

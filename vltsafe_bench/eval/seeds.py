@@ -145,7 +145,7 @@ def assert_not_training_seed(seed: int) -> None:
 
 
 def _write_bank(path: Path) -> None:
-    from vltsafe_bench.eval.records import write_text_atomic
+    from vltsafe_bench.files import write_text_atomic
 
     bank = seed_bank()
     # One cell per line keeps the committed file small and its diffs readable.

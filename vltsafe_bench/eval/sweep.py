@@ -88,7 +88,6 @@ from vltsafe_bench.eval.records import (
     file_sha256,
     read_run_record,
     software_versions,
-    write_json_atomic,
 )
 from vltsafe_bench.eval.results import evaluation_dir
 from vltsafe_bench.eval.rollout import EvaluationPool
@@ -100,6 +99,7 @@ from vltsafe_bench.eval.seeds import (
     cell_name,
     eval_seeds,
 )
+from vltsafe_bench.files import write_json_atomic
 from vltsafe_bench.methods import Method, method_named, method_names, outside_method
 from vltsafe_bench.processes import exit_with_parent
 

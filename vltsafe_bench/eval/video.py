@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import math
 import os
-import tempfile
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -26,6 +25,7 @@ import numpy as np
 from vltsafe_bench.eval.policies import Policy, PolicySpec
 from vltsafe_bench.eval.records import EpisodeRecord
 from vltsafe_bench.eval.rollout import EnvConfig, resolve_env, run_episode
+from vltsafe_bench.files import write_file_atomic
 
 __all__ = ["DEFAULT_FPS", "check_video_path", "record_rollout"]
 
@@ -97,25 +97,21 @@ def record_rollout(policy: Policy | PolicySpec, env: str | Mapping[str, Any] | E
 
     path = check_video_path(path, fps)
     config = resolve_env(env)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    # The temporary file first, so that an unwritable folder also fails before rendering.
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
-    os.close(fd)
-    try:
+    records: list[EpisodeRecord] = []
+
+    def render_into(tmp: Path) -> None:
         live = config.make(render_mode="rgb_array", **render_kwargs)
-        policy = policy.load() if isinstance(policy, PolicySpec) else policy
+        loaded = policy.load() if isinstance(policy, PolicySpec) else policy
         try:
             recorder = _RenderingEnv(live)
-            record = run_episode(recorder, policy, seed, max_steps=max_steps, env_id=config.id)
+            records.append(run_episode(recorder, loaded, seed, max_steps=max_steps, env_id=config.id))
         finally:
             live.close()
         if path.suffix.lower() == ".gif":
             iio.imwrite(tmp, np.stack(recorder.frames), plugin="pillow", duration=1000.0 / fps, loop=0)
         else:
             iio.imwrite(tmp, np.stack(recorder.frames), plugin="FFMPEG", fps=fps)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path, record
+
+    # The temporary file is made before rendering, so an unwritable folder fails first.
+    write_file_atomic(path, render_into)
+    return path, records[0]

@@ -102,7 +102,9 @@ def _env_scene(env_id: str, seed: int, render: bool, task: str,
     if save_image and scene.image is not None:
         from PIL import Image
 
-        Image.fromarray(scene.image).save(save_image)
+        from vltsafe_bench.files import write_file_atomic
+
+        write_file_atomic(save_image, Image.fromarray(scene.image).save)  # the format from the suffix
         print(f"saved the scene image to {save_image}", file=sys.stderr)
     return scene
 
@@ -168,9 +170,9 @@ def _run(args, modes) -> int:
                 policy = load_policy(args.policy, args.checkpoint)
             report = evaluate_specifier(specifier, policy, scenes=scenes)
             if args.output:
-                with open(args.output, "w") as fh:
-                    json.dump(report.as_dict(), fh, indent=1)
-                    fh.write("\n")
+                from vltsafe_bench.files import write_text_atomic
+
+                write_text_atomic(args.output, json.dumps(report.as_dict(), indent=1) + "\n")
             print(json.dumps(report.as_dict(), indent=2) if args.json else report.format_report())
             return 0
         if modes[0]:

@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING, Any, cast
 
 from stable_baselines3.common.callbacks import BaseCallback
 
-from vltsafe_bench.eval.records import write_json_atomic
+from vltsafe_bench.files import write_json_atomic
 from vltsafe_bench.training.checkpoints import CHECKPOINT_DIR, save_checkpoint, save_model
 
 if TYPE_CHECKING:

@@ -14,7 +14,7 @@ import pickle
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from vltsafe_bench.eval.records import SWAP_SUFFIXES, replace_folder, write_atomic, write_json_atomic
+from vltsafe_bench.files import SWAP_SUFFIXES, replace_folder, write_atomic, write_json_atomic
 
 if TYPE_CHECKING:
     import gymnasium as gym
@@ -34,7 +34,7 @@ def save_model(model, path: Path) -> None:
 
 
 def save_checkpoint(model, directory: Path, wall_seconds: float = 0.0) -> None:
-    """Write everything ``--resume`` needs as one unit (:func:`~vltsafe_bench.eval.records.replace_folder`):
+    """Write everything ``--resume`` needs as one unit (:func:`~vltsafe_bench.files.replace_folder`):
     model, replay buffer and ``state.json`` (last) go into ``<directory>.new``, which then replaces
     ``directory``; the previous checkpoint is kept as ``<directory>.old`` until the new one is in
     place. A kill at any moment leaves a complete checkpoint, which :func:`complete_checkpoint` finds."""

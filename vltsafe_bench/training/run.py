@@ -29,7 +29,8 @@ import numpy as np
 
 from vltsafe_bench.demonstrations import check_metadata, read_metadata, success_rate
 from vltsafe_bench.eval.periodic import PeriodicChecker
-from vltsafe_bench.eval.records import software_versions, write_json_atomic
+from vltsafe_bench.eval.records import software_versions
+from vltsafe_bench.files import write_json_atomic
 from vltsafe_bench.training.callbacks import (
     CheckpointCallback,
     DemonstrationCallback,
