@@ -12,8 +12,8 @@ A run writes into its output folder:
   different one;
 - ``demonstrations/``: the collected demonstrations, for configs that learn from them;
 - ``best.zip`` (highest SafeSucc so far), ``model.zip`` (final) and ``train.json`` (resolved
-  config, versions, timings) at the end. Every file is written atomically (temporary file and
-  ``os.replace``).
+  config, versions, timings) at the end. Every file is written atomically
+  (:mod:`vltsafe_bench.files`), the checkpoint folder as one unit.
 """
 from __future__ import annotations
 
