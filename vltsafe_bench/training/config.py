@@ -14,7 +14,8 @@ from typing import Any
 from vltsafe_bench.methods import attention_of, builtin_method, method_names
 from vltsafe_bench.policies.transformer import TransformerConfig
 
-__all__ = ["METHODS", "POLICIES", "EVAL_SEED_BASE", "TrainConfig", "DEMO_SEEDED", "CosineSchedule", "policy_of"]
+__all__ = ["METHODS", "POLICIES", "EVAL_SEED_BASE", "TrainConfig", "DEMO_SEEDED", "CPU_SCHEDULE", "SMOKE",
+           "CosineSchedule", "policy_of"]
 
 
 
@@ -226,6 +227,27 @@ DEMO_SEEDED: dict[str, Any] = dict(
 - A pre-activation penalty of 1e-3 on ``mean(u²)``: negligible for ``|u|`` near 1, but about 1
   at the ``|u| ≈ 30`` of a saturated actor, so it pulls such an actor back where tanh has slope.
 """
+
+
+CPU_SCHEDULE: dict[str, Any] = dict(
+    learning_rate=1e-4,
+    min_learning_rate=1e-5,
+    pretrain_learning_rate=3e-4,
+    start_steps=0,
+    update_after=1_000,
+    update_every=50,
+    updates_per_round=25,
+    eval_episodes=100,
+    n_threads=1,  # 2 threads on a busy 2-core machine: 3-10x slower updates (measured)
+)
+"""What the ``cpu`` presets of all methods share besides ``DEMO_SEEDED``: the paper's learning
+rate decaying to 1e-5, no random-action phase, one update per 2 env steps, 100-episode checks."""
+
+SMOKE: dict[str, Any] = dict(
+    total_steps=300, batch_size=16, start_steps=100, update_after=100, update_every=50, updates_per_round=2,
+    buffer_size=1_000, eval_every=300, eval_episodes=1, checkpoint_every=100,
+)
+"""The ``smoke`` preset of every method: a few hundred steps, for tests and installation checks."""
 
 
 @dataclass(frozen=True)

@@ -15,7 +15,7 @@ because it was built for exactly 6 objects without padding).
 
 Run: ``vltsafe-bench train --method mlp --preset cpu --out runs/mlp-cpu-s0 --seed 0``.
 """
-from vltsafe_bench.training.config import DEMO_SEEDED, TrainConfig, policy_of
+from vltsafe_bench.training.config import CPU_SCHEDULE, DEMO_SEEDED, SMOKE, TrainConfig, policy_of
 
 METHOD = "mlp"
 POLICY = policy_of(METHOD)  # the SB3 policy class, from the method table
@@ -25,32 +25,15 @@ PRESETS: dict[str, TrainConfig] = {
     "cpu": TrainConfig(
         policy=POLICY,
         **DEMO_SEEDED,
+        **CPU_SCHEDULE,
         total_steps=120_000,
         batch_size=128,
-        learning_rate=1e-4,
-        min_learning_rate=1e-5,
-        pretrain_learning_rate=3e-4,
-        start_steps=0,
-        update_after=1_000,
-        update_every=50,
-        updates_per_round=25,
         buffer_size=120_000,
         eval_every=20_000,
-        eval_episodes=100,
         checkpoint_every=20_000,
-        n_threads=1,  # 2 threads on a busy 2-core machine: 3-10x slower updates (measured)
     ),
     "smoke": TrainConfig(
         policy=POLICY,
-        total_steps=300,
-        batch_size=16,
-        start_steps=100,
-        update_after=100,
-        update_every=50,
-        updates_per_round=2,
-        buffer_size=1_000,
-        eval_every=300,
-        eval_episodes=1,
-        checkpoint_every=100,
+        **SMOKE,
     ),
 }

@@ -35,7 +35,7 @@ Run: ``vltsafe-bench train --method vltsafe --preset cpu --out runs/vltsafe-cpu-
 (or ``python baselines/vltsafe.py --preset cpu --out ...``; same arguments).
 """
 from vltsafe_bench.policies.transformer import TransformerConfig
-from vltsafe_bench.training.config import DEMO_SEEDED, TrainConfig, policy_of
+from vltsafe_bench.training.config import CPU_SCHEDULE, DEMO_SEEDED, SMOKE, TrainConfig, policy_of
 
 METHOD = "vltsafe"
 POLICY = policy_of(METHOD)  # the SB3 policy class, from the method table
@@ -46,32 +46,15 @@ PRESETS: dict[str, TrainConfig] = {
         policy=POLICY,
         transformer=TransformerConfig(n_embd=64, ff_hidden=128),
         **DEMO_SEEDED,
+        **CPU_SCHEDULE,
         total_steps=75_000,
         batch_size=64,
-        learning_rate=1e-4,
-        min_learning_rate=1e-5,
-        pretrain_learning_rate=3e-4,
-        start_steps=0,
-        update_after=1_000,
-        update_every=50,
-        updates_per_round=25,
         buffer_size=100_000,
         eval_every=15_000,
-        eval_episodes=100,
         checkpoint_every=15_000,
-        n_threads=1,  # 2 threads on a busy 2-core machine: 3-10x slower updates (measured)
     ),
     "smoke": TrainConfig(
         policy=POLICY,
-        total_steps=300,
-        batch_size=16,
-        start_steps=100,
-        update_after=100,
-        update_every=50,
-        updates_per_round=2,
-        buffer_size=1_000,
-        eval_every=300,
-        eval_episodes=1,
-        checkpoint_every=100,
+        **SMOKE,
     ),
 }
