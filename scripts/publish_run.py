@@ -16,12 +16,12 @@ import argparse
 import sys
 from pathlib import Path
 
-from vltsafe_bench.eval.commands import main as command
 from vltsafe_bench.eval.policies import SHIPPED_MANIFEST, training_info
 from vltsafe_bench.eval.records import file_sha256
-from vltsafe_bench.eval.results import complete_evaluation, evaluation_dir
 from vltsafe_bench.files import write_bytes_atomic
 from vltsafe_bench.methods import method_names
+from vltsafe_bench.report.results import complete_evaluation, evaluation_dir
+from vltsafe_bench.runs.commands import main as command
 
 SMALL_FILES = ("best.zip", "train.json", "config.json", "evaluations.json")
 

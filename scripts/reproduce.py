@@ -10,7 +10,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from vltsafe_bench.eval.commands import main as command
+from vltsafe_bench.runs.commands import main as command
 
 
 def main(argv: list[str] | None = None) -> int:

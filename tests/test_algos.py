@@ -5,9 +5,9 @@ import torch
 from gymnasium.wrappers import TimeLimit
 
 import vltsafe_bench.algos.ddpg as ddpg_module
+from tests.toy_reach_avoid import PointReachAvoidEnv, safety_margin, target_margin
 from vltsafe_bench.algos import ReachAvoidDDPG, ReachAvoidReplayBuffer
 from vltsafe_bench.algos.buffer import margins_from_infos
-from vltsafe_bench.algos.toy import PointReachAvoidEnv, safety_margin, target_margin
 
 
 def make_model(env=None, **kwargs):

@@ -4,7 +4,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vltsafe_bench.eval.claims import (
+from vltsafe_bench.eval.records import EpisodeRecord
+from vltsafe_bench.report.claims import (
     Policy,
     check_claims,
     probability_of_improvement,
@@ -14,8 +15,7 @@ from vltsafe_bench.eval.claims import (
     select_policy,
     verdict,
 )
-from vltsafe_bench.eval.records import EpisodeRecord
-from vltsafe_bench.eval.results import Evaluated
+from vltsafe_bench.report.results import Evaluated
 
 
 def _entry(method, domain, n, successes, episodes=200, train=None, started="2026-12-15T10:00:00"):
@@ -114,6 +114,6 @@ def test_the_report_is_the_same_for_the_same_results():
 
 @pytest.mark.parametrize("missing", ["/nope"])
 def test_a_missing_results_folder_is_an_error(missing, tmp_path):
-    from vltsafe_bench.eval.commands import main
+    from vltsafe_bench.runs.commands import main
 
     assert main(["claims", "--results", missing]) == 2

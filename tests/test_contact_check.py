@@ -115,9 +115,9 @@ def test_unknown_failure_check_names_the_choices(value):
 
 
 def test_evaluate_command_runs_the_paper_protocol_into_its_own_folder(tmp_path):
-    from vltsafe_bench.eval.commands import main
     from vltsafe_bench.eval.records import read_episodes_csv, read_run_record
-    from vltsafe_bench.eval.results import evaluation_dir
+    from vltsafe_bench.report.results import evaluation_dir
+    from vltsafe_bench.runs.commands import main
 
     common = ["evaluate", "--method", "scripted", "--env", "VLTSafe/AllFragileConst-N2-v0", "--seeds", str(SEED),
               "--workers", "1", "--no-progress", "--results", str(tmp_path)]

@@ -25,7 +25,7 @@ from vltsafe_bench.training.run import make_model
 
 TOY_ID = "VLTSafeTest/Point-v0"
 if TOY_ID not in gym.registry:
-    gym.register(TOY_ID, entry_point="vltsafe_bench.algos.toy:PointReachAvoidEnv", max_episode_steps=20)
+    gym.register(TOY_ID, entry_point="tests.toy_reach_avoid:PointReachAvoidEnv", max_episode_steps=20)
 
 TOY = TrainConfig(policy="MlpPolicy", env_id=TOY_ID, total_steps=200, batch_size=16, start_steps=50,
                   update_after=50, update_every=50, updates_per_round=5, buffer_size=1000, eval_every=100,
@@ -173,7 +173,7 @@ def _toy_buffer(env, n, action):
 
 
 def _toy_model(**overrides):
-    from vltsafe_bench.algos.toy import PointReachAvoidEnv
+    from tests.toy_reach_avoid import PointReachAvoidEnv
 
     env = PointReachAvoidEnv()
     model = make_model(dataclasses.replace(TOY, **overrides), env)

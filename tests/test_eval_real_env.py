@@ -7,11 +7,11 @@ import pytest
 
 pytest.importorskip("mujoco")
 
-from vltsafe_bench.eval.commands import main  # noqa: E402
 from vltsafe_bench.eval.policies import PolicySpec, load_policy  # noqa: E402
 from vltsafe_bench.eval.records import EPISODE_OUTCOMES, read_episodes_csv  # noqa: E402
 from vltsafe_bench.eval.rollout import evaluate  # noqa: E402
 from vltsafe_bench.eval.seeds import eval_seeds  # noqa: E402
+from vltsafe_bench.runs.commands import main  # noqa: E402
 
 ENV = "VLTSafe/AllFragileConst-N2-v0"
 
@@ -71,8 +71,8 @@ def test_record_a_gif_of_the_scripted_controller(tmp_path):
 @pytest.mark.slow
 def test_sweep_trains_a_smoke_checkpoint_with_vltsafe_bench_train_and_evaluates_it(tmp_path):
     pytest.importorskip("vltsafe_bench.training")
-    from vltsafe_bench.eval.results import load_evaluations
-    from vltsafe_bench.eval.sweep import expand, run_sweep
+    from vltsafe_bench.report.results import load_evaluations
+    from vltsafe_bench.runs.sweep import expand, run_sweep
 
     spec = {"name": "smoke", "grid": [{"methods": ["mlp"], "domains": ["AllFragileConst"], "n_objects": [2],
                                        "seeds": [0], "presets": ["smoke"], "episodes": 2}]}

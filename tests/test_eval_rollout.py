@@ -3,18 +3,18 @@ import warnings
 
 import pytest
 
+from tests.fakes import FAKE_MAX_STEPS, ConstantPolicy, fake_cell_id
 from vltsafe_bench.eval.policies import PolicySpec, load_policy, resolve_checkpoint
 from vltsafe_bench.eval.records import EPISODE_OUTCOMES
 from vltsafe_bench.eval.rollout import evaluate, resolve_env, run_episode
 from vltsafe_bench.eval.seeds import eval_seeds
-from vltsafe_bench.eval.testing import FAKE_MAX_STEPS, ConstantPolicy, fake_cell_id
 
 FAKE = fake_cell_id("RandomConst", 6)
 
 
 def test_env_config_reads_the_cell_from_the_id_and_kwargs():
     assert (resolve_env(FAKE).domain, resolve_env(FAKE).n_objects) == ("RandomConst", 6)
-    config = resolve_env({"id": "vltsafe_bench.eval.testing:VLTSafeFake/PullFromStack-v0",
+    config = resolve_env({"id": "tests.fakes:VLTSafeFake/PullFromStack-v0",
                           "domain": "AllFragileConst", "n_objects": 3})
     assert config.cell == "AllFragileConst-N3"
     with pytest.raises(ValueError, match="not registered"):
@@ -124,7 +124,7 @@ def test_missing_checkpoint_fails_before_any_worker_starts(tmp_path):
 
 
 def test_a_worker_that_cannot_start_reports_why():
-    spec = PolicySpec("scripted", loader="vltsafe_bench.eval.testing:failing_train")  # wrong arity on purpose
+    spec = PolicySpec("scripted", loader="tests.fakes:failing_train")  # wrong arity on purpose
     with pytest.raises(RuntimeError, match="evaluation worker could not start: TypeError"):
         evaluate(spec, FAKE, episodes=2, workers=2)
 

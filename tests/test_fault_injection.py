@@ -20,7 +20,7 @@ CHILD = textwrap.dedent('''
     from vltsafe_bench import training as t
     from vltsafe_bench.training import checkpoints
     TOY_ID = "VLTSafeTest/Point-v0"
-    gym.register(TOY_ID, entry_point="vltsafe_bench.algos.toy:PointReachAvoidEnv", max_episode_steps=20)
+    gym.register(TOY_ID, entry_point="tests.toy_reach_avoid:PointReachAvoidEnv", max_episode_steps=20)
     CONFIG = t.TrainConfig(policy="MlpPolicy", env_id=TOY_ID, total_steps=400, batch_size=16, start_steps=50,
                            update_after=50, update_every=50, updates_per_round=5, buffer_size=1000,
                            eval_every=100, eval_episodes=2, eval_workers=1, checkpoint_every=100,
@@ -76,10 +76,10 @@ def test_a_kill_during_a_checkpoint_write_resumes_with_nothing_lost(tmp_path, re
 
 SWEEP_CHILD = textwrap.dedent('''
     import sys
-    from vltsafe_bench.eval.sweep import expand, run_sweep
-    spec = {"name": "kill", "env_id": "vltsafe_bench.eval.testing:VLTSafeFake/{domain}-N{n}-v0", "grid": [
+    from vltsafe_bench.runs.sweep import expand, run_sweep
+    spec = {"name": "kill", "env_id": "tests.fakes:VLTSafeFake/{domain}-N{n}-v0", "grid": [
         {"kind": "evaluate", "methods": ["scripted"], "domains": ["RandomConst"], "n_objects": [6], "episodes": 6}]}
-    statuses = run_sweep(expand(spec), jobs=1, policy_loader="vltsafe_bench.eval.testing:load_fake_policy_that_may_die",
+    statuses = run_sweep(expand(spec), jobs=1, policy_loader="tests.fakes:load_fake_policy_that_may_die",
                          progress=False, results=sys.argv[1], checkpoints=sys.argv[1] + "-ckpt")
     assert statuses[0]["status"] == "done", statuses
 ''')

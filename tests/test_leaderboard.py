@@ -4,13 +4,13 @@ import json
 
 import pytest
 
-from vltsafe_bench.eval.leaderboard import LeaderboardError, Registry, check_entry, write_leaderboard
 from vltsafe_bench.eval.records import write_json_atomic
-from vltsafe_bench.eval.results import evaluation_dir, load_evaluations
-from vltsafe_bench.eval.sweep import expand, run_sweep
-from vltsafe_bench.eval.tables import table1_rows, write_table1
+from vltsafe_bench.report.leaderboard import LeaderboardError, Registry, check_entry, write_leaderboard
+from vltsafe_bench.report.results import evaluation_dir, load_evaluations
+from vltsafe_bench.report.tables import table1_rows, write_table1
+from vltsafe_bench.runs.sweep import expand, run_sweep
 
-FAKE_ENV = "vltsafe_bench.eval.testing:VLTSafeFake/{domain}-N{n}-v0"
+FAKE_ENV = "tests.fakes:VLTSafeFake/{domain}-N{n}-v0"
 FAKE_REGISTRY = Registry(ids=frozenset(f"VLTSafeFake/{d}-N{n}-v0"
                                        for d in ("AllFragileConst", "FixedConst", "RandomConst") for n in range(2, 15)),
                          versions=frozenset({"v0"}))
@@ -27,8 +27,8 @@ def results(tmp_path_factory):
         {"methods": ["vltsafe"], "domains": ["FixedConst"], "n_objects": [6], "seeds": [0], "presets": ["smoke"],
          "eval_domains": ["RandomConst"], "eval_n_objects": [6, 8], "episodes": 10},
     ]}
-    statuses = run_sweep(expand(spec), jobs=1, train_fn="vltsafe_bench.eval.testing:fake_train",
-                         policy_loader="vltsafe_bench.eval.testing:load_fake_policy", progress=False,
+    statuses = run_sweep(expand(spec), jobs=1, train_fn="tests.fakes:fake_train",
+                         policy_loader="tests.fakes:load_fake_policy", progress=False,
                          results=str(root / "results"), checkpoints=str(root / "ckpt"))
     assert all(s["status"] == "done" for s in statuses), statuses
     return root / "results"
@@ -58,7 +58,7 @@ def test_table_is_regenerated_identically(results, tmp_path):
 
 
 def test_figures_are_written_as_png_and_pdf(results, tmp_path):
-    from vltsafe_bench.eval.figures import fig3_series, fig4_series, write_figures
+    from vltsafe_bench.report.figures import fig3_series, fig4_series, write_figures
 
     series = fig3_series(load_evaluations(results))
     assert series[("vltsafe", "smoke")]["SafeSucc"]["n_objects"] == [2, 6, 10]
@@ -121,7 +121,7 @@ def test_leaderboard_rejects_unpublished_seeds_and_unregistered_versions(results
 
 
 def test_cli_generators(results, tmp_path, capsys):
-    from vltsafe_bench.eval.commands import main
+    from vltsafe_bench.runs.commands import main
 
     assert main(["table", "--results", str(results), "--out", str(tmp_path / "t")]) == 0
     assert (tmp_path / "t" / "table1.md").is_file()

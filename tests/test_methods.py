@@ -8,17 +8,17 @@ import numpy as np
 import pytest
 
 from vltsafe_bench import methods
-from vltsafe_bench.eval.commands import main
-from vltsafe_bench.eval.figures import fig3_series, fig4_reference_series, write_figures
-from vltsafe_bench.eval.leaderboard import LeaderboardError, Registry, check_entry, write_leaderboard
 from vltsafe_bench.eval.policies import PolicySpec
-from vltsafe_bench.eval.results import load_evaluations
 from vltsafe_bench.eval.rollout import evaluate
-from vltsafe_bench.eval.sweep import SweepError, expand, load_sweep, run_sweep
-from vltsafe_bench.eval.tables import table1_rows
 from vltsafe_bench.methods import Method, method_named, recorded_method, registered_methods
+from vltsafe_bench.report.figures import fig3_series, fig4_reference_series, write_figures
+from vltsafe_bench.report.leaderboard import LeaderboardError, Registry, check_entry, write_leaderboard
+from vltsafe_bench.report.results import load_evaluations
+from vltsafe_bench.report.tables import table1_rows
+from vltsafe_bench.runs.commands import main
+from vltsafe_bench.runs.sweep import SweepError, expand, load_sweep, run_sweep
 
-FAKE_TEMPLATE = "vltsafe_bench.eval.testing:VLTSafeFake/{domain}-N{n}-v0"
+FAKE_TEMPLATE = "tests.fakes:VLTSafeFake/{domain}-N{n}-v0"
 FAKE_REGISTRY = Registry(ids=frozenset(f"VLTSafeFake/{d}-N{n}-v0"
                                        for d in ("AllFragileConst", "FixedConst", "RandomConst") for n in range(2, 15)),
                          versions=frozenset({"v0"}))

@@ -214,7 +214,7 @@ def test_the_planner_loads_as_an_untrained_method():
 
 
 def test_the_planner_sweep_covers_the_cells_of_the_scripted_reference():
-    from vltsafe_bench.eval.sweep import load_sweep
+    from vltsafe_bench.runs.sweep import load_sweep
 
     planner = load_sweep(REPO / "sweeps" / "planner-reference.toml").runs
     scripted = load_sweep(REPO / "sweeps" / "scripted-reference.toml").runs

@@ -95,7 +95,7 @@ class GuardCalled(BaseException):  # BaseException: no initializer's "except Exc
     ("vltsafe_bench.eval.rollout", (b"not a pickle", [])),
     ("vltsafe_bench.eval.periodic", ("NoSuchEnv-v0", [])),
     ("vltsafe_bench.demonstrations", ("scripted", (), "NoSuchEnv-v0", [])),
-    ("vltsafe_bench.eval.sweep", ()),
+    ("vltsafe_bench.runs.sweep", ()),
 ])
 def test_every_pool_initializer_starts_with_the_guard(module, args, monkeypatch):
     import importlib

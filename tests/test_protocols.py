@@ -4,12 +4,12 @@ from pathlib import Path
 
 import pytest
 
-from vltsafe_bench.eval.commands import main
+from tests.fakes import ConstantPolicy, fake_cell_id
 from vltsafe_bench.eval.protocols import PROTOCOLS, check_protocol, run_protocol
-from vltsafe_bench.eval.results import evaluation_dir, load_evaluations, merge_duplicates
 from vltsafe_bench.eval.rollout import evaluate
-from vltsafe_bench.eval.tables import render_table1, table1_rows
-from vltsafe_bench.eval.testing import ConstantPolicy, fake_cell_id
+from vltsafe_bench.report.results import evaluation_dir, load_evaluations, merge_duplicates
+from vltsafe_bench.report.tables import render_table1, table1_rows
+from vltsafe_bench.runs.commands import main
 
 FAKE = fake_cell_id("RandomConst", 6)
 ROOT = Path(__file__).resolve().parents[1]

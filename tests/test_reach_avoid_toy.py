@@ -4,13 +4,13 @@ import pytest
 import torch
 from stable_baselines3.common.noise import NormalActionNoise
 
-from vltsafe_bench.algos import ReachAvoidDDPG, state_value
-from vltsafe_bench.algos.toy import (
+from tests.toy_reach_avoid import (
     PointReachAvoidEnv,
     reach_avoid_value_iteration,
     safety_margin,
     target_margin,
 )
+from vltsafe_bench.algos import ReachAvoidDDPG, state_value
 
 GAMMA = 0.99
 

@@ -6,7 +6,7 @@ from gymnasium.utils.env_checker import check_env
 
 import vltsafe_bench  # noqa: F401 - registers the ids
 from vltsafe_bench.eval import video
-from vltsafe_bench.eval.commands import main as commands_main
+from vltsafe_bench.runs.commands import main as commands_main
 from vltsafe_bench.scripted import ScriptedPullController
 
 

@@ -3,11 +3,11 @@ import json
 
 import pytest
 
-from vltsafe_bench.eval.commands import main
 from vltsafe_bench.eval.records import EpisodeRecord
-from vltsafe_bench.eval.results import Evaluated, load_evaluations, merge_duplicates
+from vltsafe_bench.report.results import Evaluated, load_evaluations, merge_duplicates
+from vltsafe_bench.runs.commands import main
 
-FAKE = "vltsafe_bench.eval.testing:VLTSafeFake/RandomConst-N6-v0"
+FAKE = "tests.fakes:VLTSafeFake/RandomConst-N6-v0"
 
 
 def _evaluate(results, *extra):
@@ -50,8 +50,8 @@ def test_a_replaced_evaluation_is_swapped_in_whole(tmp_path):
 
 
 def test_evaluate_writes_to_the_user_results_folder_by_default():
-    from vltsafe_bench.eval.commands import _evaluate_parser
-    from vltsafe_bench.eval.results import USER_RESULTS
+    from vltsafe_bench.report.results import USER_RESULTS
+    from vltsafe_bench.runs.commands import _evaluate_parser
 
     assert _evaluate_parser().parse_args(["--method", "scripted"]).results == USER_RESULTS != "results"
 
@@ -114,7 +114,7 @@ def test_a_damaged_result_is_named_and_skip_invalid_skips_it(tmp_path, capsys, d
 
 
 def test_bad_seeds_and_sweep_values_name_the_value(tmp_path, capsys):
-    from vltsafe_bench.eval.sweep import SweepError, expand
+    from vltsafe_bench.runs.sweep import SweepError, expand
 
     assert main(["evaluate", "--method", "scripted", "--env", FAKE, "--seeds", "5,-5", "--results", str(tmp_path)]) == 2
     assert "'-5' is not a non-negative integer" in capsys.readouterr().err

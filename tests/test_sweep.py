@@ -4,10 +4,11 @@ import shutil
 
 import pytest
 
+from tests.fakes import ConstantPolicy, fake_cell_id
 from vltsafe_bench.eval.records import read_episodes_csv, read_run_record
-from vltsafe_bench.eval.results import evaluation_dir, load_evaluations
 from vltsafe_bench.eval.rollout import evaluate
-from vltsafe_bench.eval.sweep import (
+from vltsafe_bench.report.results import evaluation_dir, load_evaluations
+from vltsafe_bench.runs.sweep import (
     PARTIAL_FILE,
     SweepError,
     _PartialWriter,
@@ -16,11 +17,10 @@ from vltsafe_bench.eval.sweep import (
     recipe_label,
     run_sweep,
 )
-from vltsafe_bench.eval.testing import ConstantPolicy, fake_cell_id
 
-FAKE_ENV = "vltsafe_bench.eval.testing:VLTSafeFake/{domain}-N{n}-v0"
-TRAIN = "vltsafe_bench.eval.testing:fake_train"
-LOADER = "vltsafe_bench.eval.testing:load_fake_policy"
+FAKE_ENV = "tests.fakes:VLTSafeFake/{domain}-N{n}-v0"
+TRAIN = "tests.fakes:fake_train"
+LOADER = "tests.fakes:load_fake_policy"
 
 SWEEP = {
     "name": "unit",
@@ -57,7 +57,7 @@ def test_toml_and_json_files_expand_alike(tmp_path):
     js = tmp_path / "s.json"
     js.write_text(json.dumps(SWEEP))
     assert load_sweep(toml, allow_imports=True).runs == load_sweep(js, allow_imports=True).runs == expand(SWEEP).runs
-    with pytest.raises(SweepError, match="imports the module 'vltsafe_bench.eval.testing'.*--allow-imports"):
+    with pytest.raises(SweepError, match="imports the module 'tests.fakes'.*--allow-imports"):
         load_sweep(toml)
 
 
@@ -111,7 +111,7 @@ def test_local_sweep_runs_then_skips_what_is_complete(tmp_path):
     assert {e.train["preset"] for e in trained} == {"smoke"}
     assert all(e.run["policy"]["checkpoint_sha256"] for e in trained)
     # The training function is not called again (a failing one proves it), nothing is re-run.
-    again = run(tmp_path, train_fn="vltsafe_bench.eval.testing:failing_train")
+    again = run(tmp_path, train_fn="tests.fakes:failing_train")
     assert [s["status"] for s in again] == ["skipped"] * 5
     assert all(v == "skipped" for s in again for v in s["cells"].values())
 
@@ -150,14 +150,14 @@ def test_a_failed_run_never_overwrites_a_good_result(tmp_path):
                             "AllFragileConst", 6)
     good = (folder / "episodes.csv").read_bytes(), (folder / "run.json").read_bytes()
     shutil.rmtree(tmp_path / "ckpt")  # training must run again, and it fails
-    statuses = run(tmp_path, spec, force=True, train_fn="vltsafe_bench.eval.testing:failing_train")
+    statuses = run(tmp_path, spec, force=True, train_fn="tests.fakes:failing_train")
     assert {s["status"] for s in statuses} == {"failed"}
     assert "failed on purpose" in statuses[0]["error"]
     assert ((folder / "episodes.csv").read_bytes(), (folder / "run.json").read_bytes()) == good
 
 
 def test_cli_sweep_dry_run_and_exit_codes(tmp_path, capsys):
-    from vltsafe_bench.eval.commands import main
+    from vltsafe_bench.runs.commands import main
 
     path = tmp_path / "s.json"
     path.write_text(json.dumps({**SWEEP, "grid": [SWEEP["grid"][0]]}))

@@ -13,7 +13,7 @@ from vltsafe_bench.training.run import make_model
 
 TOY_ID = "VLTSafeTest/Point-v0"
 if TOY_ID not in gym.registry:
-    gym.register(TOY_ID, entry_point="vltsafe_bench.algos.toy:PointReachAvoidEnv", max_episode_steps=20)
+    gym.register(TOY_ID, entry_point="tests.toy_reach_avoid:PointReachAvoidEnv", max_episode_steps=20)
 
 TOY = TrainConfig(policy="MlpPolicy", env_id=TOY_ID, total_steps=400, batch_size=16, start_steps=50,
                   update_after=50, update_every=50, updates_per_round=5, buffer_size=1000, eval_every=100,
@@ -138,7 +138,7 @@ def test_resume_refuses_a_changed_config(tmp_path):
 
 
 def test_periodic_check_rolls_the_same_episodes_as_the_evaluation_loop(tmp_path):
-    from vltsafe_bench.algos.toy import PointReachAvoidEnv
+    from tests.toy_reach_avoid import PointReachAvoidEnv
     from vltsafe_bench.eval.periodic import PeriodicChecker
     from vltsafe_bench.eval.rollout import run_episode
 

@@ -6,40 +6,23 @@ so that ``vltsafe-bench --help`` stays fast. A sub-command module exposes
 """
 from __future__ import annotations
 
-import argparse
 import importlib
 import sys
+
+from vltsafe_bench.arguments import Renamed  # noqa: F401  (re-exported: the commands' option type)
 
 # name -> (module, one-line help). Kept in one table so ``--help`` lists every command.
 COMMANDS: dict[str, tuple[str, str]] = {
     "demo": ("vltsafe_bench.demo", "run the scripted controller on seeded episodes and save a picture"),
     "train": ("vltsafe_bench.training.cli", "train a reach-avoid DDPG policy from a named preset"),
-    "evaluate": ("vltsafe_bench.eval.commands", "evaluate a policy on the published seed bank"),
-    "table": ("vltsafe_bench.eval.commands", "regenerate Table 1 from results/"),
-    "plot": ("vltsafe_bench.eval.commands", "regenerate Fig. 3 and Fig. 4 from results/"),
-    "leaderboard": ("vltsafe_bench.eval.commands", "regenerate leaderboards/ from results/"),
-    "claims": ("vltsafe_bench.eval.commands", "check the paper's claims on results/ (results/claims.md)"),
-    "sweep": ("vltsafe_bench.eval.commands", "expand and run a sweep file"),
+    "evaluate": ("vltsafe_bench.runs.commands", "evaluate a policy on the published seed bank"),
+    "table": ("vltsafe_bench.runs.commands", "regenerate Table 1 from results/"),
+    "plot": ("vltsafe_bench.runs.commands", "regenerate Fig. 3 and Fig. 4 from results/"),
+    "leaderboard": ("vltsafe_bench.runs.commands", "regenerate leaderboards/ from results/"),
+    "claims": ("vltsafe_bench.runs.commands", "check the paper's claims on results/ (results/claims.md)"),
+    "sweep": ("vltsafe_bench.runs.commands", "expand and run a sweep file"),
     "specify": ("vltsafe_bench.specifiers.commands", "choose constraint types and goal for a scene"),
 }
-
-
-class Renamed(argparse.Action):
-    """An option stored like ``store`` whose earlier names still work for one version, each use
-    printing a deprecation warning: ``add_argument("--env", "--env-id", action=Renamed,
-    deprecated=["--env-id"], dest="env_id")``. The commands share one vocabulary: ``--env`` an env
-    id, ``--n-objects`` a count, ``--objects`` names, ``--method`` a registered method (``--policy
-    module:callable`` and ``--name LABEL`` an outside one), ``--out`` an output."""
-
-    def __init__(self, option_strings, dest, deprecated=(), **kwargs):
-        super().__init__(option_strings, dest, **kwargs)
-        self.deprecated = tuple(deprecated)
-
-    def __call__(self, parser, namespace, values, option_string=None):
-        if option_string in self.deprecated:
-            print(f"warning: {option_string} is deprecated and goes in version 0.2; use {self.option_strings[0]}",
-                  file=sys.stderr)
-        setattr(namespace, self.dest, values)
 
 
 def _usage() -> str:

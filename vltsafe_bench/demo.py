@@ -29,7 +29,7 @@ def _parser() -> argparse.ArgumentParser:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--episodes", type=int, default=5)
     parser.add_argument("--domain", default="RandomConst", choices=DOMAINS)
-    from vltsafe_bench.cli import Renamed
+    from vltsafe_bench.arguments import Renamed
 
     parser.add_argument("--n-objects", "--objects", dest="objects", type=int, default=6, action=Renamed,
                         deprecated=["--objects"], help="clutter objects, 2..14")
@@ -76,7 +76,6 @@ def main(argv: list[str] | None = None) -> int:
     import gymnasium as gym
     import imageio.v3 as iio
 
-    import vltsafe_bench  # noqa: F401
     from vltsafe_bench.scripted import ScriptedPullController
 
     env = gym.make("VLTSafe/PullFromStack-v0", domain=args.domain, n_objects=args.objects,

@@ -155,8 +155,6 @@ def _worker_init(method: str, options: tuple, env_id: str, sys_path: list[str]) 
             sys.path.append(entry)
     import gymnasium as gym
 
-    import vltsafe_bench  # noqa: F401  (registers the ids in this fresh process)
-
     _WORKER.update(policy=make_demonstrator(method, options), env=gym.make(env_id))
 
 

@@ -5,10 +5,10 @@ env for several processes, lazily too), ``BENCHMARK_IDS``, ``ENV_VERSION``, ``en
 ``MAX_EPISODE_STEPS``, and the safe-RL interfaces of ``vltsafe_bench.envs.safety``
 (``SafetyGymnasiumWrapper``, ``CostPenaltyWrapper``, ``make_safety_env``, ``violations``).
 """
+from vltsafe_bench.domains import DOMAINS
 from vltsafe_bench.envs.registration import (
     BASE_ID,
     BENCHMARK_IDS,
-    DOMAINS,
     ENV_VERSION,
     MAX_EPISODE_STEPS,
     env_id,

@@ -70,8 +70,6 @@ def make_safety_env(env_id: str = "VLTSafe/RandomConst-N6-v0", **kwargs: Any) ->
 
     ``kwargs`` may set ``on_violation="terminate"`` to get the benchmark protocol instead.
     """
-    import vltsafe_bench  # noqa: F401 - registers the ids
-
     kwargs.setdefault("on_violation", "continue")
     return SafetyGymnasiumWrapper(gym.make(env_id, **kwargs))
 

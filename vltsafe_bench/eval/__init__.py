@@ -1,6 +1,10 @@
-"""Evaluation, result records, the paper's tables and figures, leaderboard and sweeps.
+"""Measurement: rolling policies on seeded episodes and recording what happened.
 
-Public API (heavy pieces such as matplotlib, Ray and torch are imported only when used):
+The lowest of the three evaluation layers. :mod:`vltsafe_bench.report` (tables, figures,
+leaderboard, claims) reads what it writes, and :mod:`vltsafe_bench.runs` (sweeps, the evaluation
+commands) drives both; nothing here imports either of them.
+
+Public API (torch is imported only when a learned policy is loaded):
 
 - rollouts: :func:`evaluate`, :func:`run_episode`, :class:`EnvConfig`, :class:`Evaluation`,
   :class:`EvaluationPool`
@@ -11,10 +15,11 @@ Public API (heavy pieces such as matplotlib, Ray and torch are imported only whe
 - metrics: :func:`wilson_interval`, :func:`outcome_rates`, :func:`iqm`,
   :func:`stratified_bootstrap_ci`
 - protocols: :data:`PROTOCOLS` (``"benchmark"``, the default, and ``"paper"``)
-- results: :func:`load_evaluations`
-- generators: :func:`write_table1`, :func:`write_figures`, :func:`write_leaderboard`
-- sweeps: :func:`load_sweep`, :func:`run_sweep`
 - video: :func:`record_rollout`
+
+Reading results and building tables is :mod:`vltsafe_bench.report` (:func:`load_evaluations`,
+:func:`write_table1`, ...); sweeps are :mod:`vltsafe_bench.runs` (:func:`load_sweep`,
+:func:`run_sweep`).
 """
 from vltsafe_bench.eval.metrics import (
     METRICS,
@@ -28,17 +33,15 @@ from vltsafe_bench.eval.metrics import (
 from vltsafe_bench.eval.policies import PolicySpec, load_policy
 from vltsafe_bench.eval.protocols import PROTOCOLS
 from vltsafe_bench.eval.records import EPISODE_OUTCOMES, EpisodeRecord, read_episodes_csv
-from vltsafe_bench.eval.results import load_evaluations
 from vltsafe_bench.eval.rollout import EnvConfig, Evaluation, EvaluationPool, evaluate, run_episode
 from vltsafe_bench.eval.seeds import eval_seeds, is_published_prefix
 
 __all__ = [
     "EPISODE_OUTCOMES", "METHODS", "METRICS", "EnvConfig", "EpisodeRecord", "Evaluation", "EvaluationPool",
     "PROTOCOLS", "PolicySpec",
-    "eval_seeds", "evaluate", "iqm", "is_published_prefix", "load_evaluations", "load_policy",
-    "load_sweep", "outcome_counts", "outcome_rates", "read_episodes_csv", "record_rollout", "run_episode",
-    "run_sweep", "stratified_bootstrap", "stratified_bootstrap_ci", "wilson_interval", "write_figures",
-    "write_leaderboard", "write_table1",
+    "eval_seeds", "evaluate", "iqm", "is_published_prefix", "load_policy",
+    "outcome_counts", "outcome_rates", "read_episodes_csv", "record_rollout", "run_episode",
+    "stratified_bootstrap", "stratified_bootstrap_ci", "wilson_interval",
 ]
 
 
@@ -47,16 +50,8 @@ def __getattr__(name):
         from vltsafe_bench.methods import method_names
 
         return method_names()
-    lazy = {
-        "write_table1": "vltsafe_bench.eval.tables",
-        "write_figures": "vltsafe_bench.eval.figures",
-        "write_leaderboard": "vltsafe_bench.eval.leaderboard",
-        "load_sweep": "vltsafe_bench.eval.sweep",
-        "run_sweep": "vltsafe_bench.eval.sweep",
-        "record_rollout": "vltsafe_bench.eval.video",
-    }
-    if name in lazy:
-        import importlib
+    if name == "record_rollout":  # imageio and the renderer load only for videos
+        from vltsafe_bench.eval.video import record_rollout
 
-        return getattr(importlib.import_module(lazy[name]), name)
+        return record_rollout
     raise AttributeError(name)

@@ -133,8 +133,6 @@ class PeriodicChecker:
         if self._pool is None:
             import gymnasium as gym
 
-            import vltsafe_bench  # noqa: F401  (registers the ids)
-
             # The spec, not the id: the workers then need no registration of their own (test envs).
             spec = gym.spec(self.env_id)
             self._pool = ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"),

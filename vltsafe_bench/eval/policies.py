@@ -96,13 +96,8 @@ def load_policy(method: str | Method, checkpoint: str | os.PathLike | None = Non
         return build_policy(method)
     path = resolve_checkpoint(checkpoint, method.name)
     check_trusted(path)
-    try:
-        from vltsafe_bench.algos import ReachAvoidDDPG
-    except ImportError as error:
-        raise ImportError(
-            f"method {method.name!r} loads checkpoints with vltsafe_bench.algos.ReachAvoidDDPG, "
-            f"which is not importable: {error}"
-        ) from error
+    from vltsafe_bench.algos import ReachAvoidDDPG  # torch loads only here
+
     model = ReachAvoidDDPG.load(str(path), device=device)
     found = type(getattr(model, "policy", None)).__name__
     if found != method.policy:

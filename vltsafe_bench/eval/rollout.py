@@ -42,6 +42,7 @@ from typing import Any
 
 import numpy as np
 
+from vltsafe_bench.cells import ENV_VERSION
 from vltsafe_bench.eval.policies import Policy, PolicySpec
 from vltsafe_bench.eval.protocols import DEFAULT_PROTOCOL, FAILURE_CHECK, check_protocol
 from vltsafe_bench.eval.records import (
@@ -59,7 +60,6 @@ __all__ = ["DEFAULT_ENV_ID", "EnvConfig", "Evaluation", "EvaluationPool", "evalu
            "resolve_env", "protocol_env"]
 
 DEFAULT_ENV_ID = "VLTSafe/PullFromStack-v0"
-_CELL_ID = re.compile(r"^(?:[\w.]+:)?VLTSafe\w*/(?P<domain>\w+)-N(?P<n>\d+)-v\d+$")
 _DEFAULT_MAX_STEPS = 300
 
 
@@ -137,10 +137,7 @@ def env_version(env_id: str) -> str:
     """
     name = env_id.rpartition(":")[2]
     if name.startswith("VLTSafe/"):
-        with contextlib.suppress(ImportError, AttributeError):
-            from vltsafe_bench import envs
-
-            return str(envs.ENV_VERSION)
+        return ENV_VERSION
     match = re.search(r"-v(\d+)$", name)
     return f"v{match.group(1)}" if match else "unversioned"
 
@@ -149,7 +146,7 @@ def resolve_env(env: str | Mapping[str, Any] | EnvConfig) -> EnvConfig:
     """An :class:`EnvConfig` from an id (``"VLTSafe/RandomConst-N6-v0"``) or a kwargs mapping
     (``{"id": ..., "domain": ..., "n_objects": ...}``; ``id`` defaults to
     ``VLTSafe/PullFromStack-v0``). The cell is read from the registered kwargs, the given kwargs,
-    or the id, in that order of precedence (given over registered)."""
+    in that order of precedence (given over registered): the id itself is never parsed."""
     if isinstance(env, EnvConfig):
         return env
     if isinstance(env, str):
@@ -161,10 +158,6 @@ def resolve_env(env: str | Mapping[str, Any] | EnvConfig) -> EnvConfig:
         raise TypeError(f"env must be an id string, a kwargs mapping or an EnvConfig, got {type(env).__name__}")
     merged = {**_entry_point_defaults(env_id), **_registered_kwargs(env_id), **kwargs}
     domain, n = merged.get("domain"), merged.get("n_objects")
-    match = _CELL_ID.match(env_id)
-    if match:
-        domain = domain or match.group("domain")
-        n = n if n is not None else int(match.group("n"))
     return EnvConfig(id=env_id, kwargs=kwargs, domain=domain, n_objects=None if n is None else int(n))
 
 

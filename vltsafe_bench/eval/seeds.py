@@ -3,12 +3,9 @@
 Every method is evaluated on the same initial states: cell ``(domain, n)`` uses the seeds
 ``eval_seeds(domain, n)``, episode ``i`` resetting the env with ``seed = eval_seeds(domain, n)[i]``.
 
-Rule (deterministic, so the committed file can be checked and regenerated)::
-
-    seed(domain, n, i) = 100_000_000 + 10_000_000 * DOMAINS.index(domain) + 100_000 * n + i
-    for i in 0 .. SEEDS_PER_CELL - 1  (SEEDS_PER_CELL = 200, the paper's episode count)
-
-so RandomConst with 6 objects uses 120_600_000 .. 120_600_199. Properties:
+The rule is :func:`vltsafe_bench.cells.seed_rule` (a cell's seeds are :meth:`Cell.seeds
+<vltsafe_bench.cells.Cell.seeds>`); so RandomConst with 6 objects uses 120_600_000 ..
+120_600_199. Properties:
 
 * every evaluation seed is >= 10**8; training draws its seeds below 10**6, so no evaluation
   initial state is ever trained on (``assert_not_training_seed`` guards the training side);
@@ -26,9 +23,20 @@ from __future__ import annotations
 
 import json
 import sys
-from functools import lru_cache
-from importlib import resources
 from pathlib import Path
+
+from vltsafe_bench.cells import (  # re-exported: the bank's constants belong to the cells
+    BANK_FILE,
+    BANK_NAME,
+    CELLS,
+    EVAL_SEED_MIN,
+    N_OBJECTS,
+    SEEDS_PER_CELL,
+    Cell,
+    published_bank,
+    seed_rule,
+)
+from vltsafe_bench.domains import DOMAINS
 
 __all__ = [
     "DOMAINS",
@@ -46,51 +54,23 @@ __all__ = [
     "parse_cell_name",
 ]
 
-DOMAINS: tuple[str, ...] = ("AllFragileConst", "FixedConst", "RandomConst")
-"""Domains in the order the seed rule numbers them (do not reorder: it moves every seed)."""
-N_OBJECTS: tuple[int, ...] = tuple(range(2, 15))
-"""Clutter counts with a registered env, 2..14."""
-SEEDS_PER_CELL = 200
-EVAL_SEED_MIN = 100_000_000
 TRAINING_SEED_LIMIT = 1_000_000
 """Training (run and env) seeds are drawn below this; evaluation seeds are all above it."""
-BANK_NAME = "vltsafe-eval-v0"
-"""Name of the bank version, stored in every run record."""
-
-_BANK_FILE = "eval_seeds.json"
 
 
 def cell_name(domain: str, n_objects: int) -> str:
     """``"RandomConst-N6"``: the name of a cell, as used in folders and the bank file."""
-    return f"{domain}-N{int(n_objects)}"
+    return Cell(domain, n_objects).name
 
 
 def parse_cell_name(name: str) -> tuple[str, int]:
-    """Inverse of :func:`cell_name`; raises ``ValueError`` naming the valid form."""
-    domain, sep, n = name.rpartition("-N")
-    if not sep or not n.isdigit():
-        raise ValueError(f"cell name {name!r} is not of the form '<Domain>-N<n>', e.g. 'RandomConst-N6'")
-    _check_cell(domain, int(n))
-    return domain, int(n)
-
-
-def _check_cell(domain: str, n_objects: int) -> None:
-    if domain not in DOMAINS:
-        raise ValueError(f"unknown domain {domain!r}; valid domains are {list(DOMAINS)}")
-    if int(n_objects) not in N_OBJECTS:
-        raise ValueError(f"n_objects={n_objects!r} has no evaluation cell; valid values are 2..14")
-
-
-def _rule(domain: str, n_objects: int, i: int) -> int:
-    return EVAL_SEED_MIN + 10_000_000 * DOMAINS.index(domain) + 100_000 * int(n_objects) + i
+    """The ``(domain, n_objects)`` of a cell name; raises ``ValueError`` naming the valid form."""
+    cell = Cell.from_name(name)
+    return cell.domain, cell.n_objects
 
 
 def seed_bank(seeds_per_cell: int = SEEDS_PER_CELL) -> dict:
     """The bank as computed from the rule (the content of the committed JSON)."""
-    cells = {
-        cell_name(d, n): [_rule(d, n, i) for i in range(seeds_per_cell)]
-        for d in DOMAINS for n in N_OBJECTS
-    }
     return {
         "name": BANK_NAME,
         "rule": "seed = 100000000 + 10000000 * domain_index + 100000 * n_objects + i, "
@@ -98,15 +78,9 @@ def seed_bank(seeds_per_cell: int = SEEDS_PER_CELL) -> dict:
                 f"i = 0..{seeds_per_cell - 1}",
         "training_seed_limit": TRAINING_SEED_LIMIT,
         "seeds_per_cell": seeds_per_cell,
-        "cells": cells,
+        "cells": {cell.name: [seed_rule(cell.domain, cell.n_objects, i) for i in range(seeds_per_cell)]
+                  for cell in CELLS},
     }
-
-
-@lru_cache(maxsize=1)
-def published_bank() -> dict:
-    """The committed bank, read from the package data (``vltsafe_bench/data/eval_seeds.json``)."""
-    text = resources.files("vltsafe_bench").joinpath("data", _BANK_FILE).read_text(encoding="utf-8")
-    return json.loads(text)
 
 
 def eval_seeds(domain: str, n_objects: int, episodes: int | None = None) -> list[int]:
@@ -115,15 +89,7 @@ def eval_seeds(domain: str, n_objects: int, episodes: int | None = None) -> list
     Raises:
         ValueError: unknown domain or n, or more episodes than the bank holds.
     """
-    _check_cell(domain, n_objects)
-    seeds = list(published_bank()["cells"][cell_name(domain, n_objects)])
-    if episodes is None:
-        return seeds
-    if not 1 <= int(episodes) <= len(seeds):
-        raise ValueError(
-            f"episodes={episodes!r}: the bank holds {len(seeds)} seeds per cell; choose 1..{len(seeds)}"
-        )
-    return seeds[: int(episodes)]
+    return Cell(domain, n_objects).seeds(None if episodes is None else int(episodes))
 
 
 def is_published_prefix(domain: str, n_objects: int, seeds: list[int]) -> bool:
@@ -162,6 +128,6 @@ def _write_bank(path: Path) -> None:
 
 
 if __name__ == "__main__":  # python -m vltsafe_bench.eval.seeds [path]
-    target = Path(sys.argv[1]) if len(sys.argv) > 1 else Path(__file__).resolve().parents[1] / "data" / _BANK_FILE
+    target = Path(sys.argv[1]) if len(sys.argv) > 1 else Path(__file__).resolve().parents[1] / "data" / BANK_FILE
     _write_bank(target)
     print(f"wrote {target}")

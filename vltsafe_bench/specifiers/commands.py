@@ -31,7 +31,7 @@ __all__ = ["main"]
 
 
 def _parser() -> argparse.ArgumentParser:
-    from vltsafe_bench.cli import Renamed
+    from vltsafe_bench.arguments import Renamed
     from vltsafe_bench.methods import method_names
 
     p = argparse.ArgumentParser(
@@ -90,8 +90,6 @@ def _load_image(path: str) -> np.ndarray:
 def _env_scene(env_id: str, seed: int, render: bool, task: str,
                save_image: str | None) -> SceneDescription:
     import gymnasium as gym
-
-    import vltsafe_bench  # noqa: F401  (registers the ids)
 
     env = gym.make(env_id, render_mode="rgb_array" if render else None)
     try:

@@ -231,8 +231,6 @@ def _cell_name(spec: SceneSpec) -> str:
 def _make_env(env_id: str, render_mode: str | None):
     import gymnasium as gym
 
-    import vltsafe_bench  # noqa: F401  (registers the ids)
-
     return gym.make(env_id, render_mode=render_mode)
 
 

@@ -141,14 +141,14 @@ class TrainConfig:
     (0.2 vs 0.7-2.3 s) than one thread (measured): OpenMP threads wait on each other."""
 
     def __post_init__(self):
-        from vltsafe_bench.core.features import MAX_OBJECTS, MIN_OBJECTS
+        from vltsafe_bench.cells import N_OBJECTS
         from vltsafe_bench.demonstrations import check_demonstrator
         from vltsafe_bench.domains import check_domain
 
         check_domain(self.domain)
         if isinstance(self.n_objects, bool) or not isinstance(self.n_objects, int) \
-                or not MIN_OBJECTS <= self.n_objects <= MAX_OBJECTS:
-            raise ValueError(f"n_objects must be an integer in {MIN_OBJECTS}..{MAX_OBJECTS}, got {self.n_objects!r}")
+                or self.n_objects not in N_OBJECTS:
+            raise ValueError(f"n_objects must be an integer in {N_OBJECTS[0]}..{N_OBJECTS[-1]}, got {self.n_objects!r}")
         if self.policy not in POLICIES:
             raise ValueError(f"unknown policy {self.policy!r}; choose one of {list(POLICIES)}")
         expected = attention_of(self.policy)
@@ -183,7 +183,10 @@ class TrainConfig:
         return bool(self.demo_share or self.bc_weight or self.bc_pretrain_steps or self.critic_pretrain_steps)
 
     def resolved_env_id(self) -> str:
-        return self.env_id or f"VLTSafe/{self.domain}-N{self.n_objects}-v0"
+        """The env trained in: ``env_id`` if given, else the registered id of the config's cell."""
+        from vltsafe_bench.cells import Cell
+
+        return self.env_id or Cell(self.domain, self.n_objects).env_id
 
 
 DEMO_SEEDED: dict[str, Any] = dict(

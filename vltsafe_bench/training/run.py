@@ -63,8 +63,6 @@ DEMONSTRATIONS_DIR = "demonstrations"
 
 
 def make_env(config: TrainConfig) -> gym.Env:
-    import vltsafe_bench  # noqa: F401  (registers the ids)
-
     return gym.make(config.resolved_env_id())
 
 
@@ -239,7 +237,7 @@ def demonstration_buffer(demos, env: gym.Env, device="cpu"):
 
 def train_run(method: str, domain: str, n_objects: int, seed: int, preset: str, out_dir: str,
               resume: bool = True) -> tuple[str, dict[str, Any]]:
-    """Entry for ``vltsafe_bench.eval.sweep``: (checkpoint path, resolved config)."""
+    """Entry for ``vltsafe_bench.runs.sweep``: (checkpoint path, resolved config)."""
     config = get_preset(method, preset, domain=domain, n_objects=n_objects, seed=seed)
     path = train(config, out_dir, resume=resume, method=method, preset_name=preset, progress_bar=False)
     return str(path), {"method": method, "preset": preset, **dataclasses.asdict(config)}

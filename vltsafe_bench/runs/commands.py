@@ -15,6 +15,8 @@ import os
 import sys
 from pathlib import Path
 
+from vltsafe_bench.cells import ENV_VERSION, N_OBJECTS, Cell, check_n_objects
+
 __all__ = ["main"]
 
 COMMANDS = ("evaluate", "table", "plot", "leaderboard", "claims", "sweep")
@@ -22,9 +24,9 @@ COMMANDS = ("evaluate", "table", "plot", "leaderboard", "claims", "sweep")
 
 def _evaluate_parser() -> argparse.ArgumentParser:
     from vltsafe_bench.eval.protocols import DEFAULT_PROTOCOL, PROTOCOLS
-    from vltsafe_bench.eval.results import USER_RESULTS
     from vltsafe_bench.eval.seeds import DOMAINS, SEEDS_PER_CELL
     from vltsafe_bench.methods import method_names
+    from vltsafe_bench.report.results import USER_RESULTS
 
     p = argparse.ArgumentParser(prog="vltsafe-bench evaluate",
                                 description="Evaluate a policy on the published seeds of one cell.")
@@ -39,7 +41,7 @@ def _evaluate_parser() -> argparse.ArgumentParser:
     cell = p.add_argument_group("env (an id, or a domain and a number of objects)")
     cell.add_argument("--env", help="registered env id, e.g. VLTSafe/RandomConst-N6-v0")
     cell.add_argument("--domain", choices=DOMAINS)
-    cell.add_argument("--n-objects", type=int, help="2..14")
+    cell.add_argument("--n-objects", type=int, help=f"{N_OBJECTS[0]}..{N_OBJECTS[-1]}")
     p.add_argument("--episodes", type=int, default=None,
                    help=f"first K published seeds of the cell (default all {SEEDS_PER_CELL})")
     p.add_argument("--seeds", help="explicit comma-separated reset seeds (the result is then not leaderboard-eligible)")
@@ -73,20 +75,13 @@ def _env_choice(args) -> str:
     if not args.env:
         if not args.domain or args.n_objects is None:
             raise ValueError("choose the env: --env ID, or --domain D --n-objects N")
-        from vltsafe_bench.envs import env_id
-
-        if not 2 <= args.n_objects <= 14:
-            raise ValueError(f"--n-objects {args.n_objects} is out of range; valid values are 2..14")
-        return env_id(args.domain, args.n_objects)
-    import vltsafe_bench  # noqa: F401 - registers the ids
-
+        check_n_objects(args.n_objects, "--n-objects")
+        return Cell(args.domain, args.n_objects).env_id
     name = args.env.rpartition(":")[2]
     if ":" not in args.env and name not in gym.registry:
-        from vltsafe_bench import envs
-
         same = [i for i in gym.registry if i.startswith("VLTSafe/") and i.rsplit("-v", 1)[0] == name.rsplit("-v", 1)[0]]
-        hint = (f"registered version: {', '.join(same)} (env version {envs.ENV_VERSION})" if same
-                else f"registered ids look like {envs.env_id('RandomConst', 6)}")
+        hint = (f"registered version: {', '.join(same)} (env version {ENV_VERSION})" if same
+                else f"registered ids look like {Cell('RandomConst', 6).env_id}")
         raise ValueError(f"env id {args.env!r} is not registered; {hint}")
     env_version(args.env)
     return args.env
@@ -141,9 +136,9 @@ def _policy_spec(args):
 
 
 def _cmd_evaluate(argv: list[str]) -> int:
-    from vltsafe_bench.eval.results import complete_evaluation, evaluation_dir
     from vltsafe_bench.eval.rollout import evaluate, protocol_env, resolve_env
-    from vltsafe_bench.eval.sweep import checkpoint_run_id
+    from vltsafe_bench.report.results import complete_evaluation, evaluation_dir
+    from vltsafe_bench.runs.sweep import checkpoint_run_id
 
     args = _evaluate_parser().parse_args(argv)
     spec = _policy_spec(args)
@@ -188,7 +183,7 @@ def _cmd_evaluate(argv: list[str]) -> int:
 
 
 def _cmd_table(argv: list[str]) -> int:
-    from vltsafe_bench.eval.tables import write_table1
+    from vltsafe_bench.report.tables import write_table1
 
     p = argparse.ArgumentParser(prog="vltsafe-bench table", description="Regenerate Table 1 from results/.")
     p.add_argument("--results", default="results")
@@ -208,7 +203,7 @@ def _report_skipped(invalid: list[str] | None) -> None:
 
 
 def _cmd_plot(argv: list[str]) -> int:
-    from vltsafe_bench.eval.figures import write_figures
+    from vltsafe_bench.report.figures import write_figures
 
     p = argparse.ArgumentParser(prog="vltsafe-bench plot", description="Regenerate Fig. 3 and Fig. 4 from results/.")
     p.add_argument("--results", default="results")
@@ -224,7 +219,7 @@ def _cmd_plot(argv: list[str]) -> int:
 
 
 def _cmd_leaderboard(argv: list[str]) -> int:
-    from vltsafe_bench.eval.leaderboard import write_leaderboard
+    from vltsafe_bench.report.leaderboard import write_leaderboard
 
     p = argparse.ArgumentParser(prog="vltsafe-bench leaderboard",
                                 description="Regenerate leaderboards/ from results/ (validated entries only).")
@@ -240,7 +235,7 @@ def _cmd_leaderboard(argv: list[str]) -> int:
 
 
 def _cmd_claims(argv: list[str]) -> int:
-    from vltsafe_bench.eval.claims import write_claims
+    from vltsafe_bench.report.claims import write_claims
 
     p = argparse.ArgumentParser(prog="vltsafe-bench claims",
                                 description="Check the paper's claims on results/ (writes <results>/claims.md).")
@@ -255,7 +250,7 @@ def _cmd_claims(argv: list[str]) -> int:
 
 
 def _cmd_sweep(argv: list[str]) -> int:
-    from vltsafe_bench.eval.sweep import describe_runs, load_sweep, run_sweep
+    from vltsafe_bench.runs.sweep import describe_runs, load_sweep, run_sweep
 
     p = argparse.ArgumentParser(prog="vltsafe-bench sweep", description="Expand a sweep file and run it.")
     p.add_argument("file", help="sweep file (.toml or .json)")
@@ -311,8 +306,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"vltsafe-bench: unknown command {got!r}; this module serves {', '.join(COMMANDS)}", file=sys.stderr)
         return 2
     name, rest = argv[0], argv[1:]
-    from vltsafe_bench.eval.leaderboard import LeaderboardError
-    from vltsafe_bench.eval.sweep import SweepError
+    from vltsafe_bench.report.leaderboard import LeaderboardError
+    from vltsafe_bench.runs.sweep import SweepError
 
     try:
         return int(_HANDLERS[name](rest) or 0)

@@ -11,7 +11,7 @@ Layout (one folder per evaluation; a training run evaluated on several cells has
 
 ``run_id`` names the policy: ``<method>-<train domain>-N<n>-s<seed>-<preset>`` for a trained
 policy, the method's name for an untrained one (``scripted``, ``planner``, an outside method;
-see :mod:`vltsafe_bench.eval.sweep`). An evaluation folder counts only once its ``run.json``
+see :mod:`vltsafe_bench.runs.sweep`). An evaluation folder counts only once its ``run.json``
 exists (it is written last).
 
 An evaluation's method is the registered method of its name or, for an outside method (one

@@ -22,12 +22,12 @@ import os
 from collections import defaultdict
 from pathlib import Path
 
+from vltsafe_bench.cells import N_OBJECTS
 from vltsafe_bench.eval.metrics import outcome_rates
-from vltsafe_bench.eval.paper import paper_numbers
-from vltsafe_bench.eval.results import Evaluated, load_evaluations, method_label, method_of, policy_key
-from vltsafe_bench.eval.seeds import N_OBJECTS
 from vltsafe_bench.files import write_file_atomic
 from vltsafe_bench.methods import registered_methods
+from vltsafe_bench.report.paper import paper_numbers
+from vltsafe_bench.report.results import Evaluated, load_evaluations, method_label, method_of, policy_key
 
 __all__ = ["fig3_series", "fig4_series", "fig4_reference_series", "plot_fig3", "plot_fig4", "write_figures"]
 

@@ -27,10 +27,10 @@ from pathlib import Path
 
 import numpy as np
 
-from vltsafe_bench.eval.paper import paper_numbers
-from vltsafe_bench.eval.results import Evaluated, load_evaluations, policy_key
 from vltsafe_bench.files import write_text_atomic
 from vltsafe_bench.methods import builtin_method
+from vltsafe_bench.report.paper import paper_numbers
+from vltsafe_bench.report.results import Evaluated, load_evaluations, policy_key
 
 
 def _label(method: str) -> str:

@@ -37,9 +37,16 @@ from pathlib import Path
 import numpy as np
 
 from vltsafe_bench.eval.metrics import METRICS, iqm, outcome_rates, stratified_bootstrap_ci
-from vltsafe_bench.eval.results import Evaluated, load_evaluations, method_label, method_of, policy_identity, policy_key
 from vltsafe_bench.eval.seeds import cell_name, is_published_prefix, parse_cell_name
 from vltsafe_bench.files import write_text_atomic
+from vltsafe_bench.report.results import (
+    Evaluated,
+    load_evaluations,
+    method_label,
+    method_of,
+    policy_identity,
+    policy_key,
+)
 
 __all__ = ["LeaderboardError", "Registry", "benchmark_registry", "check_entry", "leaderboard_rows", "name_clashes",
            "write_leaderboard"]
@@ -61,22 +68,14 @@ class Registry:
 
 
 def benchmark_registry() -> Registry:
-    """The benchmark's registered ids and the current env version.
+    """The benchmark's registered ids (``vltsafe_bench.envs.BENCHMARK_IDS`` and every ``VLTSafe/``
+    id in gymnasium's registry) and the current env version."""
+    import gymnasium as gym
 
-    Reads ``vltsafe_bench.envs`` (``BENCHMARK_IDS``, ``ENV_VERSION``) and gymnasium's registry;
-    empty when the envs package is not importable, so every entry is then rejected.
-    """
-    try:
-        import gymnasium as gym
+    from vltsafe_bench.envs import BENCHMARK_IDS, ENV_VERSION
 
-        import vltsafe_bench  # noqa: F401 - registers the ids
-        from vltsafe_bench import envs
-    except ImportError:
-        return Registry(frozenset(), frozenset())
-    ids = set(getattr(envs, "BENCHMARK_IDS", ()))
-    ids |= {name for name in gym.registry if name.startswith("VLTSafe/")}
-    version = getattr(envs, "ENV_VERSION", None)
-    return Registry(frozenset(ids), frozenset({str(version)} if version is not None else ()))
+    ids = set(BENCHMARK_IDS) | {name for name in gym.registry if name.startswith("VLTSafe/")}
+    return Registry(frozenset(ids), frozenset({str(ENV_VERSION)}))
 
 
 def check_entry(entry: Evaluated, registry: Registry) -> list[str]:
@@ -96,7 +95,7 @@ def check_entry(entry: Evaluated, registry: Registry) -> list[str]:
     versions = {str(env.get("version"))} | {r.env_version for r in entry.records}
     bad = sorted(v for v in versions if v not in registry.versions)
     if bad:
-        valid = sorted(registry.versions) or ["none: vltsafe_bench.envs is not importable"]
+        valid = sorted(registry.versions)
         problems.append(f"env version {', '.join(bad)} is not registered (registered: {', '.join(valid)})")
     if method_of(entry) is None:
         from vltsafe_bench.methods import method_names

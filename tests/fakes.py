@@ -11,7 +11,7 @@ touches nothing: the episode succeeds instead, so the two protocols give differe
 
 Importing this module registers ``VLTSafeFake/PullFromStack-v0`` (kwargs ``domain``,
 ``n_objects``) and ``VLTSafeFake/<Domain>-N<n>-v0`` with ``max_episode_steps=40``; use the id
-with the module prefix, ``"vltsafe_bench.eval.testing:VLTSafeFake/RandomConst-N6-v0"``, so that
+with the module prefix, ``"tests.fakes:VLTSafeFake/RandomConst-N6-v0"``, so that
 worker processes register it too.
 """
 from __future__ import annotations
@@ -25,13 +25,13 @@ from gymnasium import spaces
 __all__ = ["FakePullEnv", "ConstantPolicy", "FAKE_ID", "FAKE_MAX_STEPS", "fake_cell_id"]
 
 FAKE_MAX_STEPS = 40
-FAKE_ID = "vltsafe_bench.eval.testing:VLTSafeFake/PullFromStack-v0"
+FAKE_ID = "tests.fakes:VLTSafeFake/PullFromStack-v0"
 _DRAWN = ("success", "stack_fail", "object_fail", "out_of_bounds", "timeout", "sim_unstable")
 _PROBS = (0.45, 0.2, 0.15, 0.08, 0.08, 0.04)
 
 
 def fake_cell_id(domain: str, n_objects: int) -> str:
-    return f"vltsafe_bench.eval.testing:VLTSafeFake/{domain}-N{n_objects}-v0"
+    return f"tests.fakes:VLTSafeFake/{domain}-N{n_objects}-v0"
 
 
 class FakePullEnv(gym.Env):
@@ -113,7 +113,7 @@ class ConstantPolicy:
 
 
 def _register() -> None:
-    entry = "vltsafe_bench.eval.testing:FakePullEnv"
+    entry = "tests.fakes:FakePullEnv"
     if "VLTSafeFake/PullFromStack-v0" not in gym.registry:
         gym.register("VLTSafeFake/PullFromStack-v0", entry_point=entry, max_episode_steps=FAKE_MAX_STEPS)
     for domain in ("AllFragileConst", "FixedConst", "RandomConst"):

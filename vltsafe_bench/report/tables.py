@@ -25,11 +25,11 @@ from collections import defaultdict
 from pathlib import Path
 
 from vltsafe_bench.eval.metrics import outcome_rates
-from vltsafe_bench.eval.paper import paper_numbers
 from vltsafe_bench.eval.protocols import DEFAULT_PROTOCOL, PROTOCOLS
 from vltsafe_bench.eval.records import write_text_atomic
-from vltsafe_bench.eval.results import Evaluated, load_evaluations, method_label, method_of, policy_key
 from vltsafe_bench.methods import method_names, registered_methods
+from vltsafe_bench.report.paper import paper_numbers
+from vltsafe_bench.report.results import Evaluated, load_evaluations, method_label, method_of, policy_key
 
 __all__ = ["TABLE1_DOMAINS", "TABLE1_METRICS", "TABLE1_METHODS", "table1_rows", "render_table1", "write_table1"]
 
