@@ -14,7 +14,8 @@ Backends: :class:`OracleSpecifier` (the env's truth), :class:`OfflineSpecifier` 
 lexicon, no network) and :class:`VLMSpecifier` (an OpenAI-compatible vision-language model with a
 structured-output schema). :func:`evaluate_specifier` scores a specifier on the published scenes.
 """
-from .interface import BACKENDS, ConstraintSpecifier, OracleSpecifier, make_specifier
+from .factory import BACKENDS, make_specifier
+from .interface import ConstraintSpecifier, OracleSpecifier
 from .lexicon import OfflineSpecifier, classify_name
 from .result import SpecifierError, SpecifierResult, SpecifierWarning
 from .scene import (

@@ -23,7 +23,7 @@ import warnings
 
 import numpy as np
 
-from .interface import BACKENDS, make_specifier
+from .factory import BACKENDS, make_specifier
 from .result import SpecifierError, SpecifierWarning, printable
 from .scene import DEFAULT_TASK, SceneDescription, describe_scene, reset_scene
 

@@ -1,14 +1,16 @@
-"""The specifier interface, the oracle, and a factory by backend name."""
+"""The specifier interface and the oracle.
+
+The factory by backend name is in ``factory.py``: it names the concrete specifiers, which import
+this module, so keeping it here would make the interface import its own implementations.
+"""
 from __future__ import annotations
 
 import abc
 
-from .result import SpecifierError, SpecifierResult, choices_text
+from .result import SpecifierError, SpecifierResult
 from .scene import SceneDescription
 
-__all__ = ["BACKENDS", "ConstraintSpecifier", "OracleSpecifier", "make_specifier"]
-
-BACKENDS: tuple[str, ...] = ("offline", "vlm", "oracle")
+__all__ = ["ConstraintSpecifier", "OracleSpecifier"]
 
 
 class ConstraintSpecifier(abc.ABC):
@@ -57,18 +59,3 @@ class OracleSpecifier(ConstraintSpecifier):
             source="oracle",
         )
 
-
-def make_specifier(backend: str, **kwargs) -> ConstraintSpecifier:
-    """Build a specifier by name: ``"offline"``, ``"vlm"`` (kwargs go to ``VLMSpecifier``) or
-    ``"oracle"``."""
-    if backend == "offline":
-        from .lexicon import OfflineSpecifier
-        return OfflineSpecifier(**kwargs)
-    if backend == "vlm":
-        from .vlm import VLMSpecifier
-        return VLMSpecifier(**kwargs)
-    if backend == "oracle":
-        if kwargs:
-            raise TypeError(f"the oracle takes no options, got {sorted(kwargs)}")
-        return OracleSpecifier()
-    raise ValueError(f"unknown specifier backend {backend!r}; choose {choices_text(BACKENDS)}")
