@@ -1,12 +1,8 @@
 """The VLM specifier: a chat-completions call with a structured-output schema built per scene.
 
-The answer's JSON schema is made for the scene's objects, as in the paper (App. 8.3): for every
-object an explanation field and a field whose value is an enum over ``CONSTRAINT_TYPES``, plus
-``image_description``, ``target_explanation`` and ``target_region`` (an enum over ``TARGETS``).
-Explanations come before their choice and the description first, because the model writes the
-fields in schema order, so it reasons before it commits. The schema is sent with ``strict: true``;
-the answer is validated again here with pydantic, so servers that ignore the schema (many local
-OpenAI-compatible ones only approximate it) still cannot pass an invalid answer on.
+This module is the conversation with the server: the request, the deadline, the retries and the
+errors. What a valid answer is (the per-scene schema, sent with ``strict: true``, its pydantic
+validation and its length limits) is in ``vlm_answer.py``.
 
 Messages: one system message (role, constraint choice, goal choice; ``prompts.py``) and one user
 message with the task, the scene's camera note, the objects (with their look/size/place hints
@@ -29,11 +25,6 @@ connection error, HTTP 408, 409, 429 or 5xx (retried after 0.5 s, 1 s, 2 s ... a
 an invalid answer (retried at once); ``max_retries=0`` sends exactly one request. Refusals,
 rejected keys and other HTTP errors are not retried.
 
-Limits: an answer's message has at most ``MAX_ANSWER_CHARS`` characters, its image description
-``MAX_DESCRIPTION_CHARS`` and each explanation ``MAX_EXPLANATION_CHARS``; a longer answer is
-invalid. (The schema does not state them: OpenAI's strict mode refuses ``maxLength``.) The
-scene's own texts are bounded by :class:`~vltsafe_bench.specifiers.scene.SceneDescription`.
-
 Failures (no key for OpenAI, the deadline, HTTP errors, refusals, truncated or invalid answers
 once the retries are spent) raise :class:`SpecifierError`, or with ``fallback=True`` return the
 offline lexicon's answer, with ``source == FALLBACK_SOURCE`` and a :class:`SpecifierWarning`.
@@ -44,106 +35,31 @@ from __future__ import annotations
 
 import base64
 import dataclasses
-import importlib
 import io
 import os
-import re
 import threading
 import time
 import warnings
-from typing import TYPE_CHECKING, Any, Literal, Sequence
+from typing import Any, NoReturn
 
 import numpy as np
 
-from vltsafe_bench.core.features import CONSTRAINT_TYPES, TARGETS
-
 from .interface import ConstraintSpecifier
+from .lexicon import OfflineSpecifier
 from .prompts import PROMPT_VERSION, system_prompt, user_prompt
 from .result import FALLBACK_SOURCE, SpecifierError, SpecifierResult, SpecifierWarning, printable
 from .scene import SceneDescription
+from .vlm_answer import import_extra, object_keys, response_schema, validate_answer
 
-if TYPE_CHECKING:
-    from pydantic import BaseModel, ValidationError
-
-__all__ = ["DEFAULT_MODEL", "MAX_ANSWER_CHARS", "MAX_DESCRIPTION_CHARS", "MAX_EXPLANATION_CHARS",
-           "VLMSpecifier", "answer_model", "encode_image", "object_keys", "response_schema"]
+# object_keys and response_schema (vlm_answer.py) stay importable here, beside the request they shape.
+__all__ = ["DEFAULT_MODEL", "VLMSpecifier", "encode_image", "object_keys", "response_schema"]
 
 DEFAULT_MODEL = "gpt-4o-2024-08-06"
 _OPENAI_HOST = "api.openai.com"
 _LOCAL_PLACEHOLDER_KEY = "no-key"  # OpenAI-compatible local servers usually ignore the key
-_EXPLANATION_PREFIX = "explanation_"
-MAX_ANSWER_CHARS = 64_000  # a 14-object answer at every field's limit is ~20,000
-MAX_DESCRIPTION_CHARS = 2_000
-MAX_EXPLANATION_CHARS = 1_000  # each object's, and the goal's
 RETRY_STATUSES = (408, 409, 429)  # and every 5xx
 BACKOFF_S = 0.5  # wait before the first retry of a failed request; doubles, at most BACKOFF_MAX_S
 BACKOFF_MAX_S = 8.0
-
-EXTRA = "vlm"
-"""The package extra that installs this backend's dependencies (openai, pydantic)."""
-
-ConstraintType = Literal[CONSTRAINT_TYPES]  # type: ignore[valid-type]
-Target = Literal[TARGETS]  # type: ignore[valid-type]
-
-
-def object_keys(names: Sequence[str]) -> tuple[str, ...]:
-    """Field names for the objects in the answer schema, one per name, unique.
-
-    Names made of letters, digits and ``_`` are kept as they are (``porcelain_mug_1``); others are
-    lowercased with every other character run replaced by ``_`` (``"salad bowl"`` ->
-    ``salad_bowl``), prefixed ``obj_`` when they would start with a digit, ``_`` or the
-    explanation prefix, and numbered when two names collide.
-    """
-    keys: list[str] = []
-    for name in names:
-        key = name if re.fullmatch(r"[A-Za-z][A-Za-z0-9_]{0,63}", name) else (
-            re.sub(r"[^a-z0-9]+", "_", name.lower()).strip("_")[:60] or "object")
-        if not key[0].isalpha() or key.startswith(_EXPLANATION_PREFIX):
-            key = "obj_" + key
-        base, i = key, 1
-        while key in keys:
-            key, i = f"{base}_{i}", i + 1
-        keys.append(key)
-    return tuple(keys)
-
-
-def _require(module: str):
-    """``module`` imported; if it is missing, an ImportError that names the extra to install.
-    openai and pydantic are imported only when the VLM backend is used, so the rest of the
-    package works without them."""
-    try:
-        return importlib.import_module(module)
-    except ImportError as error:
-        raise ImportError(f"the VLM specifier needs the {module!r} package, which is not installed: "
-                          f"pip install 'vltsafe-bench[{EXTRA}]'") from error
-
-
-def answer_model(keys: Sequence[str]) -> type[BaseModel]:
-    """The pydantic model of a valid answer for objects with these schema ``keys``.
-
-    Python field names are positional (``type_0``); the JSON names are the keys (aliases), so any
-    object name works, including ones that shadow pydantic attributes.
-    """
-    pydantic = _require("pydantic")
-    Field, create_model = pydantic.Field, pydantic.create_model
-    fields: dict[str, Any] = {}
-    for i, key in enumerate(keys):
-        fields[f"explanation_{i}"] = (str, Field(alias=f"{_EXPLANATION_PREFIX}{key}"))
-        fields[f"type_{i}"] = (ConstraintType, Field(alias=key))
-    forbid = pydantic.ConfigDict(extra="forbid")
-    objects = create_model("ObjectConstraints", __config__=forbid, **fields)
-    return create_model(
-        "ConstraintAnswer", __config__=forbid,
-        image_description=(str, ...),
-        constraint_types=(objects, ...),
-        target_explanation=(str, ...),
-        target_region=(Target, ...),
-    )
-
-
-def response_schema(keys: Sequence[str]) -> dict[str, Any]:
-    """The strict JSON schema (every property required, no extra properties) for ``keys``."""
-    return answer_model(keys).model_json_schema(by_alias=True)
 
 
 def encode_image(image: np.ndarray, image_format: str = "png") -> str:
@@ -157,23 +73,6 @@ def encode_image(image: np.ndarray, image_format: str = "png") -> str:
     Image.fromarray(np.asarray(image, dtype=np.uint8)).save(
         buffer, format=fmt.upper(), **({"quality": 95} if fmt == "jpeg" else {}))
     return f"data:image/{fmt};base64,{base64.b64encode(buffer.getvalue()).decode('ascii')}"
-
-
-def _describe_validation_error(err: ValidationError, keys: Sequence[str]) -> str:
-    """One line per problem, with JSON field names and the valid choices."""
-    problems = []
-    for e in err.errors()[:8]:
-        where = ".".join(str(p) for p in e.get("loc", ())) or "answer"
-        if e.get("type") == "json_invalid":
-            problems.append(f"not valid JSON ({e.get('msg')})")
-        elif e.get("type") == "missing":
-            problems.append(f"missing field {where!r}")
-        elif e.get("type") == "literal_error":
-            given = repr(e.get("input"))
-            problems.append(f"{where} = {given if len(given) <= 80 else given[:77] + '...'}: {e.get('msg')}")
-        else:
-            problems.append(f"{where}: {e.get('msg')}")
-    return "; ".join(problems) + f" (objects expected: {list(keys)})"
 
 
 class _Retryable(Exception):
@@ -288,7 +187,7 @@ class VLMSpecifier(ConstraintSpecifier):
             raise SpecifierError("no API key for the OpenAI API: set OPENAI_API_KEY (or "
                                  "VLTSAFE_VLM_API_KEY), or point OPENAI_BASE_URL at a local "
                                  "OpenAI-compatible server")
-        openai = _require("openai")
+        openai = import_extra("openai")
         # Retries are made here, within the deadline, not by the client.
         self._client = openai.OpenAI(api_key=self._api_key or _LOCAL_PLACEHOLDER_KEY,
                                      base_url=self.base_url, timeout=self.timeout, max_retries=0)
@@ -307,8 +206,6 @@ class VLMSpecifier(ConstraintSpecifier):
     def _call(self, request: dict[str, Any], deadline: float):
         """One request, answered before ``deadline`` (``time.monotonic()``), or raise
         :class:`_DeadlinePassed`, :class:`_Retryable` or :class:`SpecifierError`."""
-        openai = _require("openai")
-
         client = self._get_client()
         result: dict[str, Any] = {}
         finished = threading.Event()
@@ -328,8 +225,14 @@ class VLMSpecifier(ConstraintSpecifier):
             self._abandon(client)
             raise _DeadlinePassed
         error = result.get("error")
-        if error is None:
-            return result["completion"]
+        if error is not None:
+            self._raise_as_outcome(error)
+        return result["completion"]
+
+    def _raise_as_outcome(self, error: BaseException) -> NoReturn:
+        """Raise a failed request's ``error`` as what the retry loop acts on: the deadline,
+        :class:`_Retryable` (the network, HTTP 408/409/429/5xx) or :class:`SpecifierError`."""
+        openai = import_extra("openai")
         if isinstance(error, openai.APITimeoutError):
             raise _DeadlinePassed
         if isinstance(error, openai.APIConnectionError):
@@ -349,7 +252,8 @@ class VLMSpecifier(ConstraintSpecifier):
     # -- answer -------------------------------------------------------------------------------
 
     def _parse(self, completion, scene: SceneDescription, keys: tuple[str, ...]):
-        """The validated answer, or raise SpecifierError (refusal) / ValueError (invalid)."""
+        """The validated answer, or raise SpecifierError (refusal) / ValueError (invalid): the
+        envelope (choices, refusal, truncation) is checked here, the content by validate_answer."""
         choices = getattr(completion, "choices", None)
         if not choices:
             raise ValueError("the response has no choices")
@@ -364,33 +268,8 @@ class VLMSpecifier(ConstraintSpecifier):
         content = message.content
         if not isinstance(content, str) or not content.strip():
             raise ValueError("the answer is empty")
-        if len(content) > MAX_ANSWER_CHARS:
-            raise ValueError(f"the answer is {len(content)} characters, more than the "
-                             f"{MAX_ANSWER_CHARS} allowed")
-        model = answer_model(keys)
-        try:
-            answer = model.model_validate_json(content)
-        except _require("pydantic").ValidationError as err:
-            raise ValueError(_describe_validation_error(err, keys)) from None
-        per_object = answer.constraint_types
-        n = len(keys)
-        texts = [("image_description", answer.image_description, MAX_DESCRIPTION_CHARS),
-                 ("target_explanation", answer.target_explanation, MAX_EXPLANATION_CHARS)]
-        texts += [(f"{_EXPLANATION_PREFIX}{key}", getattr(per_object, f"explanation_{i}"),
-                   MAX_EXPLANATION_CHARS) for i, key in enumerate(keys)]
-        for label, text, limit in texts:
-            if len(text) > limit:
-                raise ValueError(f"{label} is {len(text)} characters, more than the {limit} allowed")
-        return SpecifierResult(
-            object_names=scene.object_names,
-            constraint_types=tuple(getattr(per_object, f"type_{i}") for i in range(n)),
-            target=answer.target_region,
-            explanations=tuple(getattr(per_object, f"explanation_{i}").strip()
-                               for i in range(n)),
-            target_explanation=answer.target_explanation.strip(),
-            scene_summary=answer.image_description.strip(),
-            source=f"vlm:{self.model} ({PROMPT_VERSION})",
-        )
+        return validate_answer(content, scene.object_names, keys,
+                               source=f"vlm:{self.model} ({PROMPT_VERSION})")
 
     def _ask(self, scene: SceneDescription) -> SpecifierResult:
         request = self.build_request(scene)
@@ -428,8 +307,6 @@ class VLMSpecifier(ConstraintSpecifier):
         except SpecifierError as err:
             if not self.fallback:
                 raise
-            from .lexicon import OfflineSpecifier
-
             note = f"VLM failed, used the offline lexicon instead: {err}"
             warnings.warn(note, SpecifierWarning, stacklevel=3)
             offline = OfflineSpecifier().specify(scene)
