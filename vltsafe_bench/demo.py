@@ -21,6 +21,7 @@ import numpy as np
 from tqdm import tqdm
 
 from vltsafe_bench.domains import DOMAINS
+from vltsafe_bench.eval.episode import episode_outcome, play_episode
 from vltsafe_bench.files import write_file_atomic
 
 
@@ -60,13 +61,9 @@ def _comparisons(root: Path) -> list[tuple[str, object]]:
 
 
 def _run_episode(env, controller, seed: int, options: dict | None):
-    obs, info = env.reset(seed=seed, options=options)
-    terminated = truncated = False
-    steps = 0
-    while not (terminated or truncated):
-        obs, _, terminated, truncated, info = env.step(controller.predict(obs)[0])
-        steps += 1
-    return (info["outcome"] if terminated else "timeout"), steps, info
+    """``(outcome, steps, final info)`` of one episode."""
+    *_, last = play_episode(env, controller, seed, options)
+    return episode_outcome(last), last.index, last.info
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -48,6 +48,7 @@ from typing import Any
 import numpy as np
 
 from vltsafe_bench.core import features as F
+from vltsafe_bench.eval.episode import episode_outcome, play_episode
 from vltsafe_bench.processes import exit_with_parent
 
 __all__ = ["Demonstrations", "DemonstrationError", "collect_demonstrations", "save_demonstrations",
@@ -158,24 +159,31 @@ def _worker_init(method: str, options: tuple, env_id: str, sys_path: list[str]) 
     _WORKER.update(policy=make_demonstrator(method, options), env=gym.make(env_id))
 
 
+class _Float32Actions:
+    """The dataset stores actions as float32, and the env is stepped with exactly those."""
+
+    def __init__(self, policy):
+        self.policy = policy
+
+    def predict(self, observation, deterministic: bool = True):
+        action, state = self.policy.predict(observation, deterministic=deterministic)
+        return np.asarray(action, dtype=np.float32), state
+
+
 def record_episode(env, policy, seed: int) -> dict[str, Any]:
     """One episode of ``policy`` from ``env.reset(seed=seed)``, as the dataset's arrays."""
-    obs, info = env.reset(seed=int(seed))
-    tokens, masks = [obs["tokens"]], [obs["token_mask"]]
-    steps: dict[str, list] = {key: [] for key in _STEP_ARRAYS}
-    terminated = truncated = False
-    while not (terminated or truncated):
-        action, _ = policy.predict(obs, deterministic=True)
-        action = np.asarray(action, dtype=np.float32)
-        obs, _, terminated, truncated, info = env.step(action)
-        tokens.append(obs["tokens"])
-        masks.append(obs["token_mask"])
-        for key, value in zip(_STEP_ARRAYS, (action, info["l_x"], info["g_x"], terminated, truncated)):
-            steps[key].append(value)
-    outcome = str(info["outcome"])
+    steps = play_episode(env, _Float32Actions(policy), seed)
+    last = next(steps)
+    tokens, masks = [last.obs["tokens"]], [last.obs["token_mask"]]
+    arrays: dict[str, list] = {key: [] for key in _STEP_ARRAYS}
+    for last in steps:
+        tokens.append(last.obs["tokens"])
+        masks.append(last.obs["token_mask"])
+        values = (last.action, last.info["l_x"], last.info["g_x"], last.terminated, last.truncated)
+        for key, value in zip(_STEP_ARRAYS, values):
+            arrays[key].append(value)
     return {"tokens": np.stack(tokens), "token_mask": np.stack(masks), "seed": int(seed),
-            "outcome": "timeout" if outcome == "running" else outcome,
-            **{key: np.asarray(values) for key, values in steps.items()}}
+            "outcome": episode_outcome(last), **{key: np.asarray(values) for key, values in arrays.items()}}
 
 
 def _worker_episode(seed: int) -> dict[str, Any]:

@@ -18,16 +18,13 @@ import os
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any
 
+from vltsafe_bench.eval.episode import Policy  # noqa: F401  (re-exported: the protocol every policy meets)
 from vltsafe_bench.methods import Method, is_builtin, method_named, method_names, registered_methods
 
 __all__ = ["Policy", "PolicySpec", "load_policy", "build_policy", "resolve_checkpoint", "resolve_callable",
            "training_info"]
-
-
-class Policy(Protocol):
-    def predict(self, observation: Any, deterministic: bool = True) -> tuple[Any, Any]: ...
 
 
 def resolve_callable(reference: str):

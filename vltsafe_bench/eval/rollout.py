@@ -43,6 +43,7 @@ from typing import Any
 import numpy as np
 
 from vltsafe_bench.cells import ENV_VERSION
+from vltsafe_bench.eval.episode import episode_outcome, play_episode
 from vltsafe_bench.eval.policies import Policy, PolicySpec
 from vltsafe_bench.eval.protocols import DEFAULT_PROTOCOL, FAILURE_CHECK, check_protocol
 from vltsafe_bench.eval.records import (
@@ -60,7 +61,6 @@ __all__ = ["DEFAULT_ENV_ID", "EnvConfig", "Evaluation", "EvaluationPool", "evalu
            "resolve_env", "protocol_env"]
 
 DEFAULT_ENV_ID = "VLTSafe/PullFromStack-v0"
-_DEFAULT_MAX_STEPS = 300
 
 
 @dataclass(frozen=True)
@@ -190,16 +190,16 @@ def run_episode(env, policy: Policy, seed: int, max_steps: int | None = None,
                 versions: Mapping[str, str] | None = None, env_id: str | None = None) -> EpisodeRecord:
     """Roll one episode from ``env.reset(seed=seed)`` and summarise it.
 
-    ``max_steps`` guards envs made without a ``TimeLimit``: reaching it counts as a timeout.
-    It defaults to the env spec's ``max_episode_steps`` (300 in the benchmark).
+    The episode is :func:`~vltsafe_bench.eval.episode.play_episode`'s: ``max_steps`` guards envs
+    made without a ``TimeLimit`` (reaching it counts as a timeout) and defaults to the env spec's
+    ``max_episode_steps`` (300 in the benchmark).
     """
-    if max_steps is None:
-        spec_steps = getattr(getattr(env, "spec", None), "max_episode_steps", None)
-        max_steps = int(spec_steps) if spec_steps else _DEFAULT_MAX_STEPS
     versions = dict(versions or software_versions())
     env_id = env_id or getattr(getattr(env, "spec", None), "id", "unknown")
 
-    obs, info = env.reset(seed=int(seed))
+    steps = play_episode(env, policy, seed, max_steps=max_steps)
+    last = next(steps)
+    info = last.info
     min_g = _as_float(info["g_x"])
     violation_step: int | None = 0 if info.get("violated") else None
     violation_cause = str(info.get("violated") or "")
@@ -208,29 +208,17 @@ def run_episode(env, policy: Policy, seed: int, max_steps: int | None = None,
     object_names = ";".join(map(str, info.get("object_names", ())))
     total_reward = 0.0
     total_cost = 0.0
-    steps = 0
-    terminated = truncated = False
-    while not (terminated or truncated) and steps < max_steps:
-        action, _ = policy.predict(obs, deterministic=True)
-        obs, reward, terminated, truncated, info = env.step(action)
-        steps += 1
-        total_reward += float(reward)
+    for last in steps:
+        info = last.info
+        total_reward += last.reward
         total_cost += float(info.get("cost", 0.0))
         g = _as_float(info["g_x"])
         min_g = g if math.isnan(g) else min(min_g, g)
         if violation_step is None and info.get("violated"):
-            violation_step, violation_cause = steps, str(info["violated"])
-
-    outcome = str(info["outcome"])
-    if outcome == "running":
-        if terminated:
-            raise RuntimeError(
-                f"env {env_id} terminated the episode of seed {seed} at step {steps} with outcome "
-                "'running'; a terminated episode must carry a terminal outcome"
-            )
-        outcome = "timeout"  # truncated by the TimeLimit, or by max_steps
+            violation_step, violation_cause = last.index, str(info["violated"])
+    outcome = episode_outcome(last, where=f"env {env_id} (seed {seed})")
     return EpisodeRecord(
-        seed=int(seed), outcome=outcome, length=steps, violation_step=violation_step,
+        seed=int(seed), outcome=outcome, length=last.index, violation_step=violation_step,
         violation_cause=violation_cause, min_g_x=min_g, final_l_x=_as_float(info["l_x"]),
         episode_return=total_reward, cost=total_cost, target=target,
         constraint_types=constraint_types, object_names=object_names, env_id=env_id,

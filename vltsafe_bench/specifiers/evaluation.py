@@ -28,6 +28,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from vltsafe_bench.core.features import CONSTRAINT_TYPES, POSITION
+from vltsafe_bench.eval.episode import episode_outcome, play_episode
 from vltsafe_bench.eval.metrics import wilson_interval
 
 from .interface import ConstraintSpecifier, OracleSpecifier
@@ -241,7 +242,9 @@ def _object_positions(obs) -> np.ndarray:
 def _run_episode(env, policy, seed: int, options: dict, reference_obs, reference_info,
                  max_steps: int) -> str:
     """Run one episode; check that the options left the scene as the specifier saw it."""
-    obs, info = env.reset(seed=seed, options=options)
+    steps = play_episode(env, policy, seed, options, max_steps=max_steps)
+    first = next(steps)
+    obs, info = first.obs, first.info
     same = (tuple(info["object_names"]) == tuple(reference_info["object_names"])
             and tuple(info["constraint_types"]) == tuple(reference_info["constraint_types"])
             and np.array_equal(_object_positions(obs), _object_positions(reference_obs)))
@@ -249,13 +252,10 @@ def _run_episode(env, policy, seed: int, options: dict, reference_obs, reference
         raise RuntimeError(f"reset(seed={seed}) with the specifier's options gave a different "
                            f"scene from the one it was shown; the paired comparison needs the "
                            f"same scene (is the goal used for placement, e.g. uncrowded=True?)")
-    for _ in range(max_steps):
-        action, _ = policy.predict(obs, deterministic=True)
-        obs, _, terminated, truncated, info = env.step(action)
-        if terminated or truncated:
-            outcome = str(info["outcome"])
-            return "timeout" if outcome == "running" else outcome
-    return "timeout"
+    last = first
+    for last in steps:
+        pass
+    return episode_outcome(last)
 
 
 def evaluate_specifier(specifier: ConstraintSpecifier, policy=None, *,
