@@ -22,7 +22,7 @@ FAKE_TEMPLATE = "tests.fakes:VLTSafeFake/{domain}-N{n}-v0"
 FAKE_REGISTRY = Registry(ids=frozenset(f"VLTSafeFake/{d}-N{n}-v0"
                                        for d in ("AllFragileConst", "FixedConst", "RandomConst") for n in range(2, 15)),
                          versions=frozenset({"v0"}))
-OWN = "test_methods:make_full_pull"
+OWN = "tests.test_methods:make_full_pull"
 
 
 class FullPull:
@@ -126,7 +126,7 @@ def test_an_outside_policy_is_its_factory_and_label_when_pooling(tmp_path):
     with board.open() as handle:
         assert [(r["policy"], r["runs"], r["episodes"]) for r in csv.DictReader(handle)] == [("Mine", "1", "3")]
     # One name for another factory: neither may enter.
-    assert _evaluate(results, "--policy", "test_methods:FullPull", "--name", "Mine", "--run-id", "other",
+    assert _evaluate(results, "--policy", "tests.test_methods:FullPull", "--name", "Mine", "--run-id", "other",
                      episodes=2) == 0
     with pytest.raises(LeaderboardError, match="'Mine' stands for 2 different policies"):
         write_leaderboard(results, tmp_path / "lb", registry=FAKE_REGISTRY)
@@ -135,7 +135,7 @@ def test_an_outside_policy_is_its_factory_and_label_when_pooling(tmp_path):
 def test_entry_points_join_the_table_and_their_records_stand_alone(tmp_path, entry_points, monkeypatch):
     group = methods.ENTRY_POINT_GROUP
     entry_points += [EntryPoint("full-pull", OWN, group),
-                     EntryPoint("goal-plugin", "test_methods:PLUGIN_METHOD", group),
+                     EntryPoint("goal-plugin", "tests.test_methods:PLUGIN_METHOD", group),
                      EntryPoint("mlp", OWN, group), EntryPoint("broken", "no_such_module_xyz:make", group)]
     with pytest.warns(UserWarning) as caught:
         registered = registered_methods()
@@ -166,7 +166,7 @@ def test_unknown_methods_and_bad_policies_are_errors_naming_the_fix(tmp_path, ca
                          (["--policy", "no_such_module_xyz:make", "--name", "X"], "cannot resolve"),
                          (["--policy", "not a reference", "--name", "X"],
                           "is not of the form 'package.module:callable'"),
-                         (["--policy", "test_methods:make_nothing", "--name", "X"], "has no predict(obs")):
+                         (["--policy", "tests.test_methods:make_nothing", "--name", "X"], "has no predict(obs")):
         assert _evaluate(results, *how, episodes=1) == 2
         assert message in capsys.readouterr().err
     with pytest.raises(SweepError, match=r"methods \['sac'\] not valid; choose from \['mlp'"):

@@ -26,26 +26,24 @@ Output (``leaderboards/``):
 """
 from __future__ import annotations
 
-import csv
-import io
 import os
 from collections import defaultdict
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
+import pandas as pd
 
-from vltsafe_bench.eval.metrics import METRICS, iqm, outcome_rates, stratified_bootstrap_ci
-from vltsafe_bench.eval.seeds import cell_name, is_published_prefix, parse_cell_name
+from vltsafe_bench.cells import Cell
+from vltsafe_bench.eval.metrics import METRICS
+from vltsafe_bench.eval.seeds import cell_name, is_published_prefix
 from vltsafe_bench.files import write_text_atomic
+from vltsafe_bench.report.frames import across_seeds, evaluations_frame, pooled_rates
 from vltsafe_bench.report.results import (
     Evaluated,
     load_evaluations,
-    method_label,
     method_of,
     policy_identity,
-    policy_key,
 )
 
 __all__ = ["LeaderboardError", "Registry", "benchmark_registry", "check_entry", "leaderboard_rows", "name_clashes",
@@ -124,60 +122,49 @@ def _policy_label(key: tuple, labels: dict[str, str]) -> str:
     return f"{label} [{train_domain}-N{train_n}, {preset}]"
 
 
+_KEY = ["method", "train_domain", "train_n_objects", "preset"]
+"""What results are pooled over training seeds by (:func:`~vltsafe_bench.report.results.policy_key`)."""
+
+
 def leaderboard_rows(entries: Iterable[Evaluated]) -> tuple[list[dict], list[dict]]:
     """``(rows, aggregate)`` from accepted entries (see the module docstring)."""
-    pooled: dict[tuple, dict[str, list]] = defaultdict(lambda: defaultdict(list))
-    per_run: dict[tuple, dict[str, dict[str, float]]] = defaultdict(lambda: defaultdict(dict))
-    meta: dict[tuple, dict[str, set]] = defaultdict(lambda: defaultdict(set))
-    labels: dict[str, str] = {}
-    for entry in entries:
-        key = policy_key(entry)
-        labels[entry.method] = method_label(entry)
-        cell = cell_name(entry.domain, entry.n_objects)
-        pooled[key][cell].extend(entry.records)
-        per_run[key][entry.run_id][cell] = outcome_rates(entry.records)["SafeSucc"].percent
-        meta[(key, cell)]["runs"].add(entry.run_id)
-        meta[(key, cell)]["env_version"].update(r.env_version for r in entry.records)
-        meta[(key, cell)]["package_version"].update(r.package_version for r in entry.records)
+    frame = evaluations_frame(list(entries))
+    labels = frame.groupby("method", sort=False)["label"].last().to_dict()
+    frame["policy"] = [_policy_label(key, labels) for key in frame[_KEY].itertuples(index=False, name=None)]
+    # "" for an untrained method's training count: a group key must not be missing
+    frame["train_n_objects"] = ["" if n is None else n for n in frame["train_n_objects"]]
+    by = [*_KEY, "policy", "cell"]
+    rates = pooled_rates(frame, by).set_index([*by, "metric"])
+    groups = frame.groupby(by, sort=False, dropna=False)
+    versions = groups[["env_versions", "package_versions"]].agg(lambda sets: ";".join(sorted(frozenset().union(*sets))))
 
     rows = []
-    for key, cells in pooled.items():
-        for cell, records in cells.items():
-            rates = outcome_rates(records)
-            row = {"cell": cell, "policy": _policy_label(key, labels), "method": key[0], "train_domain": key[1],
-                   "train_n_objects": "" if key[2] is None else key[2], "preset": key[3],
-                   "runs": len(meta[(key, cell)]["runs"]), "episodes": len(records)}
-            for metric in METRICS:
-                rate = rates[metric]
-                row[metric] = round(rate.percent, 2)
-                row[f"{metric}_low"] = round(rate.low, 2)
-                row[f"{metric}_high"] = round(rate.high, 2)
-            row["env_version"] = ";".join(sorted(meta[(key, cell)]["env_version"]))
-            row["package_version"] = ";".join(sorted(meta[(key, cell)]["package_version"]))
-            rows.append(row)
-    rows.sort(key=lambda r: (*parse_cell_name(r["cell"]), -r["SafeSucc"], r["policy"]))
+    for key, group in groups:
+        method, train_domain, train_n, preset, policy, cell = key
+        row = {"cell": cell, "policy": policy, "method": method, "train_domain": train_domain,
+               "train_n_objects": train_n, "preset": preset,
+               "runs": group["run_id"].nunique(), "episodes": int(group["episodes"].sum())}
+        for metric in METRICS:
+            rate = rates.loc[(*key, metric)]
+            row[metric] = round(float(rate["percent"]), 2)
+            row[f"{metric}_low"] = round(float(rate["low"]), 2)
+            row[f"{metric}_high"] = round(float(rate["high"]), 2)
+        row["env_version"] = versions.loc[key, "env_versions"]
+        row["package_version"] = versions.loc[key, "package_versions"]
+        rows.append(row)
+    rows.sort(key=lambda r: (Cell.from_name(r["cell"]), -r["SafeSucc"], r["policy"]))
 
-    aggregate = []
-    for key, runs in per_run.items():
-        run_ids = sorted(runs)
-        common = sorted(set.intersection(*(set(runs[r]) for r in run_ids)), key=parse_cell_name)
-        if not common:
-            continue
-        scores = np.array([[runs[r][c] for c in common] for r in run_ids])
-        point, low, high = stratified_bootstrap_ci(scores, iqm, reps=BOOTSTRAP_REPS, random_state=RANDOM_STATE)
-        aggregate.append({"policy": _policy_label(key, labels), "method": key[0], "runs": len(run_ids),
-                          "cells": len(common), "cell_list": ";".join(common),
-                          "SafeSucc_IQM": round(point, 2), "low": round(low, 2), "high": round(high, 2)})
+    aggregate = [{"policy": agg.policy, "method": agg.method, "runs": agg.runs, "cells": len(agg.cells),
+                  "cell_list": ";".join(agg.cells), "SafeSucc_IQM": round(agg.iqm, 2),
+                  "low": round(agg.low, 2), "high": round(agg.high, 2)}
+                 for agg in across_seeds(frame, [*_KEY, "policy"], reps=BOOTSTRAP_REPS,
+                                         random_state=RANDOM_STATE).itertuples(index=False)]
     aggregate.sort(key=lambda r: (-r["SafeSucc_IQM"], r["policy"]))
     return rows, aggregate
 
 
 def _csv(rows: list[dict], fields: list[str]) -> str:
-    buffer = io.StringIO()
-    writer = csv.DictWriter(buffer, fieldnames=fields, lineterminator="\n")
-    writer.writeheader()
-    writer.writerows(rows)
-    return buffer.getvalue()
+    return pd.DataFrame(rows, columns=fields, dtype=object).to_csv(index=False, lineterminator="\n")
 
 
 ROW_FIELDS = (["cell", "policy", "method", "train_domain", "train_n_objects", "preset", "runs", "episodes"]

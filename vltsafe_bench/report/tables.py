@@ -18,18 +18,17 @@ pooled, and these rows appear only when such results exist.
 """
 from __future__ import annotations
 
-import csv
-import io
 import os
-from collections import defaultdict
 from pathlib import Path
 
-from vltsafe_bench.eval.metrics import outcome_rates
+import pandas as pd
+
 from vltsafe_bench.eval.protocols import DEFAULT_PROTOCOL, PROTOCOLS
 from vltsafe_bench.eval.records import write_text_atomic
 from vltsafe_bench.methods import method_names, registered_methods
+from vltsafe_bench.report.frames import evaluations_frame, pooled_rates
 from vltsafe_bench.report.paper import paper_numbers
-from vltsafe_bench.report.results import Evaluated, load_evaluations, method_label, method_of, policy_key
+from vltsafe_bench.report.results import Evaluated, load_evaluations, method_of
 
 __all__ = ["TABLE1_DOMAINS", "TABLE1_METRICS", "TABLE1_METHODS", "table1_rows", "render_table1", "write_table1"]
 
@@ -57,40 +56,33 @@ def _in_table1(entry: Evaluated, n_objects: int) -> bool:
 def table1_rows(evaluations: list[Evaluated]) -> list[dict]:
     """Long-form rows (one per method x source x preset x domain x metric), ours and paper."""
     n_objects = int(paper_numbers()["table1"]["n_objects"])
-    pooled: dict[tuple[str, str, str, str], list] = defaultdict(list)  # (method, preset, domain, protocol)
-    runs: dict[tuple[str, str, str, str], set] = defaultdict(set)
+    frame = evaluations_frame([entry for entry in evaluations if _in_table1(entry, n_objects)])
+    rates = pooled_rates(frame, ["method", "preset", "domain", "protocol"])
+    pooled = {(r.method, r.preset, r.domain, r.protocol, r.metric): r for r in rates.itertuples(index=False)}
     labels = {m.name: m.label for m in registered_methods().values()}
-    for entry in evaluations:
-        if not _in_table1(entry, n_objects):
-            continue
-        method, _, _, preset = policy_key(entry)
-        pooled[(method, preset, entry.domain, entry.protocol)].extend(entry.records)
-        runs[(method, preset, entry.domain, entry.protocol)].add(entry.run_id)
-        labels[method] = method_label(entry)
+    labels.update(frame.groupby("method", sort=False)["label"].last().to_dict())
 
     # The paper's rows always, then every other method with results: registered ones in the
     # registry's order, outside ones by name.
-    with_results = {k[0] for k in pooled} - set(TABLE1_METHODS)
+    with_results = set(frame["method"]) - set(TABLE1_METHODS)
     registered = [m for m in method_names() if m in with_results]
     methods = [*TABLE1_METHODS, *registered, *sorted(with_results - set(registered))]
     rows: list[dict] = []
     paper = paper_numbers()["table1"]["methods"]
     for method in methods:
-        presets = {protocol: sorted({preset for (m, preset, _, p) in pooled if m == method and p == protocol})
-                   for protocol in PROTOCOLS}
+        mine = frame[frame["method"] == method]
+        presets = {protocol: sorted(set(mine.loc[mine["protocol"] == protocol, "preset"])) for protocol in PROTOCOLS}
         presets[DEFAULT_PROTOCOL] = presets[DEFAULT_PROTOCOL] or ["—"]  # other protocols: rows only with results
         for protocol, preset in [(protocol, preset) for protocol in PROTOCOLS for preset in presets[protocol]]:
             for domain in TABLE1_DOMAINS:
-                records = pooled.get((method, preset, domain, protocol), [])
-                rates = outcome_rates(records)
                 for metric in TABLE1_METRICS:
-                    rate = rates[metric]
+                    rate = pooled.get((method, preset, domain, protocol, metric))
                     rows.append({"method": method, "label": labels[method], "source": _SOURCE[protocol],
                                  "preset": preset, "domain": domain, "metric": metric,
-                                 "percent": rate.percent if rate.n else None,
-                                 "low": rate.low if rate.n else None, "high": rate.high if rate.n else None,
-                                 "k": rate.k, "n": rate.n,
-                                 "runs": len(runs.get((method, preset, domain, protocol), ()))})
+                                 "percent": rate.percent if rate else None,
+                                 "low": rate.low if rate else None, "high": rate.high if rate else None,
+                                 "k": rate.k if rate else 0, "n": rate.n if rate else 0,
+                                 "runs": rate.runs if rate else 0})
         if method in paper:
             for domain in TABLE1_DOMAINS:
                 for metric in TABLE1_METRICS:
@@ -150,12 +142,8 @@ def render_table1(rows: list[dict]) -> str:
 
 
 def rows_csv(rows: list[dict]) -> str:
-    buffer = io.StringIO()
-    writer = csv.DictWriter(buffer, fieldnames=CSV_FIELDS, lineterminator="\n")
-    writer.writeheader()
-    for row in rows:
-        writer.writerow({k: ("" if row[k] is None else row[k]) for k in CSV_FIELDS})
-    return buffer.getvalue()
+    # object columns: the counts stay integers beside the paper rows' empty cells
+    return pd.DataFrame(rows, columns=list(CSV_FIELDS), dtype=object).to_csv(index=False, lineterminator="\n")
 
 
 def write_table1(results_root: str | os.PathLike, out_dir: str | os.PathLike | None = None,
