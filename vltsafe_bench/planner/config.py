@@ -1,0 +1,96 @@
+"""The planner's settings: margins, speeds, times and costs (one frozen dataclass)."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """Margins (m), speeds (m/s), times (s) and costs of the planner, tuned on training-range seeds."""
+
+    # --- the field: where the box may be
+    hard_margin: float = 0.005
+    """Clearance (m) always kept beyond the 5 mm contact threshold (covers the grid's corner cuts)."""
+    comfort_margin: float = 0.015
+    """Below this clearance (m) a path costs ``tight_weight`` more: tight gaps are for scenes with
+    no other way."""
+    tight_weight: float = 6.0
+    near_range: float = 0.05
+    """Within this distance (m) of a blocking obstacle a path costs more ..."""
+    near_weight: float = 2.0
+    """... up to ``1 + near_weight`` times its length at the obstacle."""
+    soft_weight: float = 3.0
+    """A path through a ``soft_contact`` object's rectangle costs ``1 + soft_weight`` times more."""
+    push_weight: float = 1.0
+    """The same for an ``any_contact`` object: pushing it is allowed, but it may jam the box."""
+    hover_height: float = 0.12
+    """Box-centre height (m) of the hover layer: low enough to count as inside the goal (< 0.13 m)."""
+    hover_margin: float = 0.004
+    """Height (m) kept above an object's top plus the threshold when hovering over it (the hover
+    band below the goal's top is narrow, and a hovering box holds its height well)."""
+    cruise_margin: float = 0.015
+    """The same at cruise height, where the box may still be settling from the lift."""
+    lift_penalty: float = 0.15
+    """Fixed cost (m of path) of leaving the table, so the box lifts only when it pays."""
+    vertical_weight: float = 1.0
+    """Cost per metre of height change, relative to a metre of horizontal path."""
+    lag_feedback: float = 1.0
+    """Share of the end-effector's lag that the action makes up for (1: the target is put where the
+    lag needs it; 0: the target simply moves at the desired velocity, a smoother action that
+    rounds corners by up to ``LAG_S`` times the speed)."""
+    goal_inset: float = 0.004
+    """How far (m) inside the goal region's faces the field's goal cells lie."""
+    top_box_margin: float = 0.002
+    """Clearance (m) kept from the fallen top box (touching it is no violation, pushing it far is)."""
+
+    # --- the pull-out
+    pull_speed: float = 0.7
+    """Action magnitude of the pull-out (0.02 m per step per unit): fast enough not to drag the top box."""
+    pull_clearance: float = 0.01
+    """Footprint gap (m) to the top box at which the pull-out ends."""
+    pull_margin: float = 0.004
+    """Clearance (m) beyond the threshold that the pull-out's swept footprint keeps from objects."""
+    brake_distance: float = 0.025
+    """How far (m) the box runs on after the pull-out ends while it brakes."""
+    soft_pull_distance: float = 0.015
+    """A pull-out may start touching a ``soft_contact`` object, but must be clear of it by the pull
+    margin after this distance (m), while the box is still slower than 1 m/s (the object may lean
+    after the box, pushed by the dragged top box)."""
+    pull_turn_weight: float = 2.0
+    """Cost (m per m/s) of pulling at an angle to the box's current motion (keeps the choice steady)."""
+    fan_step_deg: float = 10.0
+    """Angle (degrees) between the pull-out directions tried, from +y through −x to −y."""
+    fan_overhang_deg: float = 10.0
+    """How far (degrees) the fan reaches past ±y toward +x: a few centimetres of +x motion still
+    keep the gripper off the top box, and they open the gap to an object beside the box."""
+
+    # --- following the field
+    lookahead: float = 0.08
+    """Path length (m) ahead of the box within which it steers at the farthest point in sight."""
+    fast_speed: float = 1.0
+    """Box speed (m/s) far from obstacles."""
+    slow_speed: float = 0.12
+    """Box speed (m/s) at the hard margin."""
+    clearance_time: float = 0.05
+    """Speed = clearance / clearance_time (s) between those two: the lag rounds corners by about
+    ``LAG_S * speed``, which must stay inside the clearance."""
+    soft_speed: float = 0.4
+    """Box speed (m/s) at an object it may touch (``soft_contact`` touching is allowed below 1 m/s;
+    ``any_contact`` objects are pushed gently too, so that they are not thrown about)."""
+    stop_time: float = 0.12
+    """Time constant (s) of the approach to a point where the box must stop (to lift)."""
+    height_lead: float = 0.004
+    """Commanded height (m) above a layer, so that the box settles inside it."""
+    layer_tolerance: float = 0.002
+    """The box counts as in the hover layer from this far (m) below its height; in the cruise
+    layer from ``cruise_margin - 0.005`` below (so that it stays there while the layer's height
+    moves with the quantised box size)."""
+    vertical_speed: float = 1.0
+    """Largest vertical speed (m/s) commanded."""
+    vertical_time: float = 0.05
+    """Time constant (s) of the height control."""
+    escape_radius: float = 0.06
+    """Radius (m) searched for a reachable cell when the box's own cell is blocked."""
+
+
+DEFAULT_CONFIG = PlannerConfig()
