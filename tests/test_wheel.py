@@ -64,13 +64,14 @@ def installed(tmp_path_factory):
 
 def test_the_wheel_holds_the_package_data_and_imports_from_the_new_venv(installed):
     bin_dir, env, work = installed
-    code = ("import importlib.resources as r, vltsafe_bench, vltsafe_bench.training.presets.vltsafe as p; "
-            "print(vltsafe_bench.__file__); print(p.__file__); "
+    code = ("import importlib.resources as r, vltsafe_bench, vltsafe_bench.training.presets.vltsafe as p, "
+            "vltsafe_bench.planner.policy as q; "
+            "print(vltsafe_bench.__file__); print(p.__file__); print(q.__file__); "
             "print(all(r.files('vltsafe_bench').joinpath(f).is_file() for f in "
             "('py.typed', 'data/eval_seeds.json', 'data/paper_numbers.json', 'data/specifier_scenes.json')))")
-    package, presets, data = _run([bin_dir / "python", "-I", "-c", code], cwd=work, env=env).split()
+    package, presets, planner, data = _run([bin_dir / "python", "-I", "-c", code], cwd=work, env=env).split()
     venv = bin_dir.parent.resolve()
-    assert Path(package).resolve().is_relative_to(venv) and Path(presets).resolve().is_relative_to(venv)
+    assert all(Path(f).resolve().is_relative_to(venv) for f in (package, presets, planner))  # subpackages too
     assert data == "True"
 
 
