@@ -140,7 +140,7 @@ _BOX_HALF_QUANTUM = 0.005
 _TOP_BOX_QUANTUM = 0.01
 
 
-def _quantised(values: np.ndarray, quantum: float) -> np.ndarray:
+def _quantised(values: np.ndarray, quantum: float | np.ndarray) -> np.ndarray:
     return np.rint(np.asarray(values) / quantum) * quantum
 
 
