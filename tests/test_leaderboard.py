@@ -4,7 +4,9 @@ import json
 
 import pytest
 
+from vltsafe_bench.eval.metrics import iqm
 from vltsafe_bench.eval.records import write_json_atomic
+from vltsafe_bench.report.frames import across_seeds, evaluations_frame, pooled_rates
 from vltsafe_bench.report.leaderboard import LeaderboardError, Registry, check_entry, write_leaderboard
 from vltsafe_bench.report.results import evaluation_dir, load_evaluations
 from vltsafe_bench.report.tables import table1_rows, write_table1
@@ -43,12 +45,39 @@ def test_table1_pools_seeds_and_leaves_missing_cells_empty(results, tmp_path):
     assert ours[("mlp", "AllFragileConst", "SafeSucc")]["percent"] is None  # no MLP results: nothing invented
     assert paper[("nomask", "RandomConst", "SafeSucc")]["percent"] == 60.3
     assert ("scripted", "RandomConst", "SafeSucc") in ours and ("scripted", "RandomConst", "SafeSucc") not in paper
-    md, table_csv = write_table1(results, tmp_path)
+    md, table_csv, seeds_md, seeds_csv = write_table1(results, tmp_path)
     text = md.read_text()
     assert "| MLP | ours | — | — | — | — | — | — |" in text
     assert "| VLTsafe | paper | 95.5 | 0.5 | 4 | 78.5 | 11.5 | 4 |" in text
     with table_csv.open() as handle:
         assert len(list(csv.DictReader(handle))) == len(rows)
+    with seeds_csv.open() as handle:
+        seeds = {(r["method"], r["domain"]): r for r in csv.DictReader(handle)}
+    vltsafe = seeds[("vltsafe", "AllFragileConst")]
+    assert vltsafe["runs"] == "2" and vltsafe["seeds"] == "0;1"
+    assert seeds[("scripted", "RandomConst")]["seeds"] == "—" and ("mlp", "AllFragileConst") not in seeds
+    assert "| VLTsafe | smoke | AllFragileConst | 2 | 0, 1 |" in seeds_md.read_text()
+
+
+def test_frames_pool_episodes_and_summarise_runs(results):
+    evaluations = [e for e in load_evaluations(results) if e.method == "vltsafe" and e.domain == "AllFragileConst"]
+    frame = evaluations_frame(evaluations)
+    assert list(frame["train_seed"]) == [e.train["seed"] for e in evaluations]
+    assert frame["episodes"].sum() == sum(len(e.records) for e in evaluations)
+    cell = frame[frame["cell"] == "AllFragileConst-N6"]
+    successes = [sum(r.outcome == "success" for r in e.records) for e in evaluations if e.n_objects == 6]
+    rates = pooled_rates(cell, ["method"]).set_index("metric")
+    assert (rates.loc["SafeSucc", "k"], rates.loc["SafeSucc", "n"], rates.loc["SafeSucc", "runs"]) == (
+        sum(successes), 20, 2)
+    summary = across_seeds(frame, ["method"]).iloc[0]
+    assert summary["cells"] == ["AllFragileConst-N2", "AllFragileConst-N6", "AllFragileConst-N10"]
+    assert summary["runs"] == 2 and sorted(summary["seeds"]) == [0, 1]
+    assert summary["low"] <= summary["iqm"] <= summary["high"]
+    # the IQM of every run's score in every cell (runs x cells)
+    per_evaluation = [100.0 * sum(r.outcome == "success" for r in e.records) / len(e.records) for e in evaluations]
+    assert summary["iqm"] == pytest.approx(iqm(per_evaluation))
+    with pytest.raises(ValueError, match="unknown metric 'Nope'"):
+        across_seeds(frame, ["method"], metric="Nope")
 
 
 def test_table_is_regenerated_identically(results, tmp_path):

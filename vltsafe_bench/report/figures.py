@@ -12,9 +12,11 @@ in grey and red, and outside methods brought with ``--policy module:callable --n
 under their own label) as reference lines. Every series carries the ``label`` it is drawn with.
 
 Our points are percentages of episodes pooled over training seeds with Wilson 95 % intervals
-(error bars); the paper's values (docs/reference.md §9.6) are drawn beside them as dashed lines with
-hollow markers. Missing results are left out of the plot, never interpolated; a series with no
-result at all is listed in the figure's note. Files are written as PNG and PDF (Agg backend).
+(error bars), each training run's own value as a small dot beside them when a series has several,
+and every label says how many runs and episodes per point stand behind it; the paper's values
+(docs/reference.md §9.6) are drawn beside them as dashed lines with hollow markers. Missing
+results are left out of the plot, never interpolated; a series with no result at all is listed
+in the figure's note. Files are written as PNG and PDF (Agg backend).
 """
 from __future__ import annotations
 
@@ -52,23 +54,36 @@ def _untrained(entry: Evaluated) -> bool:
     return method is not None and not method.trainable
 
 
-def _pooled_by_n(entries: list[Evaluated]) -> dict[int, list]:
-    by_n: dict[int, list] = defaultdict(list)
+def _pooled_by_n(entries: list[Evaluated]) -> dict[int, dict[str, list]]:
+    """``{n: {run id: records}}``: each point's episodes, by the training run they came from."""
+    by_n: dict[int, dict[str, list]] = defaultdict(lambda: defaultdict(list))
     for entry in entries:
-        by_n[entry.n_objects].extend(entry.records)
+        by_n[entry.n_objects][entry.run_id].extend(entry.records)
     return by_n
 
 
-def _series(by_n: dict[int, list], metric: str, label: str) -> dict:
-    xs, ys, lo, hi, ns = [], [], [], [], []
+def _series(by_n: dict[int, dict[str, list]], metric: str, label: str) -> dict:
+    """A point per n: the episodes of all runs pooled (Wilson interval), and each run's own value."""
+    xs, ys, lo, hi, ns, per_run = [], [], [], [], [], []
     for n in sorted(by_n):
-        rate = outcome_rates(by_n[n])[metric]
+        runs = by_n[n]
+        rate = outcome_rates([record for run in sorted(runs) for record in runs[run]])[metric]
         xs.append(n)
         ys.append(rate.percent)
         lo.append(rate.percent - rate.low)
         hi.append(rate.high - rate.percent)
         ns.append(rate.n)
-    return {"label": label, "n_objects": xs, "percent": ys, "err_low": lo, "err_high": hi, "episodes": ns}
+        per_run.append([outcome_rates(runs[run])[metric].percent for run in sorted(runs)])
+    return {"label": label, "n_objects": xs, "percent": ys, "err_low": lo, "err_high": hi, "episodes": ns,
+            "runs": per_run}
+
+
+def _count_label(series: dict) -> str:
+    """``"2 runs, 400 ep/point"``: how much stands behind a series' points."""
+    runs = max((len(values) for values in series["runs"]), default=0)
+    episodes = sorted(set(series["episodes"]))
+    per_point = f"{episodes[0]}" if len(episodes) == 1 else f"{episodes[0]}-{episodes[-1]}"
+    return f"{runs} run{'s' if runs != 1 else ''}, {per_point} ep/point"
 
 
 def fig3_series(evaluations: list[Evaluated]) -> dict[tuple[str, str], dict[str, dict]]:
@@ -146,9 +161,14 @@ def _save(fig, out_dir: Path, stem: str) -> list[Path]:
 
 
 def _errorbar(ax, series: dict, **style) -> None:
-    if series["n_objects"]:
-        ax.errorbar(series["n_objects"], series["percent"], yerr=[series["err_low"], series["err_high"]],
-                    capsize=3, marker="o", **style)
+    if not series["n_objects"]:
+        return
+    ax.errorbar(series["n_objects"], series["percent"], yerr=[series["err_low"], series["err_high"]],
+                capsize=3, marker="o", **style)
+    if any(len(values) > 1 for values in series["runs"]):  # single training runs, beside their pool
+        xs = [n for n, values in zip(series["n_objects"], series["runs"]) for _ in values]
+        ax.plot(xs, [v for values in series["runs"] for v in values], linestyle="none", marker=".",
+                markersize=5, alpha=0.5, color=style.get("color"))
 
 
 def plot_fig3(evaluations: list[Evaluated], out_dir: str | os.PathLike) -> list[Path]:
@@ -159,7 +179,7 @@ def plot_fig3(evaluations: list[Evaluated], out_dir: str | os.PathLike) -> list[
     for ax, metric in zip(axes, FIG3_METRICS):
         for (method, preset), by_metric in sorted(ours.items()):
             series = by_metric[metric]
-            _errorbar(ax, series, color=_colour(method), label=f"{series['label']}, ours")
+            _errorbar(ax, series, color=_colour(method), label=f"{series['label']}, ours ({_count_label(series)})")
         for method, values in spec["methods"].items():
             ax.plot(spec["n_objects"], values[metric], linestyle="--", marker="o", markerfacecolor="none",
                     color=_colour(method), alpha=0.7, label=f"{registered_methods()[method].label}, paper")
@@ -190,7 +210,7 @@ def plot_fig4(evaluations: list[Evaluated], out_dir: str | os.PathLike) -> list[
     for (train_domain, preset), data in ours.items():
         colour = _DOMAIN_COLOURS.get(train_domain)
         label = data["curve"]["label"]
-        _errorbar(ax, data["curve"], color=colour, label=f"{label}, ours")
+        _errorbar(ax, data["curve"], color=colour, label=f"{label}, ours ({_count_label(data['curve'])})")
         if data["star"] is not None:
             ax.plot([spec["train_n_objects"]], [data["star"].percent], marker="*", markersize=14, color=colour,
                     linestyle="none", label=f"{label}, ours, in {train_domain}")
@@ -201,7 +221,7 @@ def plot_fig4(evaluations: list[Evaluated], out_dir: str | os.PathLike) -> list[
         ax.plot([spec["train_n_objects"]], [values["training_domain_point"]], marker="*", markersize=14,
                 markerfacecolor="none", color=colour, linestyle="none")
     for method, series in sorted(fig4_reference_series(evaluations).items()):
-        _errorbar(ax, series, color=_colour(method), label=f"{series['label']}, ours")
+        _errorbar(ax, series, color=_colour(method), label=f"{series['label']}, ours ({_count_label(series)})")
     missing = [d for d in spec["policies"] if not any(k[0] == d for k in ours)]
     title = "Fig. 4: VLTsafe tested in RandomConst (star: own training domain, 6 objects)"
     if missing:
