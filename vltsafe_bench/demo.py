@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from vltsafe_bench.cells import N_OBJECTS
 from vltsafe_bench.domains import DOMAINS
 from vltsafe_bench.eval.episode import episode_outcome, play_episode
 from vltsafe_bench.files import write_file_atomic
@@ -33,7 +34,7 @@ def _parser() -> argparse.ArgumentParser:
     from vltsafe_bench.arguments import Renamed
 
     parser.add_argument("--n-objects", "--objects", dest="objects", type=int, default=6, action=Renamed,
-                        deprecated=["--objects"], help="clutter objects, 2..14")
+                        deprecated=["--objects"], help=f"clutter objects, {N_OBJECTS[0]}..{N_OBJECTS[-1]}")
     parser.add_argument("--seed", type=int, default=0, help="reset seed of the first episode")
     parser.add_argument("--image", default="demo_scene.png", help="where to write the scene picture")
     parser.add_argument("--no-compare", dest="compare", action="store_false",

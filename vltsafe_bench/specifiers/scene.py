@@ -23,6 +23,7 @@ from vltsafe_bench.core.features import (
     POSITION,
     TARGETS,
 )
+from vltsafe_bench.core.margins import GOAL_REGIONS as GOAL_BOXES
 
 from .result import SpecifierResult, choices_text
 
@@ -75,11 +76,12 @@ SIM_CAMERA_NOTE = (
     "bottom_goal and its front half (nearer the camera, lower in the picture) is top_goal."
 )
 
-# Goal regions in the world frame, (x_low, y_low), (x_high, y_high) in metres, as in the
-# reference (docs/reference.md §2.4). The robot stands at y = 0.1, so bottom_goal is the nearer one.
+# The goal regions' footprints in the world frame, (x_low, y_low), (x_high, y_high) in metres: the
+# env's goal boxes (core.margins.GOAL_REGIONS) seen from above. The robot stands at y = 0.1, so
+# bottom_goal is the nearer one.
 GOAL_REGIONS: dict[str, tuple[tuple[float, float], tuple[float, float]]] = {
-    "bottom_goal": ((-0.7, 0.2), (-0.3, 0.595)),
-    "top_goal": ((-0.7, 0.595), (-0.3, 0.99)),
+    target: ((float(low[0]), float(low[1])), (float(high[0]), float(high[1])))
+    for target, (low, high) in GOAL_BOXES.items()
 }
 assert tuple(GOAL_REGIONS) == TARGETS
 
