@@ -27,7 +27,7 @@ def both(tmp_path_factory):
     results = tmp_path_factory.mktemp("results")
     for protocol in PROTOCOLS:
         evaluation = evaluate(ConstantPolicy(method="scripted"), FAKE, episodes=30, workers=1, protocol=protocol)
-        evaluation.run["run_id"] = "scripted"
+        evaluation.run = evaluation.run.with_run_id("scripted")
         evaluation.save(evaluation_dir(results, "scripted", "RandomConst", 6, protocol))
     return results
 

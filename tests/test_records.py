@@ -62,3 +62,21 @@ def test_software_versions_names_the_libraries():
     versions = rec.software_versions()
     assert {"package", "mujoco", "torch", "gymnasium"} <= set(versions)
     assert dataclasses.is_dataclass(make_record())
+
+
+def test_run_records_are_read_only_mappings_with_typed_parts(tmp_path):
+    data = {"schema": 1, "kind": "evaluation", "policy": {"method": "scripted"}, "env": {"id": "X"},
+            "seeds": {"list": [3, 1]}}
+    record = rec.RunRecord(data)
+    data["policy"]["method"] = "edited"  # the record holds its own copy
+    assert record["policy"]["method"] == "scripted" and record.policy == {"method": "scripted"}
+    assert record.seeds == [3, 1] and record.protocol == "benchmark" and record.run_id is None
+    with pytest.raises(TypeError):
+        record["run_id"] = "x"  # type: ignore[index]
+    named = record.with_run_id("r1")
+    assert named.run_id == "r1" and record.run_id is None and named == {**record.as_dict(), "run_id": "r1"}
+    path = rec.write_json_atomic(tmp_path / "run.json", named.as_dict())
+    assert rec.read_run_record(path) == named
+    path.write_text("[1, 2]")
+    with pytest.raises(ValueError, match="must be a JSON object, got list"):
+        rec.read_run_record(path)

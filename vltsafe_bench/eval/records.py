@@ -23,6 +23,7 @@ file in place.
 """
 from __future__ import annotations
 
+import copy
 import csv
 import dataclasses
 import hashlib
@@ -61,6 +62,8 @@ __all__ = [
     "write_episodes_csv",
     "read_episodes_csv",
     "read_run_record",
+    "read_json_object",
+    "RunRecord",
     "file_sha256",
     "EPISODES_FILE",
     "RUN_FILE",
@@ -220,8 +223,65 @@ def read_episodes_csv(path: str | os.PathLike) -> list[EpisodeRecord]:
     return records
 
 
-def read_run_record(path: str | os.PathLike) -> dict[str, Any]:
-    """Read a ``run.json``; a file that is not a JSON object is a ``ValueError`` naming it."""
+class RunRecord(Mapping):
+    """A run record (``run.json``): read-only, the mapping exactly as written, with typed access
+    to its parts. Records written before a key existed keep reading as they did (``protocol``
+    defaults to the benchmark's, ``run_id`` to None)."""
+
+    def __init__(self, data: Mapping[str, Any], where: str = "run record"):
+        if not isinstance(data, Mapping):
+            raise ValueError(f"{where}: a run record must be a JSON object, got {type(data).__name__}")
+        self._data = copy.deepcopy(dict(data))
+
+    def __getitem__(self, key: str) -> Any:
+        return self._data[key]
+
+    def __iter__(self):
+        return iter(self._data)
+
+    def __len__(self) -> int:
+        return len(self._data)
+
+    def __repr__(self) -> str:
+        return f"RunRecord({self._data!r})"
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, Mapping) and dict(self._data) == dict(other)
+
+    __hash__ = None  # type: ignore[assignment]  (a mapping of mappings)
+
+    @property
+    def policy(self) -> Mapping[str, Any]:
+        return self._data.get("policy", {})
+
+    @property
+    def env(self) -> Mapping[str, Any]:
+        return self._data.get("env", {})
+
+    @property
+    def seeds(self) -> list[int]:
+        return [int(seed) for seed in self._data.get("seeds", {}).get("list", [])]
+
+    @property
+    def protocol(self) -> str:
+        return str(self._data.get("protocol", "benchmark"))
+
+    @property
+    def run_id(self) -> str | None:
+        value = self._data.get("run_id")
+        return None if value is None else str(value)
+
+    def with_run_id(self, run_id: str) -> "RunRecord":
+        """The same record, naming the run it belongs to."""
+        return RunRecord({**self._data, "run_id": str(run_id)})
+
+    def as_dict(self) -> dict[str, Any]:
+        """A deep copy as plain JSON types (for writing)."""
+        return copy.deepcopy(self._data)
+
+
+def read_json_object(path: str | os.PathLike) -> dict[str, Any]:
+    """Read a JSON file that must hold an object; anything else is a ``ValueError`` naming it."""
     with Path(path).open(encoding="utf-8") as handle:
         try:
             record = json.load(handle)
@@ -230,6 +290,11 @@ def read_run_record(path: str | os.PathLike) -> dict[str, Any]:
     if not isinstance(record, dict):
         raise ValueError(f"{path}: a run record must be a JSON object, got {type(record).__name__}")
     return record
+
+
+def read_run_record(path: str | os.PathLike) -> RunRecord:
+    """Read a ``run.json``; a file that is not a JSON object is a ``ValueError`` naming it."""
+    return RunRecord(read_json_object(path), where=str(path))
 
 
 def file_sha256(path: str | os.PathLike) -> str:

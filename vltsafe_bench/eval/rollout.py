@@ -50,6 +50,7 @@ from vltsafe_bench.eval.records import (
     EPISODES_FILE,
     RUN_FILE,
     EpisodeRecord,
+    RunRecord,
     software_versions,
     write_episodes_csv,
     write_json_atomic,
@@ -331,7 +332,11 @@ class Evaluation:
     """The records of one evaluation and its run record (see :mod:`vltsafe_bench.eval.records`)."""
 
     records: list[EpisodeRecord]
-    run: dict[str, Any]
+    run: RunRecord
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.run, RunRecord):  # a plain mapping is taken as the record it spells
+            self.run = RunRecord(self.run)
 
     def save(self, directory: str | os.PathLike) -> Path:
         """Write ``episodes.csv`` and ``run.json`` into ``directory`` as one unit
@@ -341,7 +346,7 @@ class Evaluation:
 
         def fill(path: Path) -> None:
             write_episodes_csv(path / EPISODES_FILE, self.records)
-            write_json_atomic(path / RUN_FILE, self.run)
+            write_json_atomic(path / RUN_FILE, self.run.as_dict())
 
         return replace_folder(directory, fill)
 
@@ -458,7 +463,7 @@ def evaluate(
     finished = time.time()
     published = (env_config.domain is not None and env_config.n_objects is not None
                  and is_published_prefix(env_config.domain, env_config.n_objects, seeds))
-    run = {
+    run = RunRecord({
         "schema": 1,
         "kind": "evaluation",
         "protocol": protocol,
@@ -473,7 +478,7 @@ def evaluate(
         "started_utc": datetime.fromtimestamp(started, timezone.utc).isoformat(timespec="seconds"),
         "wall_s": round(finished - started, 3),
         "config": dict(config or {}),
-    }
+    })
     return Evaluation(records=[results[s] for s in seeds], run=run)
 
 

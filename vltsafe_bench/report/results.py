@@ -37,6 +37,7 @@ from vltsafe_bench.eval.records import (
     SWAP_SUFFIXES,
     EpisodeRecord,
     read_episodes_csv,
+    RunRecord,
     read_run_record,
 )
 from vltsafe_bench.eval.protocols import DEFAULT_PROTOCOL, check_protocol, run_protocol
@@ -81,7 +82,7 @@ class Evaluated:
     """One stored evaluation: its folder, run record and episode records."""
 
     path: Path
-    run: dict[str, Any]
+    run: RunRecord
     records: tuple[EpisodeRecord, ...]
 
     @property

@@ -11,6 +11,7 @@ returns 1.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import sys
 from pathlib import Path
@@ -169,7 +170,7 @@ def _cmd_evaluate(argv: list[str]) -> int:
     evaluation = evaluate(spec, env, seeds, episodes=args.episodes, workers=args.workers,
                           progress=not args.no_progress, policy_info={"train": train} if train else None,
                           config={"command": "evaluate", "argv": argv}, protocol=args.protocol)
-    evaluation.run["run_id"] = run_id
+    evaluation = dataclasses.replace(evaluation, run=evaluation.run.with_run_id(run_id))
     evaluation.save(folder)
     from vltsafe_bench.eval.metrics import outcome_rates
 
