@@ -200,16 +200,12 @@ from vltsafe_bench.core.contacts import centre_distance_xy, contact_outcome, yaw
 from vltsafe_bench.core.outcomes import FAILURE_CHECKS, ON_VIOLATION, classify, episode_ends, inside_workspace
 from vltsafe_bench.core.placement import sample_placement
 from vltsafe_bench.core.tokens import build_tokens
+from vltsafe_bench.sim.grasp import grasp_bottom_box
 from vltsafe_bench.sim.objects import TRAINING_KINDS, object_kind
 from vltsafe_bench.sim.scene import CAMERAS, MODEL_CACHE, SceneOptions, build_scene
-from vltsafe_bench.sim.simulator import ACTION_SCALE, SUBSTEPS, Simulator
+from vltsafe_bench.sim.simulator import SUBSTEPS, Simulator
 
 DT = 0.002 * SUBSTEPS  # s per env step
-SETTLE_STEPS = 20
-GRASP_GAIN = 0.25  # fraction of the remaining distance the target moves per approach step
-GRASP_MAX_STEPS = 200
-GRASP_ALIGNED = 0.003  # m, x-y error below which the end-effector descends
-GRASP_HOVER = 0.05  # m above the suction point while lining up
 START_RESAMPLES = 10
 _INF_PADDING = np.full(F.MAX_OBJECTS, np.inf, dtype=np.float32)
 SIMULATOR_CACHE = 16  # simulators kept per env, one per multiset of object kinds (see _simulator)
@@ -312,16 +308,6 @@ def _scene_options(values) -> SceneOptions:
     if unknown:
         raise ValueError(f"unknown physics option(s) {unknown}; valid options: {', '.join(valid)}")
     return SceneOptions(**values)
-
-
-def _approach_step(sim: Simulator, descend: bool) -> None:
-    """One control step of the reset's grasp approach: line up above the suction point, then
-    (if ``descend``) go down onto it, moving a fixed fraction of the remaining distance."""
-    goal = sim.suction_position()
-    if not descend or np.abs(goal[:2] - sim.ee_position[:2]).max() > GRASP_ALIGNED:
-        goal = goal + (0.0, 0.0, GRASP_HOVER)
-    sim.move_target(np.clip(GRASP_GAIN * (goal - sim.target) / ACTION_SCALE, -1.0, 1.0))
-    sim.step_physics()
 
 
 class PullFromStackEnv(gym.Env):
@@ -459,20 +445,12 @@ class PullFromStackEnv(gym.Env):
         boxes, objects = sample_placement(self.np_random, halves[:2], halves[2:], lifts[2:],
                                           episode["types"], episode["target"], self.uncrowded)
         sim.reset(boxes, objects)
-        # While the bodies settle, the hand already lines up above the suction point.
-        for _ in range(SETTLE_STEPS):
-            _approach_step(sim, descend=False)
-        episode["settled_top"] = sim.read().box_centre[1].copy()
+        episode["settled_top"] = grasp_bottom_box(sim)
         # Goal box (for the bottom box) and stack region (for the top box), stacked so that one
         # batched target_margin call gives l_x and g_stack.
         goal_low, goal_high = GOAL_REGIONS[episode["target"]]
         stack_low, stack_high = stack_region(episode["settled_top"])
         episode["box_regions"] = (np.stack([goal_low, stack_low]), np.stack([goal_high, stack_high]))
-        for _ in range(GRASP_MAX_STEPS):
-            if sim.gripper_touches_bottom_box():
-                break
-            _approach_step(sim, descend=True)
-        sim.attach()
 
     # --- gymnasium API ---------------------------------------------------------------------
 
