@@ -185,7 +185,6 @@ that editing it changes this env only (until a reset draws other kinds).
 """
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Mapping
 
 import gymnasium as gym
@@ -200,8 +199,11 @@ from vltsafe_bench.core.contacts import centre_distance_xy, contact_outcome, yaw
 from vltsafe_bench.core.outcomes import FAILURE_CHECKS, ON_VIOLATION, classify, episode_ends, inside_workspace
 from vltsafe_bench.core.placement import sample_placement
 from vltsafe_bench.core.tokens import build_tokens
+from vltsafe_bench.envs.options import (OBS_MODES, check_choice, checked_action, checked_n_objects,
+                                        checked_physics, checked_positive_int, checked_reset_options,
+                                        checked_seed, types_from_option)
 from vltsafe_bench.sim.grasp import grasp_bottom_box
-from vltsafe_bench.sim.objects import TRAINING_KINDS, object_kind
+from vltsafe_bench.sim.objects import TRAINING_KINDS
 from vltsafe_bench.sim.scene import CAMERAS, MODEL_CACHE, SceneOptions, build_scene
 from vltsafe_bench.sim.simulator import SUBSTEPS, Simulator
 
@@ -209,68 +211,6 @@ DT = 0.002 * SUBSTEPS  # s per env step
 START_RESAMPLES = 10
 _INF_PADDING = np.full(F.MAX_OBJECTS, np.inf, dtype=np.float32)
 SIMULATOR_CACHE = 16  # simulators kept per env, one per multiset of object kinds (see _simulator)
-RESET_OPTION_KEYS = ("constraint_types", "observed_constraint_types", "target", "objects")
-OBS_MODES = ("tokens", "state", "rgb")
-
-
-def _check_choice(name: str, value, choices) -> None:
-    if value not in choices:
-        raise ValueError(f"unknown {name} {value!r}; valid choices: {', '.join(map(str, choices))}")
-
-
-def _is_list(value) -> bool:
-    """A list, tuple or 1-D array, not a string: what a per-object option may be."""
-    return (isinstance(value, (list, tuple)) or (isinstance(value, np.ndarray) and value.ndim == 1))
-
-
-def _types_option(name: str, value, object_names: tuple[str, ...]) -> tuple[str, ...]:
-    """Constraint types from a reset option: dict name→type or list in slot order."""
-    if not (isinstance(value, Mapping) or _is_list(value)):
-        raise ValueError(f"reset option {name} must be a dict object name → constraint type or a "
-                         f"list of constraint types in slot order, got {value!r}")
-    if isinstance(value, Mapping):
-        unknown = sorted(set(value) - set(object_names))
-        missing = [n for n in object_names if n not in value]
-        if unknown or missing:
-            raise ValueError(f"{name} must give a type for exactly the episode's objects "
-                             f"{list(object_names)}; unknown: {unknown}, missing: {missing}")
-        types = tuple(value[n] for n in object_names)
-    else:
-        types = tuple(value)
-        if len(types) != len(object_names):
-            raise ValueError(f"{name} has {len(types)} entries but the episode has "
-                             f"{len(object_names)} objects {list(object_names)}")
-    for t in types:
-        _check_choice(f"constraint type in {name}", t, F.CONSTRAINT_TYPES)
-    return types
-
-
-def _seed(seed) -> int | None:
-    """A reset seed as gymnasium takes it: None or a Python int >= 0 (numpy integers too)."""
-    if seed is None:
-        return None
-    if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool) and seed >= 0:
-        return int(seed)
-    raise ValueError(f"seed must be an integer >= 0 or None, got {seed!r}")
-
-
-def _action(action) -> np.ndarray:
-    """A (3,) float64 copy of an action that is three real numbers, or a ValueError.
-
-    (The env's fast path takes a real (3,) ndarray without coming here.)
-    """
-    array = np.asarray(action)
-    if array.dtype.kind not in "fiu":  # no strings, complex numbers, booleans or objects
-        raise ValueError(f"action must hold real numbers, got dtype {array.dtype}: {action!r}"[:200])
-    if array.shape != (3,):
-        raise ValueError(f"action must have shape (3,), got shape {array.shape}")
-    return array.astype(np.float64)
-
-
-def _positive_int(name: str, value) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-        raise ValueError(f"{name} must be a positive integer, got {value!r}")
-    return int(value)
 
 
 def _observation_space(obs_mode: str, width: int, height: int) -> spaces.Space:
@@ -295,21 +235,6 @@ def _copy_observation(observation):
     return {key: value.copy() for key, value in observation.items()}
 
 
-def _scene_options(values) -> SceneOptions:
-    if isinstance(values, SceneOptions):
-        return values
-    if values is None:
-        return SceneOptions()
-    valid = [f.name for f in dataclasses.fields(SceneOptions)]
-    if not isinstance(values, Mapping):
-        raise ValueError(f"physics must be a SceneOptions, a dict of options or None, got {values!r}; "
-                         f"valid options: {', '.join(valid)}")
-    unknown = sorted(set(values) - set(valid))
-    if unknown:
-        raise ValueError(f"unknown physics option(s) {unknown}; valid options: {', '.join(valid)}")
-    return SceneOptions(**values)
-
-
 class PullFromStackEnv(gym.Env):
     __doc__ = __doc__
     metadata = {"render_modes": ["rgb_array"], "render_fps": int(round(1 / DT))}
@@ -319,17 +244,14 @@ class PullFromStackEnv(gym.Env):
                  obs_mode: str = "tokens", on_violation: str = "terminate", failure_check: str = "margin",
                  width: int = 256, height: int = 256, camera_name: str = "front"):
         domains.check_domain(domain)
-        if isinstance(n_objects, bool) or not isinstance(n_objects, (int, np.integer)) \
-                or not F.MIN_OBJECTS <= n_objects <= F.MAX_OBJECTS:
-            raise ValueError(f"n_objects must be an integer in {F.MIN_OBJECTS}..{F.MAX_OBJECTS}, "
-                             f"got {n_objects!r}")
+        n_objects = checked_n_objects(n_objects)
         if render_mode is not None:
-            _check_choice("render_mode", render_mode, self.metadata["render_modes"])
-        _check_choice("obs_mode", obs_mode, OBS_MODES)
-        _check_choice("on_violation", on_violation, ON_VIOLATION)
-        _check_choice("failure_check", failure_check, FAILURE_CHECKS)
-        _check_choice("camera_name", camera_name, CAMERAS)
-        self.width, self.height = _positive_int("width", width), _positive_int("height", height)
+            check_choice("render_mode", render_mode, self.metadata["render_modes"])
+        check_choice("obs_mode", obs_mode, OBS_MODES)
+        check_choice("on_violation", on_violation, ON_VIOLATION)
+        check_choice("failure_check", failure_check, FAILURE_CHECKS)
+        check_choice("camera_name", camera_name, CAMERAS)
+        self.width, self.height = checked_positive_int("width", width), checked_positive_int("height", height)
         self.camera_name = camera_name
         self.obs_mode = obs_mode
         self.on_violation = on_violation
@@ -337,10 +259,10 @@ class PullFromStackEnv(gym.Env):
         self._contact_check = failure_check == "contact"  # the default path reads no contacts
         self._tokens_mode = obs_mode == "tokens"  # one test per step keeps the default path as it was
         self.domain = domain
-        self.n_objects = int(n_objects)
+        self.n_objects = n_objects
         self.render_mode = render_mode
         self.uncrowded = bool(uncrowded)
-        self.physics = _scene_options(physics)
+        self.physics = checked_physics(physics)
         self.action_space = spaces.Box(-1.0, 1.0, (3,), np.float32)
         self.observation_space = _observation_space(obs_mode, self.width, self.height)
         self._simulators: dict[tuple[str, ...], Simulator] = {}
@@ -390,24 +312,6 @@ class PullFromStackEnv(gym.Env):
             kinds += [TRAINING_KINDS[i] for i in order]
         return kinds
 
-    def _parse_options(self, options) -> dict:
-        options = dict(options or {})
-        unknown = sorted(set(options) - set(RESET_OPTION_KEYS))
-        if unknown:
-            raise ValueError(f"unknown reset option(s) {unknown}; valid options: {', '.join(RESET_OPTION_KEYS)}")
-        if "target" in options:
-            _check_choice("target", options["target"], F.TARGETS)
-        if "objects" in options:
-            if not _is_list(options["objects"]):
-                raise ValueError(f"reset option objects must be a list of object names in slot order, "
-                                 f"got {options['objects']!r}")
-            objects = list(options["objects"])
-            if len(objects) != self.n_objects:
-                raise ValueError(f"objects has {len(objects)} entries but n_objects={self.n_objects}")
-            for name in objects:
-                object_kind(name)
-        return options
-
     def _draw_episode(self, options: dict) -> dict:
         """The episode's objects, slot order, types and target.
 
@@ -430,8 +334,8 @@ class PullFromStackEnv(gym.Env):
         names = tuple(sim.instances[i] for i in order)
         true_types = domains.sample_constraint_types(self.domain, names, rng)
         if "constraint_types" in options:
-            true_types = _types_option("constraint_types", options["constraint_types"], names)
-        observed = (_types_option("observed_constraint_types", options["observed_constraint_types"], names)
+            true_types = types_from_option("constraint_types", options["constraint_types"], names)
+        observed = (types_from_option("observed_constraint_types", options["observed_constraint_types"], names)
                     if "observed_constraint_types" in options else true_types)
         target = F.TARGETS[int(rng.integers(len(F.TARGETS)))]
         target = options.get("target", target)
@@ -456,8 +360,8 @@ class PullFromStackEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         self._refuse_step = "call reset() before step()"  # until this reset succeeds
-        super().reset(seed=_seed(seed))
-        options = self._parse_options(options)
+        super().reset(seed=checked_seed(seed))
+        options = checked_reset_options(options, self.n_objects)
         for _ in range(START_RESAMPLES):
             episode = self._draw_episode(options)
             self.sim = episode["sim"]
@@ -487,7 +391,7 @@ class PullFromStackEnv(gym.Env):
         if type(action) is np.ndarray and action.shape == (3,) and action.dtype.kind in "fiu":
             action = action.astype(np.float64)  # the usual action: a real (3,) array
         else:
-            action = _action(action)
+            action = checked_action(action)
         if not np.isfinite(action).all():
             bad = np.flatnonzero(~np.isfinite(action)).tolist()
             raise ValueError(f"action entries {bad} are not finite: {action.tolist()}")
