@@ -90,7 +90,7 @@ def test_object_rotations_give_each_slots_yaw():
     env = make("contact")
     env.reset(seed=SEED)
     sim = env.unwrapped.sim
-    np.testing.assert_allclose(yaw_angle(sim.object_rotations()), env.unwrapped._episode["start_yaw"])
+    np.testing.assert_allclose(yaw_angle(sim.object_rotations()), env.unwrapped._episode.start_yaw)
     body = sim._free_bodies[2 + 1]  # slot 1
     address = sim.model.jnt_qposadr[sim.model.body_jntadr[body]] + 3
     sim.data.qpos[address:address + 4] = (np.cos(np.radians(15)), 0.0, 0.0, np.sin(np.radians(15)))  # 30 deg

@@ -109,7 +109,7 @@ def test_info_margins_equal_margins_recomputed_from_readout():
         episode = env.unwrapped._episode
         low, high = GOAL_REGIONS[info["target"]]
         l_x = target_margin(state.box_centre[0], low, high)
-        g_stack = stack_margin(state.box_centre[1], episode["settled_top"])
+        g_stack = stack_margin(state.box_centre[1], episode.settled_top)
         g_objects = object_margins(info["constraint_types"], state.box_centre[0], state.box_half[0],
                                    state.box_velocity[0], state.object_centre,
                                    state.object_half, state.object_velocity)

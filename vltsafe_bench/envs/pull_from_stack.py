@@ -193,12 +193,13 @@ from gymnasium import spaces
 
 from vltsafe_bench import domains
 from vltsafe_bench.core import features as F
-from vltsafe_bench.core.margins import GOAL_REGIONS, constraint_codes, object_margins, stack_region, target_margin
+from vltsafe_bench.core.margins import constraint_codes, object_margins, target_margin
 from vltsafe_bench.core.observations import N_ONE_HOTS, STATE_HIGH, STATE_LOW, state_vector, token_one_hots
 from vltsafe_bench.core.contacts import centre_distance_xy, contact_outcome, yaw_angle, yaw_change
 from vltsafe_bench.core.outcomes import FAILURE_CHECKS, ON_VIOLATION, classify, episode_ends, inside_workspace
 from vltsafe_bench.core.placement import sample_placement
 from vltsafe_bench.core.tokens import build_tokens
+from vltsafe_bench.envs.episode import EpisodeDraw, EpisodeState, slot_order
 from vltsafe_bench.envs.options import (OBS_MODES, check_choice, checked_action, checked_n_objects,
                                         checked_physics, checked_positive_int, checked_reset_options,
                                         checked_seed, types_from_option)
@@ -269,7 +270,7 @@ class PullFromStackEnv(gym.Env):
         # A model to show before the first reset: the training kinds, cycled.
         first_kinds = [TRAINING_KINDS[i % len(TRAINING_KINDS)] for i in range(self.n_objects)]
         self.sim = self._simulator(tuple(sorted(first_kinds)))
-        self._episode = None
+        self._episode: EpisodeState | None = None  # None until the first reset
         self._violation_steps = 0
         self._refuse_step: str | None = "call reset() before step()"  # why step() is refused, or None
 
@@ -312,7 +313,7 @@ class PullFromStackEnv(gym.Env):
             kinds += [TRAINING_KINDS[i] for i in order]
         return kinds
 
-    def _draw_episode(self, options: dict) -> dict:
+    def _draw_episode(self, options: dict) -> EpisodeDraw:
         """The episode's objects, slot order, types and target.
 
         Every random draw is made whether or not an option pins its result, so pinning one
@@ -324,11 +325,7 @@ class PullFromStackEnv(gym.Env):
         slot_kinds = list(options["objects"]) if "objects" in options else default_kinds
         sorted_kinds = tuple(sorted(slot_kinds))
         sim = self._simulator(sorted_kinds)
-        # Slot i shows simulator object order[i]; names come from the sorted instance list.
-        remaining: dict[str, list[int]] = {}
-        for index, kind in enumerate(sorted_kinds):
-            remaining.setdefault(kind, []).append(index)
-        order = np.array([remaining[kind].pop(0) for kind in slot_kinds])
+        order = slot_order(sorted_kinds, slot_kinds)
         if "objects" not in options:
             order = order[permutation]
         names = tuple(sim.instances[i] for i in order)
@@ -339,22 +336,21 @@ class PullFromStackEnv(gym.Env):
                     if "observed_constraint_types" in options else true_types)
         target = F.TARGETS[int(rng.integers(len(F.TARGETS)))]
         target = options.get("target", target)
-        return dict(sim=sim, order=order, names=names, types=true_types, type_codes=constraint_codes(true_types),
-                    observed=observed, target=target)
+        return EpisodeDraw(sim=sim, order=order, names=names, types=true_types,
+                           type_codes=constraint_codes(true_types), observed=observed, target=target)
 
-    def _start(self, episode: dict) -> None:
-        sim: Simulator = episode["sim"]
-        sim.set_object_order(episode["order"])
+    def _start(self, draw: EpisodeDraw) -> EpisodeState:
+        """Place the drawn scene, let it settle and grasp the bottom box: the episode's start."""
+        sim = draw.sim
+        sim.set_object_order(draw.order)
         halves, lifts = sim.resting_boxes()
         boxes, objects = sample_placement(self.np_random, halves[:2], halves[2:], lifts[2:],
-                                          episode["types"], episode["target"], self.uncrowded)
+                                          draw.types, draw.target, self.uncrowded)
         sim.reset(boxes, objects)
-        episode["settled_top"] = grasp_bottom_box(sim)
-        # Goal box (for the bottom box) and stack region (for the top box), stacked so that one
-        # batched target_margin call gives l_x and g_stack.
-        goal_low, goal_high = GOAL_REGIONS[episode["target"]]
-        stack_low, stack_high = stack_region(episode["settled_top"])
-        episode["box_regions"] = (np.stack([goal_low, stack_low]), np.stack([goal_high, stack_high]))
+        settled_top = grasp_bottom_box(sim)
+        # Objects turn from where the episode starts; the margin check reads no rotations.
+        start_yaw = yaw_angle(sim.object_rotations()) if self._contact_check else None
+        return EpisodeState.after_start(draw, settled_top, start_yaw)
 
     # --- gymnasium API ---------------------------------------------------------------------
 
@@ -363,12 +359,9 @@ class PullFromStackEnv(gym.Env):
         super().reset(seed=checked_seed(seed))
         options = checked_reset_options(options, self.n_objects)
         for _ in range(START_RESAMPLES):
-            episode = self._draw_episode(options)
-            self.sim = episode["sim"]
-            self._episode = episode
-            self._start(episode)
-            if self._contact_check:  # objects turn from where the episode starts
-                episode["start_yaw"] = yaw_angle(self.sim.object_rotations())
+            draw = self._draw_episode(options)
+            self.sim = draw.sim
+            self._episode = self._start(draw)
             self._prev_ee = self.sim.ee_position
             self._violation_steps = 0
             observation, info, _ = self._observe(np.zeros(3))
@@ -425,29 +418,29 @@ class PullFromStackEnv(gym.Env):
         state = self.sim.read()
         bottom = state.box_centre[0]
         # = target_margin(bottom, goal) and stack_margin(top, settled), in one call
-        l_x, g_stack = target_margin(state.box_centre, *episode["box_regions"]).tolist()
-        g_objects = object_margins(episode["type_codes"], bottom, state.box_half[0], state.box_velocity[0],
+        l_x, g_stack = target_margin(state.box_centre, *episode.box_regions).tolist()
+        g_objects = object_margins(episode.type_codes, bottom, state.box_half[0], state.box_velocity[0],
                                    state.object_centre, state.object_half, state.object_velocity)
         g_x = min(g_stack, float(g_objects.min()))  # = safety_margin(g_stack, g_objects)
         ee = state.ee_position
         in_workspace = inside_workspace(state.stack_points)
-        outcome, violated = classify(l_x, g_stack, g_objects, episode["names"], in_workspace, True)
+        outcome, violated = classify(l_x, g_stack, g_objects, episode.names, in_workspace, True)
         failed = violated
         if self._contact_check:
             outcome, failed = contact_outcome(
-                l_x, g_stack, episode["type_codes"], self.sim.bottom_box_contacts(),
-                yaw_change(yaw_angle(self.sim.object_rotations()), episode["start_yaw"]),
-                centre_distance_xy(bottom, state.object_centre), episode["names"], in_workspace)
+                l_x, g_stack, episode.type_codes, self.sim.bottom_box_contacts(),
+                yaw_change(yaw_angle(self.sim.object_rotations()), episode.start_yaw),
+                centre_distance_xy(bottom, state.object_centre), episode.names, in_workspace)
         tokens, mask = build_tokens(ee, ee_velocity, state.box_centre, state.box_velocity, state.box_half,
                                     state.object_centre, state.object_velocity, state.object_half,
-                                    episode["observed"], episode["target"])
+                                    episode.observed, episode.target)
         padded = _INF_PADDING.copy()
         padded[: len(g_objects)] = g_objects
         cost = 1.0 if g_x < 0 else 0.0
         info = {
             "l_x": l_x, "g_x": g_x, "g_stack": g_stack, "g_objects": padded,
-            "constraint_types": episode["types"], "observed_constraint_types": episode["observed"],
-            "object_names": episode["names"], "target": episode["target"],
+            "constraint_types": episode.types, "observed_constraint_types": episode.observed,
+            "object_names": episode.names, "target": episode.target,
             "cost": cost, "is_success": outcome == "success",
             "outcome": outcome, "violated": violated,
             "failure_check": self.failure_check, "failed": failed,
