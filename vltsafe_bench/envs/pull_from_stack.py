@@ -1,5 +1,7 @@
 """The VLTSafe pull-from-stack task as a Gymnasium environment.
 
+(Past 350 lines because of this docstring: the env's reference, which is also the class's `__doc__`.)
+
 ## Description
 
 A Franka Panda holds the bottom of two stacked cereal boxes by a suction-like weld at the
