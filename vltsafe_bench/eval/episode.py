@@ -1,4 +1,5 @@
-"""The one episode loop: a policy acting in an env from a seeded reset until the episode ends.
+"""The one episode loop: a policy acting in an env from a seeded reset until the episode ends,
+and its summary as an :class:`~vltsafe_bench.eval.records.EpisodeRecord` (:func:`run_episode`).
 
 Evaluation (:func:`vltsafe_bench.eval.rollout.run_episode`), the demo, the specifier evaluation
 and demonstration recording all roll episodes through :func:`play_episode`, so that they agree
@@ -8,11 +9,18 @@ without a ``TimeLimit``), and the outcome that :func:`episode_outcome` reads fro
 """
 from __future__ import annotations
 
+import math
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from typing import Any, Protocol
 
-__all__ = ["Policy", "Step", "play_episode", "episode_outcome", "max_steps_of", "DEFAULT_MAX_STEPS"]
+import numpy as np
+
+from vltsafe_bench.eval.environments import env_version
+from vltsafe_bench.eval.records import EpisodeRecord, software_versions
+
+__all__ = ["Policy", "Step", "play_episode", "episode_outcome", "run_episode", "max_steps_of",
+           "DEFAULT_MAX_STEPS"]
 
 DEFAULT_MAX_STEPS = 300
 """Steps allowed when the env's spec names no ``max_episode_steps`` (the benchmark's limit)."""
@@ -81,3 +89,49 @@ def episode_outcome(last: Step, where: str = "the env") -> str:
         raise RuntimeError(f"{where} terminated the episode at step {last.index} with outcome 'running'; "
                            "a terminated episode must carry a terminal outcome")
     return "timeout"
+
+
+def _as_float(value: Any) -> float:
+    return float(np.asarray(value, dtype=np.float64))
+
+
+def run_episode(env, policy: Policy, seed: int, max_steps: int | None = None,
+                versions: Mapping[str, str] | None = None, env_id: str | None = None) -> EpisodeRecord:
+    """Roll one episode from ``env.reset(seed=seed)`` and summarise it.
+
+    The episode is :func:`~vltsafe_bench.eval.episode.play_episode`'s: ``max_steps`` guards envs
+    made without a ``TimeLimit`` (reaching it counts as a timeout) and defaults to the env spec's
+    ``max_episode_steps`` (300 in the benchmark).
+    """
+    versions = dict(versions or software_versions())
+    env_id = env_id or getattr(getattr(env, "spec", None), "id", "unknown")
+
+    steps = play_episode(env, policy, seed, max_steps=max_steps)
+    last = next(steps)
+    info = last.info
+    min_g = _as_float(info["g_x"])
+    violation_step: int | None = 0 if info.get("violated") else None
+    violation_cause = str(info.get("violated") or "")
+    target = str(info.get("target", ""))
+    constraint_types = ";".join(map(str, info.get("constraint_types", ())))
+    object_names = ";".join(map(str, info.get("object_names", ())))
+    total_reward = 0.0
+    total_cost = 0.0
+    for last in steps:
+        info = last.info
+        total_reward += last.reward
+        total_cost += float(info.get("cost", 0.0))
+        g = _as_float(info["g_x"])
+        min_g = g if math.isnan(g) else min(min_g, g)
+        if violation_step is None and info.get("violated"):
+            violation_step, violation_cause = last.index, str(info["violated"])
+    outcome = episode_outcome(last, where=f"env {env_id} (seed {seed})")
+    return EpisodeRecord(
+        seed=int(seed), outcome=outcome, length=last.index, violation_step=violation_step,
+        violation_cause=violation_cause, min_g_x=min_g, final_l_x=_as_float(info["l_x"]),
+        episode_return=total_reward, cost=total_cost, target=target,
+        constraint_types=constraint_types, object_names=object_names, env_id=env_id,
+        env_version=env_version(env_id), package_version=versions["package"],
+        mujoco_version=versions["mujoco"], torch_version=versions["torch"],
+        gymnasium_version=versions["gymnasium"],
+    )

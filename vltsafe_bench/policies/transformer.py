@@ -1,4 +1,5 @@
 """Object-centric transformer for the VLTSafe observation, with an SB3 adapter at the end.
+(Over 350 lines on purpose: the model reads top to bottom as one model file, its docstring included.)
 
 One token per body: row EE_ROW is the end-effector, BOTTOM_ROW/TOP_ROW the two boxes, rows from
 FIRST_OBJECT_ROW on the clutter objects, padded (``token_mask`` 0.0). The architecture follows the
