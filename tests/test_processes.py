@@ -92,10 +92,10 @@ class GuardCalled(BaseException):  # BaseException: no initializer's "except Exc
 
 
 @pytest.mark.parametrize("module, args", [
-    ("vltsafe_bench.eval.rollout", (b"not a pickle", [])),
+    ("vltsafe_bench.eval.pool", (b"not a pickle", [])),
     ("vltsafe_bench.eval.periodic", ("NoSuchEnv-v0", [])),
     ("vltsafe_bench.demonstrations", ("scripted", (), "NoSuchEnv-v0", [])),
-    ("vltsafe_bench.runs.sweep", ()),
+    ("vltsafe_bench.runs.local", ()),
 ])
 def test_every_pool_initializer_starts_with_the_guard(module, args, monkeypatch):
     import importlib

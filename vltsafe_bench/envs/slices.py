@@ -3,7 +3,7 @@ process (:class:`EnvSlice`), and the pure helpers that split the envs into slice
 slice's results, pack them for the pipe and join the slices' batches again.
 
 Together they return what gymnasium's ``SyncVectorEnv`` returns for the same envs
-(``tests/test_vector.py`` compares them). This module starts no processes.
+(``tests/envs/test_vector.py`` compares them). This module starts no processes.
 """
 from __future__ import annotations
 

@@ -27,7 +27,7 @@ ping-pong of 2.5 ms pure-Python jobs, two processes ran 1.1-1.5x one when the wa
 Semantics are those of one :class:`gymnasium.vector.SyncVectorEnv` over all the envs: the same
 observations, rewards, terminations, infos (``"_key"`` masks included) and autoreset mode
 (``NEXT_STEP`` or ``SAME_STEP``; ``DISABLED`` needs partial resets, which this class does not
-offer); ``reset(seed=s)`` seeds env ``i`` with ``s + i``. ``tests/test_vector.py`` checks this
+offer); ``reset(seed=s)`` seeds env ``i`` with ``s + i``. ``tests/envs/test_vector.py`` checks this
 against a ``SyncVectorEnv`` of the same envs.
 
     envs = SlicedVectorEnv([lambda: gym.make("VLTSafe/RandomConst-N6-v0")] * 16, n_processes=2)

@@ -16,7 +16,7 @@ The rule is :func:`vltsafe_bench.cells.seed_rule` (a cell's seeds are :meth:`Cel
 An evaluation with fewer episodes uses a *prefix* of the cell's list (the first ``k`` seeds, in
 order); the leaderboard accepts only such prefixes.
 
-The bank is committed as ``vltsafe_bench/data/eval_seeds.json``; ``tests/test_eval_seeds.py``
+The bank is committed as ``vltsafe_bench/data/eval_seeds.json``; ``tests/eval/test_eval_seeds.py``
 checks that it equals :func:`seed_bank` (regenerate with ``python -m vltsafe_bench.eval.seeds``).
 """
 from __future__ import annotations

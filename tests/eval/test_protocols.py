@@ -12,7 +12,7 @@ from vltsafe_bench.report.tables import render_table1, table1_rows
 from vltsafe_bench.runs.commands import main
 
 FAKE = fake_cell_id("RandomConst", 6)
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def _evaluate_cli(results, *extra):

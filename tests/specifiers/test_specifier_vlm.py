@@ -475,8 +475,7 @@ def test_model_text_is_printed_escaped(server, tmp_path, monkeypatch, capsys):
 
 
 def test_fallback_answers_are_counted_and_labelled_in_an_evaluation(server):
-    from test_specifier_evaluation import SCENES, FakeEnv
-
+    from tests.specifiers.test_specifier_evaluation import SCENES, FakeEnv
     from vltsafe_bench.specifiers import evaluate_specifier
     from vltsafe_bench.specifiers.result import FALLBACK_SOURCE
 

@@ -64,7 +64,7 @@ def test_toml_and_json_files_expand_alike(tmp_path):
 def test_shipped_sweep_files_are_valid():
     from pathlib import Path
 
-    files = sorted(Path(__file__).resolve().parents[1].joinpath("sweeps").glob("*.toml"))
+    files = sorted(Path(__file__).resolve().parents[2].joinpath("sweeps").glob("*.toml"))
     assert files, "sweeps/ holds example sweep files"
     for path in files:
         assert load_sweep(path).runs
@@ -202,7 +202,7 @@ def test_ci_tiny_sweep_on_ray_with_the_real_env(tmp_path, ray_instance):
 
     from vltsafe_bench.eval.policies import PolicySpec
 
-    sweep = load_sweep(Path(__file__).resolve().parents[1] / "sweeps" / "ci-tiny.toml")
+    sweep = load_sweep(Path(__file__).resolve().parents[2] / "sweeps" / "ci-tiny.toml")
     statuses = run_sweep(sweep, backend="ray", progress=False, results=str(tmp_path / "results"),
                          checkpoints=str(tmp_path / "ckpt"))
     assert [s["status"] for s in statuses] == ["done"], [s["error"] for s in statuses]

@@ -231,7 +231,7 @@ def test_a_baseline_file_runs_the_package_presets(method, monkeypatch, capsys):
     import sys
     from pathlib import Path
 
-    path = str(Path(__file__).resolve().parents[1] / "baselines" / f"{method}.py")
+    path = str(Path(__file__).resolve().parents[2] / "baselines" / f"{method}.py")
     assert runpy.run_path(path)["PRESETS"] == load_presets(method)  # not as __main__: only its imports
     monkeypatch.setattr(sys, "argv", [path, "--list"])
     with pytest.raises(SystemExit) as stopped:

@@ -13,7 +13,7 @@ BOX_HALF = np.array([0.105, 0.07, 0.03])
 TOP_HALF = np.array([0.082, 0.067, 0.03])
 MUG = np.array([0.054, 0.054, 0.07])  # the red mug: tall and narrow
 WIDE = np.array([0.08, 0.08, 0.05])  # the blue mug
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 
 
 def obj(x, y, half, kind):

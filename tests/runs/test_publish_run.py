@@ -4,7 +4,7 @@ from pathlib import Path
 
 import pytest
 
-_spec = importlib.util.spec_from_file_location("publish_run", Path(__file__).parents[1] / "scripts" / "publish_run.py")
+_spec = importlib.util.spec_from_file_location("publish_run", Path(__file__).parents[2] / "scripts" / "publish_run.py")
 publish_run = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(publish_run)
 

@@ -37,7 +37,7 @@ def test_any_other_checkpoint_is_loaded_with_one_warning(tmp_path, capsys):
 def test_the_committed_checkpoints_match_their_manifest():
     from pathlib import Path
 
-    root = Path(__file__).parents[1] / "results" / "checkpoints"
+    root = Path(__file__).parents[2] / "results" / "checkpoints"
     listed = (root / SHIPPED_MANIFEST).read_text().splitlines()
     assert len(listed) == len(list(root.glob("*/best.zip"))) > 0
     for line in listed:

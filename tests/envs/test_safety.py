@@ -13,7 +13,7 @@ import vltsafe_bench  # noqa: F401 - registers the ids
 from vltsafe_bench.envs.safety import CostPenaltyWrapper, SafetyGymnasiumWrapper, make_safety_env, violations
 from vltsafe_bench.scripted import ScriptedPullController
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 LIFT = np.array([0.0, 0.0, 1.0], np.float32)  # lifts the stack: the top box rises, a stack_fail
 
 
