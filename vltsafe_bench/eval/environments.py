@@ -5,7 +5,6 @@ the env class's defaults) and the kwargs given: the id itself is never parsed.
 """
 from __future__ import annotations
 
-import contextlib
 import importlib
 import re
 from collections.abc import Mapping
@@ -39,7 +38,6 @@ class EnvConfig:
     def make(self, **extra: Any):
         import gymnasium as gym
 
-        _import_registrations()
         return gym.make(self.id, **{**dict(self.kwargs), **extra})
 
     def describe(self) -> dict[str, Any]:
@@ -47,17 +45,9 @@ class EnvConfig:
                 "n_objects": self.n_objects, "cell": self.cell, "version": env_version(self.id)}
 
 
-def _import_registrations() -> None:
-    # ``import vltsafe_bench`` registers the benchmark ids (once the envs package exists).
-    importlib.import_module("vltsafe_bench")
-    with contextlib.suppress(ImportError):
-        importlib.import_module("vltsafe_bench.envs")
-
-
 def _registered_kwargs(env_id: str) -> dict[str, Any]:
     import gymnasium as gym
 
-    _import_registrations()
     module, _, name = env_id.rpartition(":")
     if module:
         importlib.import_module(module)
