@@ -6,7 +6,6 @@ the env class's defaults) and the kwargs given: the id itself is never parsed.
 from __future__ import annotations
 
 import importlib
-import re
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -79,15 +78,20 @@ def _entry_point_defaults(env_id: str) -> dict[str, Any]:
 def env_version(env_id: str) -> str:
     """The env version a record is tied to.
 
-    For the benchmark's ids this is ``vltsafe_bench.envs.ENV_VERSION`` (the version of the
+    For the benchmark's ids this is :data:`vltsafe_bench.cells.ENV_VERSION` (the version of the
     dynamics and margins, bumped with any change that can move a number); for any other id, the
-    id's own ``-vN`` suffix.
+    version gymnasium registered it with (``"unversioned"`` if none).
     """
+    from gymnasium.envs.registration import parse_env_id
+
     name = env_id.rpartition(":")[2]
     if name.startswith("VLTSafe/"):
         return ENV_VERSION
-    match = re.search(r"-v(\d+)$", name)
-    return f"v{match.group(1)}" if match else "unversioned"
+    try:
+        version = parse_env_id(name)[2]
+    except Exception:  # noqa: BLE001 - gymnasium's error for an id it cannot read
+        return "unversioned"
+    return "unversioned" if version is None else f"v{version}"
 
 
 def resolve_env(env: str | Mapping[str, Any] | EnvConfig) -> EnvConfig:

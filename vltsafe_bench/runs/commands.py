@@ -80,7 +80,11 @@ def _env_choice(args) -> str:
         return Cell(args.domain, args.n_objects).env_id
     name = args.env.rpartition(":")[2]
     if ":" not in args.env and name not in gym.registry:
-        same = [i for i in gym.registry if i.startswith("VLTSafe/") and i.rsplit("-v", 1)[0] == name.rsplit("-v", 1)[0]]
+        from gymnasium.envs.registration import find_highest_version, get_env_id, parse_env_id
+
+        namespace, base, _ = parse_env_id(name)  # gymnasium's reading of an id, for the hint only
+        highest = find_highest_version(namespace, base)
+        same = [] if highest is None else [get_env_id(namespace, base, highest)]
         hint = (f"registered version: {', '.join(same)} (env version {ENV_VERSION})" if same
                 else f"registered ids look like {Cell('RandomConst', 6).env_id}")
         raise ValueError(f"env id {args.env!r} is not registered; {hint}")
