@@ -1,6 +1,7 @@
 """`vltsafe-bench train`: presets, errors, checkpoints and --resume (on the fast toy env)."""
 import dataclasses
 import json
+from pathlib import Path
 
 import gymnasium as gym
 import pytest
@@ -239,3 +240,23 @@ def test_a_baseline_file_runs_the_package_presets(method, monkeypatch, capsys):
     assert stopped.value.code == 0
     listed = capsys.readouterr().out
     assert all(f"{name}: {config}" in listed for name, config in load_presets(method).items())
+
+
+@pytest.mark.parametrize("with_best", [True, False])
+def test_a_sweep_evaluates_the_runs_best_checkpoint(tmp_path, monkeypatch, with_best):
+    """train_run (the sweep's trainer) hands over best.zip, the checkpoint rule of the benchmark,
+    and the final model.zip only for a run that made no periodic check."""
+    from vltsafe_bench.training import run as training_run
+
+    def fake_train(config, out_dir, **_kwargs):
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "model.zip").write_bytes(b"final")
+        if with_best:
+            (out / "best.zip").write_bytes(b"best")
+        return out / "model.zip"
+
+    monkeypatch.setattr(training_run, "train", fake_train)
+    path, config = training_run.train_run("vltsafe", "AllFragileConst", 6, 0, "smoke", str(tmp_path / "run"))
+    assert Path(path).name == ("best.zip" if with_best else "model.zip")
+    assert config["method"] == "vltsafe" and config["preset"] == "smoke" and config["domain"] == "AllFragileConst"

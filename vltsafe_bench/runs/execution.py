@@ -14,8 +14,8 @@ interrupted run never overwrites a good result (``--force`` re-runs, replacing o
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import csv
+import dataclasses
 import io
 import json
 import time

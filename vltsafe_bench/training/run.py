@@ -237,7 +237,10 @@ def demonstration_buffer(demos, env: gym.Env, device="cpu"):
 
 def train_run(method: str, domain: str, n_objects: int, seed: int, preset: str, out_dir: str,
               resume: bool = True) -> tuple[str, dict[str, Any]]:
-    """Entry for ``vltsafe_bench.runs.sweep``: (checkpoint path, resolved config)."""
+    """Entry for ``vltsafe_bench.runs.sweep``: (checkpoint path, resolved config). The checkpoint
+    is the run's ``best.zip`` (the benchmark's rule for the policy a run stands for: the best
+    periodic check), or ``model.zip`` for a run that made no check."""
     config = get_preset(method, preset, domain=domain, n_objects=n_objects, seed=seed)
-    path = train(config, out_dir, resume=resume, method=method, preset_name=preset, progress_bar=False)
-    return str(path), {"method": method, "preset": preset, **dataclasses.asdict(config)}
+    final = train(config, out_dir, resume=resume, method=method, preset_name=preset, progress_bar=False)
+    best = final.parent / "best.zip"
+    return str(best if best.is_file() else final), {"method": method, "preset": preset, **dataclasses.asdict(config)}
