@@ -9,8 +9,6 @@ from __future__ import annotations
 import importlib
 import sys
 
-from vltsafe_bench.arguments import Renamed  # noqa: F401  (re-exported: the commands' option type)
-
 # name -> (module, one-line help). Kept in one table so ``--help`` lists every command.
 COMMANDS: dict[str, tuple[str, str]] = {
     "demo": ("vltsafe_bench.demo", "run the scripted controller on seeded episodes and save a picture"),

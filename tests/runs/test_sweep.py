@@ -8,10 +8,10 @@ from tests.fakes import ConstantPolicy, fake_cell_id
 from vltsafe_bench.eval.records import read_episodes_csv, read_run_record
 from vltsafe_bench.eval.rollout import evaluate
 from vltsafe_bench.report.results import evaluation_dir, load_evaluations
+from vltsafe_bench.runs.execution import _PartialWriter
 from vltsafe_bench.runs.sweep import (
     PARTIAL_FILE,
     SweepError,
-    _PartialWriter,
     expand,
     load_sweep,
     recipe_label,

@@ -67,6 +67,13 @@ class Rate:
     low: float
     high: float
 
+    @classmethod
+    def of(cls, k: int, n: int) -> "Rate":
+        """``k`` of ``n`` with its Wilson interval (percent NaN for ``n = 0``)."""
+        low, high = wilson_interval(k, n)
+        return cls(k=int(k), n=int(n), percent=100.0 * k / n if n else float("nan"),
+                   low=100.0 * low, high=100.0 * high)
+
     def format(self, digits: int = 1) -> str:
         """``"82.0 [76.1, 86.7]"``; ``"—"`` for an empty cell."""
         if self.n == 0:
@@ -112,13 +119,7 @@ def outcome_rates(records: Iterable[EpisodeRecord] | Iterable[str]) -> dict[str,
     """Every metric of :data:`METRICS` as a :class:`Rate` (percent with its Wilson interval)."""
     counts = outcome_counts(records)
     n = sum(counts.values())
-    rates = {}
-    for metric, outcome in METRIC_OUTCOME.items():
-        k = counts[outcome]
-        low, high = wilson_interval(k, n)
-        rates[metric] = Rate(k=k, n=n, percent=100.0 * k / n if n else float("nan"),
-                             low=100.0 * low, high=100.0 * high)
-    return rates
+    return {metric: Rate.of(counts[outcome], n) for metric, outcome in METRIC_OUTCOME.items()}
 
 
 def iqm(scores: np.ndarray | Sequence[float]) -> float:

@@ -37,6 +37,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from vltsafe_bench.eval.protocols import run_protocol
 from vltsafe_bench.files import (  # re-exported: evaluation code writes its files through this module
     SWAP_SUFFIXES,
     replace_folder,
@@ -245,11 +246,6 @@ class RunRecord(Mapping):
     def __repr__(self) -> str:
         return f"RunRecord({self._data!r})"
 
-    def __eq__(self, other: object) -> bool:
-        return isinstance(other, Mapping) and dict(self._data) == dict(other)
-
-    __hash__ = None  # type: ignore[assignment]  (a mapping of mappings)
-
     @property
     def policy(self) -> Mapping[str, Any]:
         return self._data.get("policy", {})
@@ -264,7 +260,7 @@ class RunRecord(Mapping):
 
     @property
     def protocol(self) -> str:
-        return str(self._data.get("protocol", "benchmark"))
+        return run_protocol(self._data)
 
     @property
     def run_id(self) -> str | None:

@@ -14,7 +14,7 @@ import numpy as np
 import pandas as pd
 
 from vltsafe_bench.cells import Cell
-from vltsafe_bench.eval.metrics import METRIC_OUTCOME, METRICS, stratified_bootstrap_ci, wilson_interval
+from vltsafe_bench.eval.metrics import METRIC_OUTCOME, METRICS, Rate, stratified_bootstrap_ci
 from vltsafe_bench.eval.records import EPISODE_OUTCOMES
 from vltsafe_bench.report.results import Evaluated, method_label, policy_key
 
@@ -47,11 +47,6 @@ def evaluations_frame(evaluations: Sequence[Evaluated]) -> pd.DataFrame:
     return frame.astype({column: int for column in ("n_objects", "episodes", *EPISODE_OUTCOMES)})
 
 
-def _rate(k: int, n: int) -> dict[str, float]:
-    low, high = wilson_interval(k, n)
-    return {"percent": 100.0 * k / n if n else float("nan"), "low": 100.0 * low, "high": 100.0 * high}
-
-
 def pooled_rates(frame: pd.DataFrame, by: list[str]) -> pd.DataFrame:
     """Episodes pooled within each group of ``by``: per metric ``k``, ``n``, ``percent`` and its
     Wilson 95 % ``low`` / ``high``, and ``runs`` (distinct run ids). One row per group and metric."""
@@ -67,7 +62,9 @@ def pooled_rates(frame: pd.DataFrame, by: list[str]) -> pd.DataFrame:
         n = int(total["episodes"])
         for metric in METRICS:
             k = int(total[METRIC_OUTCOME[metric]])
-            rows.append({**dict(zip(by, key)), "metric": metric, "k": k, "n": n, **_rate(k, n),
+            rate = Rate.of(k, n)
+            rows.append({**dict(zip(by, key)), "metric": metric, "k": k, "n": n, "percent": rate.percent,
+                         "low": rate.low, "high": rate.high,
                          "runs": int(runs[key if len(key) > 1 else key[0]])})
     return pd.DataFrame(rows, columns=columns)
 

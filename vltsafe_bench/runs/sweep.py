@@ -16,7 +16,6 @@ from vltsafe_bench.eval.policies import resolve_callable
 from vltsafe_bench.runs.execution import (
     PARTIAL_FILE,
     TRAIN_FILE,
-    _PartialWriter,
     default_train,
     describe_runs,
     execute_run,
@@ -36,7 +35,7 @@ from vltsafe_bench.runs.sweep_file import (
 
 __all__ = ["SweepError", "TrainRequest", "Run", "SweepFile", "load_sweep", "expand", "run_sweep", "preflight",
            "execute_run", "default_train", "checkpoint_run_id", "describe_runs", "recipe_label", "PARTIAL_FILE",
-           "TRAIN_FILE", "_PartialWriter"]
+           "TRAIN_FILE"]
 
 
 def preflight(runs: Sequence[Run], train_fn: Callable | str | None) -> None:
