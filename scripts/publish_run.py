@@ -3,8 +3,9 @@
     python scripts/publish_run.py runs/vltsafe-cpu-s0 --method vltsafe --cells RandomConst:6,8,10,12
     python scripts/publish_run.py runs/vltsafe-afc-s0 --method vltsafe --cells AllFragileConst:2,4,6,8,10,12,14
 
-Copies ``best.zip``, ``train.json``, ``config.json``, ``evaluations.json`` and the
-demonstrations' ``dataset.json`` (never the replay buffer or the demonstration arrays) into
+Copies ``best.zip``, ``train.json``, ``config.json``, ``evaluations.json``, ``relabelling.json``
+(if the run had relabelling rounds) and the demonstrations' ``dataset.json`` (never the replay
+buffer or the demonstration arrays) into
 ``<results>/checkpoints/<run_id>/``, with ``run_id = <method>-<domain>-N<n>-s<seed>-<preset>``,
 then evaluates that ``best.zip`` on the published seeds of each cell into
 ``<results>/raw/<run_id>/<cell>/``. Cells already evaluated are skipped, so a rerun resumes; a
@@ -48,6 +49,9 @@ def publish(run_dir: Path, method: str, results: Path) -> tuple[str, Path]:
         raise ValueError(f"{target} already holds another best.zip; remove it first if it is to be replaced")
     for name in SMALL_FILES:
         write_bytes_atomic(target / name, (run_dir / name).read_bytes())
+    relabelling = run_dir / "relabelling.json"  # runs with relabelling rounds only
+    if relabelling.is_file():
+        write_bytes_atomic(target / relabelling.name, relabelling.read_bytes())
     dataset = run_dir / "demonstrations" / "dataset.json"
     if dataset.is_file():
         write_bytes_atomic(target / "demonstrations.json", dataset.read_bytes())

@@ -278,26 +278,60 @@ class ReachAvoidDDPG(DDPG):
             self.logger.record(f"train/{key}", float(reduce([s[key] for s in actor_stats if key in s])))
 
     def pretrain(self, actor_steps: int, critic_steps: int, batch_size: int) -> dict[str, float]:
-        """Pre-train on the demonstrations alone: behaviour cloning of the actor, then the critic
-        with the reach-avoid backup under that actor (its value of the demonstrated behaviour).
+        """Pre-train on the demonstrations alone: :meth:`pretrain_actor`, then :meth:`pretrain_critic`."""
+        return {**self.pretrain_actor(actor_steps, batch_size), **self.pretrain_critic(critic_steps, batch_size)}
 
-        Target networks are synchronised with the online ones before and after the critic phase.
-        Returns the last losses; logs them under ``pretrain/``.
-        """
+    def pretrain_actor(self, steps: int, batch_size: int) -> dict[str, float]:
+        """Behaviour cloning of the demonstrations; the actor's target network then copies it.
+        Returns the last step's losses; logs them under ``pretrain/``."""
         if self.demo_buffer is None:
-            raise ValueError("pretrain needs demonstrations: call set_demonstrations first")
+            raise ValueError("pretraining needs demonstrations: call set_demonstrations first")
         self.policy.set_training_mode(True)
         last: dict[str, float] = {}
-        for _ in range(actor_steps):
+        for _ in range(steps):
             last.update(self._actor_step(self.demo_buffer.sample(batch_size), q_weight=0.0))
         self.actor_target.load_state_dict(self.actor.state_dict())
-        for _ in range(critic_steps):
-            last["critic_loss"], last["target_mean"] = self._critic_step(self.demo_buffer.sample(batch_size))
+        self._log_pretraining(last)
+        return last
+
+    def clone_step(self, batch_size: int, demo_share: float) -> float:
+        """One cloning step (no Q term) on ``demo_share`` of a batch from the demonstrations and the
+        rest from the replay buffer's labelled rows; the actor's target follows. Returns the loss."""
+        if self.demo_buffer is None:
+            raise ValueError("cloning needs demonstrations: call set_demonstrations first")
+        n_demo = min(batch_size, int(round(demo_share * batch_size)))
+        if self.replay_buffer.size() == 0:
+            n_demo = batch_size
+        data = self.demo_buffer.sample(n_demo)
+        if n_demo < batch_size:
+            data = concatenate_samples(self.replay_buffer.sample(batch_size - n_demo), data)
+        self.policy.set_training_mode(True)
+        stats = self._actor_step(data, q_weight=0.0)
+        self._update_targets(critic=False)
+        return stats.get("bc_loss", float("nan"))  # nan: no row of the batch carried a label
+
+    def pretrain_critic(self, steps: int, batch_size: int) -> dict[str, float]:
+        """The critic with the reach-avoid backup under the (cloned) actor: its value of the
+        demonstrated behaviour, and of the actor's own once the replay buffer holds transitions
+        (batches then mix them as training does, ``demo_share`` from the demonstrations).
+        Target networks are synchronised with the online ones before and after.
+        Returns the last step's losses; logs them under ``pretrain/``."""
+        if self.demo_buffer is None:
+            raise ValueError("pretraining needs demonstrations: call set_demonstrations first")
+        self.policy.set_training_mode(True)
+        self.actor_target.load_state_dict(self.actor.state_dict())
+        last: dict[str, float] = {}
+        for _ in range(steps):
+            data = self._sample(batch_size)[0] if self.replay_buffer.size() else self.demo_buffer.sample(batch_size)
+            last["critic_loss"], last["target_mean"] = self._critic_step(data)
             self._update_targets(actor=False)
         self.critic_target.load_state_dict(self.critic.state_dict())
-        for key, value in last.items():
-            self.logger.record(f"pretrain/{key}", value)
+        self._log_pretraining(last)
         return last
+
+    def _log_pretraining(self, values: dict[str, float]) -> None:
+        for key, value in values.items():
+            self.logger.record(f"pretrain/{key}", value)
 
 
 def concatenate_samples(first: ReachAvoidReplayBufferSamples,

@@ -20,13 +20,18 @@ if TYPE_CHECKING:
     from vltsafe_bench.algos import ReachAvoidDDPG
     from vltsafe_bench.training.config import TrainConfig
 
-__all__ = ["METRIC_NAMES", "SATURATED_SHARE", "actor_snapshot", "saturation_report", "saturation_warning", "RunClock",
+__all__ = ["METRIC_NAMES", "RELABELLING_FILE",
+           "SATURATED_SHARE", "actor_snapshot", "saturation_report", "saturation_warning", "RunClock",
            "OutcomeEvalCallback", "DemonstrationCallback", "CheckpointCallback", "StopAtCallback", "ThreadsCallback",
            "ProgressBarCallback", "progress_line"]
 
 METRIC_NAMES = {"success": "safe_succ", "stack_fail": "stack_fail", "object_fail": "obj_fail"}
 """TensorBoard names of the paper's metrics (SafeSucc, StackFail, ObjFail); other outcomes keep theirs."""
 
+
+RELABELLING_FILE = "relabelling.json"
+"""The relabelling rounds of a run, one entry per round (``training.dagger.RoundResult`` and the
+run's wall time at its end)."""
 
 SATURATED_SHARE = 0.9
 """An actor with at least this share of its action entries at ±1 is reported as saturated."""
@@ -129,32 +134,96 @@ class OutcomeEvalCallback(BaseCallback):
 
 
 class DemonstrationCallback(BaseCallback):
-    """Before the first env step of a fresh run: behaviour cloning and critic pre-training on
-    the demonstrations (:meth:`ReachAvoidDDPG.pretrain`), then a checkpoint, so that a resume
-    never repeats them."""
+    """Before the first env step of a fresh run, the pre-training stages: behaviour cloning of the
+    demonstrations, the relabelling rounds (:mod:`vltsafe_bench.training.dagger`) and the critic's
+    pre-training. A checkpoint follows the cloning, every round and the critic, and records the
+    stages done in its ``state.json``, so that a resume goes on where they stopped and never
+    repeats one. Each round's result is appended to ``<out>/relabelling.json``.
 
-    def __init__(self, config: TrainConfig, checkpoint_dir: Path, clock: RunClock):
+    :param state: the ``state.json`` of the checkpoint the run resumes from (``{}`` for a fresh
+        run). A checkpoint without a ``pretraining`` record was written after all pre-training.
+    :param expert: the relabelling rounds' demonstrator (``None``: ``config.demo_method`` with
+        ``config.demo_options``).
+    """
+
+    def __init__(self, config: TrainConfig, checkpoint_dir: Path, clock: RunClock, state: dict | None = None,
+                 expert=None):
         super().__init__()
-        self.config, self.checkpoint_dir, self.clock = config, checkpoint_dir, clock
+        self.config, self.checkpoint_dir, self.clock, self.expert = config, checkpoint_dir, clock, expert
+        state = state or {}
+        self.progress: dict[str, Any] = dict(state.get("pretraining", {"done": bool(state)}))
+
+    def _save(self, model) -> None:
+        save_checkpoint(model, self.checkpoint_dir, self.clock.seconds(), pretraining=dict(self.progress))
 
     def _on_training_start(self) -> None:
-        if self.num_timesteps > 0:
+        if self.num_timesteps > 0 or self.progress.get("done"):
             return
         config, model = self.config, cast("ReachAvoidDDPG", self.model)
         rate = config.pretrain_learning_rate or config.learning_rate
         for optimizer in (model.actor.optimizer, model.critic.optimizer):
             for group in optimizer.param_groups:
                 group["lr"] = rate  # train() sets the schedule's rate again on its first call
+        batch = config.pretrain_batch_size or config.batch_size
+        if not self.progress.get("cloned"):
+            start = time.perf_counter()
+            losses = model.pretrain_actor(config.bc_pretrain_steps, batch)
+            print(f"cloned the demonstrations: {config.bc_pretrain_steps} steps in {time.perf_counter() - start:.0f} s "
+                  f"({_losses(losses)})", file=sys.stderr, flush=True)
+            self.progress.update(cloned=True, dagger_rounds=0)
+            if config.dagger_rounds:
+                self._save(model)
+        if self.progress.get("dagger_rounds", 0) < config.dagger_rounds:
+            self._relabel(model)
         start = time.perf_counter()
-        losses = model.pretrain(config.bc_pretrain_steps, config.critic_pretrain_steps,
-                                config.pretrain_batch_size or config.batch_size)
-        print(f"pre-trained on the demonstrations: {config.bc_pretrain_steps} cloning and "
-              f"{config.critic_pretrain_steps} critic steps in {time.perf_counter() - start:.0f} s "
-              f"({', '.join(f'{k} {v:.4g}' for k, v in sorted(losses.items()))})", file=sys.stderr, flush=True)
-        save_checkpoint(model, self.checkpoint_dir, self.clock.seconds())
+        losses = model.pretrain_critic(config.critic_pretrain_steps, batch)
+        print(f"pre-trained the critic: {config.critic_pretrain_steps} steps in {time.perf_counter() - start:.0f} s "
+              f"({_losses(losses)})", file=sys.stderr, flush=True)
+        self.progress["done"] = True
+        self._save(model)
+
+    def _relabel(self, model) -> None:
+        import dataclasses
+
+        import gymnasium as gym
+        import numpy as np
+
+        from vltsafe_bench.demonstrations import make_demonstrator
+        from vltsafe_bench.training.dagger import dagger_round, dagger_seeds
+
+        config = self.config
+        record_path = self.checkpoint_dir.parent / RELABELLING_FILE
+        done = self.progress["dagger_rounds"]
+        history = json.loads(record_path.read_text())[:done] if record_path.is_file() else []
+        expert = self.expert or make_demonstrator(config.demo_method, config.demo_options)
+        seeds = dagger_seeds(config.seed, config.dagger_rounds, config.dagger_episodes)
+        env = gym.make(config.resolved_env_id())
+        try:
+            for index in range(self.progress["dagger_rounds"], config.dagger_rounds):
+                start = time.perf_counter()
+                result = dagger_round(model, env, expert, index, seeds[index], config.dagger_cloning_steps,
+                                      config.pretrain_batch_size or config.batch_size, config.dagger_demo_share,
+                                      config.dagger_noise, np.random.default_rng([config.seed, index]))
+                print(f"relabelling round {index + 1}/{config.dagger_rounds}: SafeSucc "
+                      f"{100 * result.success_rate:.1f}% of {result.episodes} rollouts, {result.states} labelled "
+                      f"states, cloning loss {result.cloning_loss:.4g}, {time.perf_counter() - start:.0f} s",
+                      file=sys.stderr, flush=True)
+                model.logger.record("pretrain/dagger_success", result.success_rate)
+                model.logger.record("pretrain/dagger_cloning_loss", result.cloning_loss)
+                model.logger.dump(index + 1)
+                history.append({**dataclasses.asdict(result), "wall_seconds": self.clock.seconds()})
+                write_json_atomic(record_path, history)
+                self.progress["dagger_rounds"] = index + 1
+                self._save(model)
+        finally:
+            env.close()
 
     def _on_step(self) -> bool:
         return True
+
+
+def _losses(losses: dict[str, float]) -> str:
+    return ", ".join(f"{k} {v:.4g}" for k, v in sorted(losses.items()))
 
 
 class CheckpointCallback(BaseCallback):

@@ -33,18 +33,20 @@ def save_model(model, path: Path) -> None:
     write_atomic(path, lambda f: model.save(f))
 
 
-def save_checkpoint(model, directory: Path, wall_seconds: float = 0.0) -> None:
+def save_checkpoint(model, directory: Path, wall_seconds: float = 0.0, pretraining: dict | None = None) -> None:
     """Write everything ``--resume`` needs as one unit (:func:`~vltsafe_bench.files.replace_folder`):
     model, replay buffer and ``state.json`` (last) go into ``<directory>.new``, which then replaces
     ``directory``; the previous checkpoint is kept as ``<directory>.old`` until the new one is in
-    place. A kill at any moment leaves a complete checkpoint, which :func:`complete_checkpoint` finds."""
+    place. A kill at any moment leaves a complete checkpoint, which :func:`complete_checkpoint` finds.
+    ``pretraining`` records how far the pre-training stages got (``DemonstrationCallback``)."""
     def fill(path: Path) -> None:
         save_model(model, path / "model.zip")
         write_atomic(path / "replay_buffer.pkl", lambda f: model.save_replay_buffer(f))
         write_json_atomic(path / "state.json", {"num_timesteps": int(model.num_timesteps),
                                                 "n_updates": int(model._n_updates),
                                                 "buffer_transitions": int(model.replay_buffer.size()),
-                                                "wall_seconds": float(wall_seconds)})
+                                                "wall_seconds": float(wall_seconds),
+                                                **({} if pretraining is None else {"pretraining": pretraining})})
 
     replace_folder(directory, fill)
 

@@ -118,6 +118,17 @@ class TrainConfig:
     """Actor steps of pure behaviour cloning on the demonstrations before the first env step."""
     critic_pretrain_steps: int = 0
     """Critic steps of the reach-avoid backup on the demonstrations, after the cloning."""
+    dagger_rounds: int = 0
+    """Relabelling rounds (DAgger, :mod:`vltsafe_bench.training.dagger`) after the cloning and
+    before the critic's pre-training; 0: none."""
+    dagger_episodes: int = 200
+    """Training-range episodes the actor rolls per relabelling round."""
+    dagger_cloning_steps: int = 1_500
+    """Cloning steps (at ``pretrain_batch_size``) after each round's rollouts."""
+    dagger_demo_share: float = 0.5
+    """Fraction of each of those batches drawn from the demonstrations (the rest: the labelled rollouts)."""
+    dagger_noise: float = 0.05
+    """Std of the Gaussian noise on the actor's actions in the relabelling rollouts."""
     pretrain_learning_rate: float | None = None
     """Learning rate of the pre-training steps (None: ``learning_rate``)."""
     pretrain_batch_size: int | None = None
@@ -162,25 +173,30 @@ class TrainConfig:
         for name in ("total_steps", "batch_size", "update_every", "buffer_size", "eval_workers"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
-        if not 0.0 <= self.demo_share <= 1.0:
-            raise ValueError(f"demo_share must lie in [0, 1], got {self.demo_share!r}")
+        for name in ("demo_share", "dagger_demo_share"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ValueError(f"{name} must lie in [0, 1], got {getattr(self, name)!r}")
         for name in ("demo_episodes", "bc_pretrain_steps", "critic_pretrain_steps", "bc_weight",
-                     "preactivation_penalty"):
+                     "preactivation_penalty", "dagger_rounds", "dagger_cloning_steps", "dagger_noise"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)!r}")
         if self.uses_demonstrations and self.demonstrations is None and self.demo_episodes == 0:
-            raise ValueError("demo_share, bc_weight or pre-training steps need demonstrations: set "
+            raise ValueError("demo_share, bc_weight, dagger_rounds or pre-training steps need demonstrations: set "
                              "demo_episodes > 0 or give a demonstrations folder")
         check_demonstrator(self.demo_method, self.demo_options)
+        if self.dagger_rounds and self.dagger_episodes < 1:
+            raise ValueError(f"dagger_episodes must be >= 1 when dagger_rounds > 0, got {self.dagger_episodes!r}")
         if self.expert_relabel and not self.bc_weight:
             raise ValueError("expert_relabel needs bc_weight > 0: the labels only enter the cloning term")
         if not self.uses_demonstrations and (self.demonstrations is not None or self.demo_episodes):
             raise ValueError("demonstrations are given but this config does not learn from them (demo_share, "
-                             "bc_weight and the pre-training steps are all 0); pick a preset that uses them")
+                             "bc_weight, dagger_rounds and the pre-training steps are all 0); pick a preset that "
+                             "uses them")
 
     @property
     def uses_demonstrations(self) -> bool:
-        return bool(self.demo_share or self.bc_weight or self.bc_pretrain_steps or self.critic_pretrain_steps)
+        return bool(self.demo_share or self.bc_weight or self.bc_pretrain_steps or self.critic_pretrain_steps
+                    or self.dagger_rounds)
 
     def resolved_env_id(self) -> str:
         """The env trained in: ``env_id`` if given, else the registered id of the config's cell."""
@@ -198,6 +214,11 @@ DEMO_SEEDED: dict[str, Any] = dict(
     q_filter=False,
     expert_relabel=True,
     bc_pretrain_steps=20_000,
+    dagger_rounds=12,
+    dagger_episodes=200,
+    dagger_cloning_steps=1_500,
+    dagger_demo_share=0.5,
+    dagger_noise=0.05,
     critic_pretrain_steps=3_000,
     pretrain_batch_size=256,
     preactivation_penalty=1e-3,
@@ -224,9 +245,19 @@ DEMO_SEEDED: dict[str, Any] = dict(
   errors: the cloned actor reached 6-11 % SafeSucc on the training-range checks of N = 6.
 - No Q-filter: with it, the critic (which over-values the actor's own actions) kept cloning on
   only 5-12 % of the demonstration rows of a run, so cloning was all but switched off.
-- 20 k cloning steps at batch 256, then 3 k critic steps under the cloned actor: the cloning
-  error still falls at 20 k steps, and the first env step is taken by an actor that already
-  imitates the planner.
+- 20 k cloning steps at batch 256: the cloning error still falls at 20 k steps.
+- Then 12 relabelling rounds (DAgger, :mod:`vltsafe_bench.training.dagger`): the actor rolls
+  200 fresh training-range scenes with noise 0.05, the planner labels every state it visits, and
+  1 500 cloning steps follow on batches half from the demonstrations and half from the labelled
+  rollouts. The cloned actor's squared error on its own rollouts was 10-20x its error on the
+  demonstrations (0.37 against 0.085 in the pull-out, 1.7 after it); the RL phase's labelled
+  updates did not close that gap (checks 16 % after cloning and 11-19 % over 75 k env steps).
+  Measured from the same cloned VLTSafe actor in AllFragileConst-N6 (one loaded core): 20 % of
+  100 training-range checks before, 37 % after the 12 rounds (29 min); the rounds' own rollouts
+  went from 13.5 % to 26-31 %.
+- Then 3 k critic steps under that actor, on batches mixed as in the RL phase: it values the
+  actor's own labelled rollouts, failures included, as well as the demonstrations. The first env
+  step is taken by an actor that already imitates the planner on its own states.
 - A pre-activation penalty of 1e-3 on ``mean(u²)``: negligible for ``|u|`` near 1, but about 1
   at the ``|u| ≈ 30`` of a saturated actor, so it pulls such an actor back where tanh has slope.
 """

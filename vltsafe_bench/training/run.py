@@ -11,6 +11,7 @@ A run writes into its output folder:
 - ``config.json``: the resolved config, written when the run starts; ``--resume`` refuses a
   different one;
 - ``demonstrations/``: the collected demonstrations, for configs that learn from them;
+- ``relabelling.json``: the relabelling rounds' results, for configs that have them;
 - ``best.zip`` (highest SafeSucc so far), ``model.zip`` (final) and ``train.json`` (resolved
   config, versions, timings) at the end. Every file is written atomically
   (:mod:`vltsafe_bench.files`), the checkpoint folder as one unit.
@@ -166,7 +167,8 @@ def train(config: TrainConfig, out_dir: str | os.PathLike, resume: bool = False,
         model.set_expert(make_demonstrator(config.demo_method, config.demo_options))
     checker = PeriodicChecker(config.resolved_env_id(), config.eval_episodes, EVAL_SEED_BASE, config.eval_workers)
     callbacks: list[BaseCallback | None] = [ThreadsCallback(n_threads) if model.device.type == "cpu" else None,
-                 DemonstrationCallback(config, out / CHECKPOINT_DIR, clock) if config.uses_demonstrations else None,
+                 DemonstrationCallback(config, out / CHECKPOINT_DIR, clock, state, model.expert)
+                 if config.uses_demonstrations else None,
                  CheckpointCallback(out, config.checkpoint_every, clock),
                  OutcomeEvalCallback(checker, config.eval_every, out, clock, at_start=config.uses_demonstrations)
                  if config.eval_every else None]

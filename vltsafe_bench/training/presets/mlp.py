@@ -28,7 +28,7 @@ PRESETS: dict[str, TrainConfig] = {
         **CPU_SCHEDULE,
         total_steps=120_000,
         batch_size=128,
-        buffer_size=120_000,
+        buffer_size=250_000,
         eval_every=20_000,
         checkpoint_every=20_000,
     ),

@@ -12,14 +12,17 @@ Presets (``TrainConfig`` defaults are the paper's recipe, so each preset states 
   week: run it on a GPU (``device="auto"`` picks one).
 - ``cpu``: demonstration-seeded, under two hours on this project's 2-core CPU. The same
   networks with a transformer half as wide (128 -> 64 embedding, feed-forward 128), batch 64,
-  one update per 2 env steps, 75 k env steps (37.5 k updates), and the demonstration recipe
+  one update per 2 env steps, 60 k env steps (30 k updates), and the demonstration recipe
   ``vltsafe_bench.training.config.DEMO_SEEDED``, whose docstring gives each value and why:
 
   1. 1 500 episodes of the privileged planner with half lag feedback (smoother actions than
      the ``planner`` method's, so easier to clone) on training-range seeds, collected into
      ``<out>/demonstrations/`` on two worker processes;
-  2. behaviour cloning of their successful episodes (20 k steps at batch 256, lr 3e-4), then
-     the critic pre-trained with the reach-avoid backup under the cloned actor (3 k steps);
+  2. behaviour cloning of their successful episodes (20 k steps at batch 256, lr 3e-4), then 12
+     relabelling rounds (the actor rolls 200 training-range scenes, the planner labels every
+     state, 1 500 cloning steps on half demonstrations, half labelled rollouts), then the
+     critic pre-trained with the reach-avoid backup under that actor (3 k steps); the replay
+     buffer (250 k) keeps the labelled rollouts for the RL phase;
   3. DDPG with a quarter of every batch from the demonstrations, every visited state labelled
      with the demonstrator's action and the cloning error of all labelled rows in the actor's
      loss (DAgger-style, next to a Q term normalised as in TD3+BC), a small penalty on the
@@ -47,9 +50,9 @@ PRESETS: dict[str, TrainConfig] = {
         transformer=TransformerConfig(n_embd=64, ff_hidden=128),
         **DEMO_SEEDED,
         **CPU_SCHEDULE,
-        total_steps=75_000,
+        total_steps=60_000,
         batch_size=64,
-        buffer_size=100_000,
+        buffer_size=250_000,
         eval_every=15_000,
         checkpoint_every=15_000,
     ),

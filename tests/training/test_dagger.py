@@ -1,0 +1,137 @@
+"""Relabelling rounds (DAgger) between cloning and the critic's pre-training, and their resumption."""
+import dataclasses
+import json
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+from tests.toy_reach_avoid import PointReachAvoidEnv
+from tests.training.test_demonstrations import (
+    ENV_ID,
+    TOY,
+    _toy_buffer,
+    _toy_model,
+    dataset,  # noqa: F401  (the module's dataset fixture)
+)
+from vltsafe_bench.training import dagger as dagger_module
+from vltsafe_bench.training import train
+from vltsafe_bench.training.dagger import DAGGER_SEED_RANGE, dagger_round, dagger_seeds, label_rollouts
+
+
+class Constant:
+    """An expert (or policy) that answers every single observation with the same 1-D action."""
+
+    def __init__(self, value: float):
+        self.value = value
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        return np.array([self.value], dtype=np.float32), state
+
+
+def test_rollout_seeds_are_distinct_training_range_seeds_drawn_by_the_run_seed():
+    seeds = dagger_seeds(0, rounds=4, episodes=50)
+    assert seeds.shape == (4, 50) and len(np.unique(seeds)) == 200
+    assert DAGGER_SEED_RANGE[0] <= seeds.min() and seeds.max() < DAGGER_SEED_RANGE[1]
+    np.testing.assert_array_equal(seeds, dagger_seeds(0, rounds=4, episodes=50))
+    assert not set(seeds.flat) & set(dagger_seeds(1, rounds=4, episodes=50).flat)
+    with pytest.raises(ValueError, match="need more seeds"):
+        dagger_seeds(0, rounds=1_000, episodes=1_000)
+
+
+def test_rollouts_store_every_transition_with_the_experts_label_and_its_margins():
+    model, env = _toy_model(demo_share=0.25, demo_episodes=1)
+    outcomes, stored = label_rollouts(env, model.policy, Constant(0.3), [5, 6], noise=0.0,
+                                      rng=np.random.default_rng(0), buffer=model.replay_buffer)
+    buffer = model.replay_buffer
+    assert len(outcomes) == 2 and stored == buffer.size() > 2
+    np.testing.assert_array_equal(buffer.expert_actions[:stored, 0, 0], np.float32(0.3))
+    ends = np.flatnonzero(buffer.dones[:stored, 0])
+    assert len(ends) == 2 and ends[-1] == stored - 1  # one done per episode, at its last transition
+    # the stored margins are the env's for the next state: an episode ends exactly where they say so
+    l_next, g_next = buffer.margins[:stored, 0, 0], buffer.margins[:stored, 0, 1]
+    terminal = (l_next > 0) | (g_next < 0)
+    timeouts = buffer.timeouts[:stored, 0].astype(bool)
+    np.testing.assert_array_equal(terminal | timeouts, buffer.dones[:stored, 0].astype(bool))
+
+
+def test_a_time_limit_end_is_stored_as_a_timeout_not_a_termination():
+    model, _ = _toy_model(demo_share=0.25, demo_episodes=1)
+    env = gym.wrappers.TimeLimit(PointReachAvoidEnv(), max_episode_steps=1)
+    still = Constant(0.0)
+    _, stored = label_rollouts(env, still, still, range(8), noise=0.0, rng=np.random.default_rng(0),
+                               buffer=model.replay_buffer)
+    buffer = model.replay_buffer
+    assert stored == 8 and buffer.dones[:8, 0].all()
+    terminal = (buffer.margins[:8, 0, 0] > 0) | (buffer.margins[:8, 0, 1] < 0)
+    np.testing.assert_array_equal(buffer.timeouts[:8, 0].astype(bool), ~terminal)
+    assert (~terminal).any()
+
+
+def test_a_round_clones_the_labels_of_the_states_the_actor_visits():
+    model, env = _toy_model(demo_share=0.25, demo_episodes=1, learning_rate=3e-3, min_learning_rate=None)
+    model.set_demonstrations(_toy_buffer(env, 64, -0.6))
+    obs = {"state": torch.zeros(8, 2)}
+    before = model.actor(obs).detach()
+    result = dagger_round(model, env, Constant(0.6), 0, seeds=[1, 2, 3], cloning_steps=300, batch_size=32,
+                          demo_share=0.0, noise=0.05, rng=np.random.default_rng(0))
+    after = model.actor(obs).detach()
+    assert result.round == 0 and result.episodes == 3 and result.states == model.replay_buffer.size()
+    assert (after - 0.6).abs().max() < 0.1 < (before - 0.6).abs().max()
+    # a share of 1 clones the demonstrations alone
+    dagger_round(model, env, Constant(0.6), 1, seeds=[4], cloning_steps=300, batch_size=32, demo_share=1.0,
+                 noise=0.0, rng=np.random.default_rng(1))
+    assert (model.actor(obs).detach() + 0.6).abs().max() < 0.1
+
+
+def test_the_relabelling_settings_are_checked():
+    with pytest.raises(ValueError, match="dagger_demo_share must lie in \\[0, 1\\], got 1.5"):
+        dataclasses.replace(TOY, demo_share=0.25, demo_episodes=3, dagger_rounds=1, dagger_demo_share=1.5)
+    with pytest.raises(ValueError, match="dagger_rounds or pre-training steps need demonstrations"):
+        dataclasses.replace(TOY, dagger_rounds=2)
+    with pytest.raises(ValueError, match="dagger_episodes must be >= 1"):
+        dataclasses.replace(TOY, demo_episodes=3, dagger_rounds=1, dagger_episodes=0)
+    with pytest.raises(ValueError, match="dagger_noise must be >= 0"):
+        dataclasses.replace(TOY, demo_episodes=3, dagger_rounds=1, dagger_noise=-0.1)
+
+
+def test_interrupted_relabelling_resumes_at_the_next_round_without_cloning_again(dataset, tmp_path, monkeypatch):  # noqa: F811
+    path, _ = dataset  # scripted episodes of RandomConst-N2
+    config = dataclasses.replace(
+        TOY, env_id=ENV_ID, demonstrations=str(path), demo_method="scripted", demo_share=0.25,
+        bc_pretrain_steps=5, critic_pretrain_steps=3, pretrain_batch_size=16, dagger_rounds=3, dagger_episodes=1,
+        dagger_cloning_steps=4, total_steps=100, eval_every=0, checkpoint_every=0)
+    out = tmp_path / "run"
+    calls = {"clone": 0, "rounds": []}
+    real_round = dagger_module.dagger_round
+
+    def counting_round(model, env, expert, index, *args, **kwargs):
+        if index == 1 and calls["interrupt"]:
+            raise KeyboardInterrupt
+        calls["rounds"].append(index)
+        return real_round(model, env, expert, index, *args, **kwargs)
+
+    from vltsafe_bench.algos import ReachAvoidDDPG
+    real_clone = ReachAvoidDDPG.pretrain_actor
+
+    def counting_clone(self, *args, **kwargs):
+        calls["clone"] += 1
+        return real_clone(self, *args, **kwargs)
+
+    monkeypatch.setattr(dagger_module, "dagger_round", counting_round)
+    monkeypatch.setattr(ReachAvoidDDPG, "pretrain_actor", counting_clone)
+    calls["interrupt"] = True
+    with pytest.raises(KeyboardInterrupt):
+        train(config, out, progress_bar=False)
+    state = json.loads((out / "checkpoint" / "state.json").read_text())
+    assert state["pretraining"] == {"done": False, "cloned": True, "dagger_rounds": 1}
+    assert state["num_timesteps"] == 0 and state["buffer_transitions"] > 0
+    calls["interrupt"] = False
+    train(config, out, resume=True, progress_bar=False)
+    assert calls["clone"] == 1 and calls["rounds"] == [0, 1, 2]
+    record = json.loads((out / "train.json").read_text())
+    assert record["num_timesteps"] == 100
+    rounds = json.loads((out / "relabelling.json").read_text())
+    assert [r["round"] for r in rounds] == [0, 1, 2] and all(r["episodes"] == 1 for r in rounds)
+    assert rounds[0]["wall_seconds"] <= rounds[1]["wall_seconds"] <= rounds[2]["wall_seconds"]

@@ -1,0 +1,93 @@
+"""Relabelling rounds (DAgger) between behaviour cloning and the critic's pre-training.
+
+A cloned actor soon meets states its demonstrator never visited, and its errors there compound:
+on its own rollouts its squared action error was 10-20x its error on the demonstrations.
+DAgger (Ross et al., 2011) closes that gap cheaply: each round rolls the current actor on fresh
+training-range scenes, labels every state it visits with the demonstrator's action, stores the
+labelled transitions (with their margins) in the run's replay buffer, and then clones the labels
+on batches drawn partly from the demonstrations and partly from those rollouts. The stored
+transitions stay in the buffer, so the critic's pre-training and the first RL updates see the
+learner's own successes and failures as well as the demonstrator's.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+__all__ = ["DAGGER_SEED_RANGE", "RoundResult", "dagger_seeds", "store_transition", "label_rollouts", "dagger_round"]
+
+DAGGER_SEED_RANGE = (200_000, 900_000)
+"""Reset seeds of the relabelling rollouts: training range, above the demonstrations' seeds
+(``DEMO_SEED_BASE + i``) and below the periodic checks' (``EVAL_SEED_BASE + i``)."""
+
+
+@dataclass(frozen=True)
+class RoundResult:
+    """One relabelling round: its rollouts' outcomes and the cloning that followed."""
+
+    round: int
+    episodes: int
+    success_rate: float
+    """SafeSucc of the round's rollouts (the actor before this round's cloning, with its noise)."""
+    states: int
+    cloning_loss: float
+    """Mean cloning loss of the round's last 100 steps."""
+
+
+def dagger_seeds(run_seed: int, rounds: int, episodes: int) -> np.ndarray:
+    """``(rounds, episodes)`` distinct reset seeds for a run's rollouts, drawn from
+    :data:`DAGGER_SEED_RANGE` by the run seed (another run seed sees other scenes)."""
+    low, high = DAGGER_SEED_RANGE
+    if rounds * episodes > high - low:
+        raise ValueError(f"{rounds} rounds of {episodes} episodes need more seeds than {DAGGER_SEED_RANGE} holds")
+    rng = np.random.default_rng([run_seed, 0xDA66E2])
+    return (low + rng.choice(high - low, size=rounds * episodes, replace=False)).reshape(rounds, episodes)
+
+
+def store_transition(buffer, obs: dict, next_obs: dict, action: np.ndarray, reward: float, terminated: bool,
+                     truncated: bool, info: dict[str, Any], label: np.ndarray) -> None:
+    """Add one transition of a single (unvectorised) env to a one-env replay buffer, its state
+    labelled with ``label``. A time-limit end is stored as SB3's VecEnv reports it (done, and
+    ``TimeLimit.truncated`` in the info), so that the backup bootstraps through it."""
+    info = dict(info)
+    if truncated and not terminated:
+        info["TimeLimit.truncated"] = True
+    buffer.pending_expert_actions = np.asarray(label, dtype=np.float32).reshape(1, -1)
+    buffer.add({k: np.asarray(v)[None] for k, v in obs.items()}, {k: np.asarray(v)[None] for k, v in next_obs.items()},
+               np.asarray(action, dtype=np.float32).reshape(1, -1), np.array([reward], dtype=np.float32),
+               np.array([terminated or truncated]), [info])
+
+
+def label_rollouts(env, policy, expert, seeds, noise: float, rng: np.random.Generator,
+                   buffer) -> tuple[list[str], int]:
+    """Roll ``policy`` (deterministic, plus Gaussian ``noise`` on its actions) once from each reset
+    seed; store every transition in ``buffer`` labelled with ``expert``'s action for its state.
+    Returns the episodes' ``info["outcome"]`` and the number of transitions stored."""
+    low, high = env.action_space.low, env.action_space.high
+    outcomes, stored = [], 0
+    for seed in seeds:
+        obs, _ = env.reset(seed=int(seed))
+        while True:
+            label, _ = expert.predict(obs, deterministic=True)
+            action, _ = policy.predict(obs, deterministic=True)
+            action = np.clip(action + noise * rng.standard_normal(np.shape(action)), low, high).astype(np.float32)
+            next_obs, reward, terminated, truncated, info = env.step(action)
+            store_transition(buffer, obs, next_obs, action, float(reward), terminated, truncated, info, label)
+            obs, stored = next_obs, stored + 1
+            if terminated or truncated:
+                outcomes.append(str(info.get("outcome")))
+                break
+    return outcomes, stored
+
+
+def dagger_round(model, env, expert, index: int, seeds, cloning_steps: int, batch_size: int, demo_share: float,
+                 noise: float, rng: np.random.Generator) -> RoundResult:
+    """One round: relabelled rollouts into ``model.replay_buffer``, then ``cloning_steps`` of
+    :meth:`~vltsafe_bench.algos.ReachAvoidDDPG.clone_step`."""
+    model.policy.set_training_mode(False)
+    outcomes, stored = label_rollouts(env, model.policy, expert, seeds, noise, rng, model.replay_buffer)
+    losses = [model.clone_step(batch_size, demo_share) for _ in range(cloning_steps)]
+    return RoundResult(round=index, episodes=len(outcomes), success_rate=outcomes.count("success") / len(outcomes),
+                       states=stored, cloning_loss=float(np.mean(losses[-100:])) if losses else float("nan"))
