@@ -18,7 +18,8 @@ from vltsafe_bench.report.claims import (
 from vltsafe_bench.report.results import Evaluated
 
 
-def _entry(method, domain, n, successes, episodes=200, train=None, started="2026-12-15T10:00:00"):
+def _entry(method, domain, n, successes, episodes=200, train=None, started="2026-12-15T10:00:00",
+           train_config=None):
     """An evaluation with ``successes`` of ``episodes`` episodes successful."""
     records = tuple(EpisodeRecord(seed=s, outcome="success" if s < successes else "object_fail", length=10,
                                   violation_step=None, violation_cause="", min_g_x=0.1, final_l_x=0.1,
@@ -29,6 +30,8 @@ def _entry(method, domain, n, successes, episodes=200, train=None, started="2026
     policy = {"method": method}
     if train is not None:
         policy["train"] = train
+    if train_config is not None:
+        policy["train_config"] = train_config
     run = {"policy": policy, "env": {"id": f"VLTSafe/{domain}-N{n}-v0", "domain": domain, "n_objects": n},
            "started_utc": started}
     return Evaluated(path=Path(f"/r/{method}/{domain}-N{n}/{train}"), run=run, records=records)
@@ -101,6 +104,27 @@ def test_claims_get_verdicts_from_the_numbers_and_undecided_without_results():
     assert close.verdict == "undecided"  # 85 % vs 90 %: the planner is not significantly above
     text = render_claims(list(claims.values()))
     assert "| AllFragileConst-N6: SafeSucc VLTsafe > VLTsafe-NoMask | 95.5 vs 85.5 | 90.0 (VLTsafe" in text
+
+
+def test_a_comparison_of_policies_trained_with_different_recipes_says_so():
+    from vltsafe_bench.training.config import DEMO_SEEDED
+
+    recipe = {**DEMO_SEEDED, "policy": "VLTSafePolicy"}
+    same = {**recipe, "policy": "NoMaskPolicy"}  # another architecture, the same shared recipe
+    other = {**same, "dagger_rounds": 0}
+    def claims_for(nomask_config):
+        entries = [_entry("vltsafe", "AllFragileConst", 6, 180, train=_trained("AllFragileConst", 0),
+                          train_config=recipe),
+                   _entry("nomask", "AllFragileConst", 6, 60, train=_trained("AllFragileConst", 0, "cpu-bbbbbb"),
+                          train_config=nomask_config),
+                   _entry("planner", "AllFragileConst", 6, 170)]
+        return {c.text: c.verdict for c in check_claims(entries)}
+
+    key = "AllFragileConst-N6: SafeSucc VLTsafe > VLTsafe-NoMask"
+    assert claims_for(same)[key] == "holds"
+    assert claims_for(other)[key] == "holds (recipes differ)"
+    ceiling = "AllFragileConst-N6: the privileged planner's SafeSucc is above VLTsafe-NoMask's (the gap to the ceiling)"
+    assert claims_for(other)[ceiling] == "holds"  # the planner has no recipe to differ in
 
 
 def test_the_report_is_the_same_for_the_same_results():

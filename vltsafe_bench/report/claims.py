@@ -17,11 +17,17 @@ of X against one of Y (ties count half), on the per-seed statistic.
 Which results: a learned method is represented by one training recipe (preset) per training
 domain: the one with the most training seeds on the claim's cells; on a tie the one evaluated
 most recently (the newest recipe). Shortened runs (presets with ``@``) are left out.
+
+Two learned methods compare architectures only if they were trained with the same recipe: the
+settings every ``cpu`` preset shares (``DEMO_SEEDED`` and ``CPU_SCHEDULE``). Where those differ
+between the two policies, the verdict says "recipes differ": the difference then mixes
+architecture and recipe.
 """
 from __future__ import annotations
 
+import json
 import os
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -31,6 +37,10 @@ from vltsafe_bench.files import write_text_atomic
 from vltsafe_bench.methods import builtin_method
 from vltsafe_bench.report.paper import paper_numbers
 from vltsafe_bench.report.results import Evaluated, load_evaluations, policy_key
+from vltsafe_bench.training.config import CPU_SCHEDULE, DEMO_SEEDED
+
+SHARED_RECIPE_KEYS = tuple(sorted({*DEMO_SEEDED, *CPU_SCHEDULE}))
+"""The training settings all methods' ``cpu`` presets share: equal in two runs, they had the same recipe."""
 
 
 def _label(method: str) -> str:
@@ -50,6 +60,9 @@ class Policy:
     label: str
     preset: str
     runs: tuple[dict[Cell, np.ndarray], ...]
+    recipe: tuple[tuple[str, str], ...] | None = None
+    """The shared recipe settings (:data:`SHARED_RECIPE_KEYS`) of its training, as text; ``None``
+    for an untrained policy or runs that recorded no training config."""
 
     @property
     def seeds(self) -> int:
@@ -117,6 +130,7 @@ def select_policy(evaluations: list[Evaluated], method: str, train_domain: str |
     ``cells``, of its chosen recipe (module docstring); ``None`` without any."""
     by_preset: dict[str, dict[int, dict[Cell, np.ndarray]]] = {}
     newest: dict[str, str] = {}
+    recipes: dict[str, tuple[tuple[str, str], ...] | None] = {}
     for entry in evaluations:
         key_method, domain, n_train, preset = policy_key(entry)
         cell = (entry.domain, entry.n_objects)
@@ -134,11 +148,37 @@ def select_policy(evaluations: list[Evaluated], method: str, train_domain: str |
         success = np.array([r.outcome == "success" for r in entry.records], dtype=float)
         runs.setdefault(seed, {})[cell] = np.concatenate([runs.get(seed, {}).get(cell, np.empty(0)), success])
         newest[preset] = max(newest.get(preset, ""), str(entry.run.get("started_utc") or ""))
+        recipes.setdefault(preset, shared_recipe(training_config(entry)))
     if not by_preset:
         return None
     preset = max(by_preset, key=lambda p: (len(by_preset[p]), newest[p], p))
     runs = tuple(by_preset[preset][seed] for seed in sorted(by_preset[preset]))
-    return Policy(label=_label(method), preset=preset, runs=runs)
+    return Policy(label=_label(method), preset=preset, runs=runs, recipe=recipes[preset])
+
+
+def training_config(entry: Evaluated):
+    """The training config of an evaluated checkpoint: from its run record (sweeps store it), else
+    from the ``train.json`` published beside it in ``<results>/checkpoints/<run id>/``."""
+    stored = entry.run["policy"].get("train_config")
+    if stored is not None:
+        return stored
+    record = entry.path.parent.parent.parent / "checkpoints" / entry.path.parent.name / "train.json"
+    try:
+        return json.loads(record.read_text(encoding="utf-8")).get("config")
+    except (OSError, ValueError, AttributeError):
+        return None
+
+
+def shared_recipe(train_config) -> tuple[tuple[str, str], ...] | None:
+    """The :data:`SHARED_RECIPE_KEYS` settings of a run's training config, as comparable text."""
+    if not isinstance(train_config, Mapping):
+        return None
+    return tuple((key, repr(train_config.get(key))) for key in SHARED_RECIPE_KEYS)
+
+
+def recipes_differ(first: Policy, second: Policy) -> bool:
+    """Whether two trained policies are known to come from different shared recipes."""
+    return first.recipe is not None and second.recipe is not None and first.recipe != second.recipe
 
 
 # --- the claims ---------------------------------------------------------------------------------
@@ -171,7 +211,8 @@ def _compare(text: str, paper: str, better: Policy | None, worse: Policy | None,
     ours = (f"{fmt(a)} ({better.label}, {better.preset}, {len(per_seed[0])} seed(s)) vs "
             f"{fmt(b)} ({worse.label}, {worse.preset}, {len(per_seed[1])} seed(s))")
     difference = f"{fmt(a - b)}{unit} [{fmt(low)}, {fmt(high)}]"
-    return Claim(text, paper, verdict(low, high), ours, difference,
+    judged = verdict(low, high) + (" (recipes differ)" if recipes_differ(better, worse) else "")
+    return Claim(text, paper, judged, ours, difference,
                  f"{probability_of_improvement(*per_seed):.2f}")
 
 
@@ -230,7 +271,9 @@ def render_claims(claims: list[Claim]) -> str:
              "Verdict at 95 % from a two-level bootstrap (training seeds, then episodes) of the difference; "
              "P(improvement): rliable's probability that a random training seed of the first policy scores "
              "above one of the second (0/0.5/1 with one seed each). With one seed the interval covers "
-             "only the episodes. SafeSucc in percent; the retention claim compares ratios.", "",
+             "only the episodes. SafeSucc in percent; the retention claim compares ratios. \"Recipes differ\": "
+             "the two policies were trained with different shared settings (demonstrations, relabelling, "
+             "schedule), so the difference mixes architecture and recipe.", "",
              "| Claim | Paper | Ours | Difference [95 %] | P(improvement) | Verdict |",
              "|---|---|---|---|---:|---|"]
     for c in claims:
