@@ -157,14 +157,18 @@ class ReachAvoidDDPG(DDPG):
             replay_buffer.pending_expert_actions = np.asarray(labels, dtype=np.float32).reshape(len(dones), -1)
         super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
 
-    def _demo_rows(self, batch_size: int) -> int:
-        if self.demo_buffer is None or self.demo_share == 0.0:
+    def _demo_rows(self, batch_size: int, share: float) -> int:
+        if self.demo_buffer is None or share == 0.0:
             return 0
-        return min(batch_size, int(round(self.demo_share * batch_size)))
+        return min(batch_size, int(round(share * batch_size)))
 
-    def _sample(self, batch_size: int) -> tuple[ReachAvoidReplayBufferSamples, int]:
-        """A batch whose last ``n_demo`` rows come from the demonstrations; returns (batch, n_demo)."""
-        n_demo = self._demo_rows(batch_size)
+    def _sample(self, batch_size: int, demo_share: float | None = None) -> tuple[ReachAvoidReplayBufferSamples, int]:
+        """A batch whose last ``n_demo`` rows come from the demonstrations (``demo_share`` of it;
+        ``None``: the model's ``demo_share``, all of it while the replay buffer is empty); returns
+        (batch, n_demo)."""
+        if demo_share is None:
+            demo_share = self.demo_share if self.replay_buffer.size() or self.demo_buffer is None else 1.0
+        n_demo = self._demo_rows(batch_size, demo_share)
         if n_demo == 0:
             return self.replay_buffer.sample(batch_size, env=self._vec_normalize_env), 0
         demo = self.demo_buffer.sample(n_demo)
@@ -299,12 +303,7 @@ class ReachAvoidDDPG(DDPG):
         rest from the replay buffer's labelled rows; the actor's target follows. Returns the loss."""
         if self.demo_buffer is None:
             raise ValueError("cloning needs demonstrations: call set_demonstrations first")
-        n_demo = min(batch_size, int(round(demo_share * batch_size)))
-        if self.replay_buffer.size() == 0:
-            n_demo = batch_size
-        data = self.demo_buffer.sample(n_demo)
-        if n_demo < batch_size:
-            data = concatenate_samples(self.replay_buffer.sample(batch_size - n_demo), data)
+        data, _ = self._sample(batch_size, demo_share if self.replay_buffer.size() else 1.0)
         self.policy.set_training_mode(True)
         stats = self._actor_step(data, q_weight=0.0)
         self._update_targets(critic=False)
@@ -322,8 +321,7 @@ class ReachAvoidDDPG(DDPG):
         self.actor_target.load_state_dict(self.actor.state_dict())
         last: dict[str, float] = {}
         for _ in range(steps):
-            data = self._sample(batch_size)[0] if self.replay_buffer.size() else self.demo_buffer.sample(batch_size)
-            last["critic_loss"], last["target_mean"] = self._critic_step(data)
+            last["critic_loss"], last["target_mean"] = self._critic_step(self._sample(batch_size)[0])
             self._update_targets(actor=False)
         self.critic_target.load_state_dict(self.critic.state_dict())
         self._log_pretraining(last)

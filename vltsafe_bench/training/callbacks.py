@@ -174,7 +174,7 @@ class DemonstrationCallback(BaseCallback):
             if config.dagger_rounds:
                 self._save(model)
         if self.progress.get("dagger_rounds", 0) < config.dagger_rounds:
-            self._relabel(model)
+            self._relabel(model, batch)
         start = time.perf_counter()
         losses = model.pretrain_critic(config.critic_pretrain_steps, batch)
         print(f"pre-trained the critic: {config.critic_pretrain_steps} steps in {time.perf_counter() - start:.0f} s "
@@ -182,7 +182,7 @@ class DemonstrationCallback(BaseCallback):
         self.progress["done"] = True
         self._save(model)
 
-    def _relabel(self, model) -> None:
+    def _relabel(self, model, batch_size: int) -> None:
         import dataclasses
 
         import gymnasium as gym
@@ -199,11 +199,11 @@ class DemonstrationCallback(BaseCallback):
         seeds = dagger_seeds(config.seed, config.dagger_rounds, config.dagger_episodes)
         env = gym.make(config.resolved_env_id())
         try:
-            for index in range(self.progress["dagger_rounds"], config.dagger_rounds):
+            for index in range(done, config.dagger_rounds):
                 start = time.perf_counter()
-                result = dagger_round(model, env, expert, index, seeds[index], config.dagger_cloning_steps,
-                                      config.pretrain_batch_size or config.batch_size, config.dagger_demo_share,
-                                      config.dagger_noise, np.random.default_rng([config.seed, index]))
+                result = dagger_round(model, env, expert, index, seeds[index], config.dagger_cloning_steps, batch_size,
+                                      config.dagger_demo_share, config.dagger_noise,
+                                      np.random.default_rng([config.seed, index]))
                 print(f"relabelling round {index + 1}/{config.dagger_rounds}: SafeSucc "
                       f"{100 * result.success_rate:.1f}% of {result.episodes} rollouts, {result.states} labelled "
                       f"states, cloning loss {result.cloning_loss:.4g}, {time.perf_counter() - start:.0f} s",
