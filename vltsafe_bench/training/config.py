@@ -254,7 +254,7 @@ DEMO_SEEDED: dict[str, Any] = dict(
   updates did not close that gap (checks 16 % after cloning and 11-19 % over 75 k env steps).
   Measured from the same cloned VLTSafe actor in AllFragileConst-N6 (one loaded core): 20 % of
   100 training-range checks before, 37 % after the 12 rounds (29 min); the rounds' own rollouts
-  went from 13.5 % to 26-31 %.
+  went from 13.5 % to 26-31.5 %.
 - Then 3 k critic steps under that actor, on batches mixed as in the RL phase: it values the
   actor's own labelled rollouts, failures included, as well as the demonstrations. The first env
   step is taken by an actor that already imitates the planner on its own states.
