@@ -29,6 +29,11 @@ Why not Minari, the Farama standard for such datasets: its releases for Gymnasiu
 out, and the last release for numpy 1 (0.4.3) requires google-cloud-storage and predates
 Gymnasium 1. The layout above mirrors Minari's episodes, so converting is a loop.
 
+An *openings* dataset has the same layout, with every episode cut after its first step
+(``max_steps`` 1 in ``dataset.json``, outcome ``"cut"``): the demonstrator's first action on
+many reset states, the decision a cloned actor most often gets wrong (which way to pull the box
+out from under the top box), at a small fraction of an episode's cost.
+
 Seeds are always training-range seeds (< 10**6); the published evaluation bank is refused.
 """
 from __future__ import annotations
@@ -51,8 +56,9 @@ from vltsafe_bench.core import features as F
 from vltsafe_bench.eval.episode import episode_outcome, play_episode
 from vltsafe_bench.processes import exit_with_parent
 
-__all__ = ["Demonstrations", "DemonstrationError", "collect_demonstrations", "save_demonstrations",
-           "load_demonstrations", "DEMO_SEED_BASE", "FORMAT", "FORMAT_VERSION"]
+__all__ = ["Demonstrations", "DemonstrationError", "collect_demonstrations", "collect_openings",
+           "save_demonstrations", "load_demonstrations", "DEMO_SEED_BASE", "OPENING_SEED_BASE", "MAX_OPENINGS",
+           "CUT", "FORMAT", "FORMAT_VERSION"]
 
 FORMAT = "vltsafe-bench-demonstrations"
 FORMAT_VERSION = 1
@@ -61,6 +67,13 @@ META_FILE = "dataset.json"
 DEMO_SEED_BASE = 100_000
 """Demonstration episodes reset with seeds DEMO_SEED_BASE + i (training range, apart from the
 run seeds and from the periodic checks' seeds)."""
+OPENING_SEED_BASE = 150_000
+"""Openings reset with seeds OPENING_SEED_BASE + i: above any demonstration episode's seed and
+below the relabelling rollouts' (``training.dagger.DAGGER_SEED_RANGE``)."""
+MAX_OPENINGS = 50_000
+"""At most this many openings, so that their seeds stay below the relabelling rollouts'."""
+CUT = "cut"
+"""The outcome of an episode cut off by ``max_steps`` before it ended."""
 _STEP_ARRAYS = ("actions", "l_x", "g_x", "terminations", "truncations")
 
 
@@ -149,14 +162,14 @@ def make_demonstrator(method: str, options: tuple = ()):
     return PlannerPolicy(dataclasses.replace(PlannerConfig(), **settings))
 
 
-def _worker_init(method: str, options: tuple, env_id: str, sys_path: list[str]) -> None:
+def _worker_init(method: str, options: tuple, env_id: str, sys_path: list[str], max_steps: int | None = None) -> None:
     exit_with_parent()
     for entry in sys_path:
         if entry not in sys.path:
             sys.path.append(entry)
     import gymnasium as gym
 
-    _WORKER.update(policy=make_demonstrator(method, options), env=gym.make(env_id))
+    _WORKER.update(policy=make_demonstrator(method, options), env=gym.make(env_id), max_steps=max_steps)
 
 
 class _Float32Actions:
@@ -170,9 +183,10 @@ class _Float32Actions:
         return np.asarray(action, dtype=np.float32), state
 
 
-def record_episode(env, policy, seed: int) -> dict[str, Any]:
-    """One episode of ``policy`` from ``env.reset(seed=seed)``, as the dataset's arrays."""
-    steps = play_episode(env, _Float32Actions(policy), seed)
+def record_episode(env, policy, seed: int, max_steps: int | None = None) -> dict[str, Any]:
+    """One episode of ``policy`` from ``env.reset(seed=seed)``, as the dataset's arrays; with
+    ``max_steps``, only its first steps (outcome :data:`CUT` if it had not ended by then)."""
+    steps = play_episode(env, _Float32Actions(policy), seed, max_steps=max_steps)
     last = next(steps)
     tokens, masks = [last.obs["tokens"]], [last.obs["token_mask"]]
     arrays: dict[str, list] = {key: [] for key in _STEP_ARRAYS}
@@ -182,20 +196,23 @@ def record_episode(env, policy, seed: int) -> dict[str, Any]:
         values = (last.action, last.info["l_x"], last.info["g_x"], last.terminated, last.truncated)
         for key, value in zip(_STEP_ARRAYS, values):
             arrays[key].append(value)
-    return {"tokens": np.stack(tokens), "token_mask": np.stack(masks), "seed": int(seed),
-            "outcome": episode_outcome(last), **{key: np.asarray(values) for key, values in arrays.items()}}
+    ended = last.terminated or last.truncated
+    outcome = CUT if max_steps is not None and not ended else episode_outcome(last)
+    return {"tokens": np.stack(tokens), "token_mask": np.stack(masks), "seed": int(seed), "outcome": outcome,
+            **{key: np.asarray(values) for key, values in arrays.items()}}
 
 
 def _worker_episode(seed: int) -> dict[str, Any]:
-    return record_episode(_WORKER["env"], _WORKER["policy"], seed)
+    return record_episode(_WORKER["env"], _WORKER["policy"], seed, _WORKER["max_steps"])
 
 
 def collect_demonstrations(env_id: str, method: str = "planner", episodes: int = 500,
                            seed_base: int = DEMO_SEED_BASE, workers: int = 2,
-                           progress: bool = True, options: tuple = ()) -> Demonstrations:
+                           progress: bool = True, options: tuple = (), max_steps: int | None = None) -> Demonstrations:
     """``episodes`` episodes of ``method`` (any evaluable method without a checkpoint, e.g.
     ``planner``, with ``options`` as in :func:`make_demonstrator`) on ``env_id``, reset seeds
-    ``seed_base .. seed_base + episodes - 1``, rolled out on ``workers`` processes."""
+    ``seed_base .. seed_base + episodes - 1``, rolled out on ``workers`` processes; with
+    ``max_steps``, each cut after that many steps."""
     import multiprocessing
 
     from tqdm import tqdm
@@ -204,20 +221,32 @@ def collect_demonstrations(env_id: str, method: str = "planner", episodes: int =
 
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
+    if max_steps is not None and max_steps < 1:
+        raise ValueError(f"max_steps must be >= 1 or None, got {max_steps}")
     settings = check_demonstrator(method, options)
     seeds = list(range(seed_base, seed_base + episodes))
     for seed in (seeds[0], seeds[-1]):
         assert_not_training_seed(seed)
     context = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_worker_init,
-                             initargs=(method, tuple(settings.items()), env_id, list(sys.path))) as pool:
-        results = list(tqdm(pool.map(_worker_episode, seeds, chunksize=4), total=len(seeds), unit="episode",
-                            desc=f"demonstrations ({method})", disable=not progress, mininterval=5))
-    return _assemble(results, env_id, method, settings)
+                             initargs=(method, tuple(settings.items()), env_id, list(sys.path), max_steps)) as pool:
+        what = "openings" if max_steps is not None else "demonstrations"
+        results = list(tqdm(pool.map(_worker_episode, seeds, chunksize=16 if max_steps else 4), total=len(seeds),
+                            unit="episode", desc=f"{what} ({method})", disable=not progress, mininterval=5))
+    return _assemble(results, env_id, method, settings, max_steps)
+
+
+def collect_openings(env_id: str, method: str = "planner", count: int = 10_000, workers: int = 2,
+                     progress: bool = True, options: tuple = ()) -> Demonstrations:
+    """The first step of ``method`` from ``count`` reset states (seeds ``OPENING_SEED_BASE + i``):
+    the dataset of :func:`collect_demonstrations` with every episode cut after one step."""
+    if not 1 <= count <= MAX_OPENINGS:
+        raise ValueError(f"openings must number 1..{MAX_OPENINGS}, got {count}")
+    return collect_demonstrations(env_id, method, count, OPENING_SEED_BASE, workers, progress, options, max_steps=1)
 
 
 def _assemble(results: list[dict[str, Any]], env_id: str, method: str,
-              options: dict[str, Any] | None = None) -> Demonstrations:
+              options: dict[str, Any] | None = None, max_steps: int | None = None) -> Demonstrations:
     from vltsafe_bench.eval.records import software_versions
 
     arrays = {key: np.concatenate([r[key] for r in results]) for key in ("tokens", "token_mask", *_STEP_ARRAYS)}
@@ -228,7 +257,7 @@ def _assemble(results: list[dict[str, Any]], env_id: str, method: str,
     meta = {
         "format": FORMAT, "format_version": FORMAT_VERSION, "env_id": env_id, "layout": observation_layout(),
         "demonstrator": method, "demonstrator_options": dict(options or {}),
-        "seeds": {"first": int(seeds.min()), "count": len(seeds)},
+        "seeds": {"first": int(seeds.min()), "count": len(seeds)}, "max_steps": max_steps,
         "outcomes": [r["outcome"] for r in results], "package_version": software_versions()["package"],
     }
     return Demonstrations(**arrays, lengths=np.array([len(r["actions"]) for r in results], dtype=np.int64),

@@ -96,14 +96,23 @@ def test_the_relabelling_settings_are_checked():
         dataclasses.replace(TOY, demo_episodes=3, dagger_rounds=1, dagger_noise=-0.1)
 
 
-def test_interrupted_relabelling_resumes_at_the_next_round_without_cloning_again(dataset, tmp_path, monkeypatch):  # noqa: F811
+def test_interrupted_relabelling_resumes_at_the_next_round_without_cloning_or_collecting_again(
+        dataset, tmp_path, monkeypatch):  # noqa: F811
     path, _ = dataset  # scripted episodes of RandomConst-N2
     config = dataclasses.replace(
         TOY, env_id=ENV_ID, demonstrations=str(path), demo_method="scripted", demo_share=0.25,
         bc_pretrain_steps=5, critic_pretrain_steps=3, pretrain_batch_size=16, dagger_rounds=3, dagger_episodes=1,
-        dagger_cloning_steps=4, total_steps=100, eval_every=0, checkpoint_every=0)
+        dagger_cloning_steps=4, total_steps=100, eval_every=0, checkpoint_every=0, opening_states=3)
     out = tmp_path / "run"
-    calls = {"clone": 0, "rounds": []}
+    calls = {"clone": 0, "rounds": [], "openings": 0}
+    from vltsafe_bench import demonstrations
+    real_openings = demonstrations.collect_openings
+
+    def counting_openings(*args, **kwargs):
+        calls["openings"] += 1
+        return real_openings(*args, **kwargs)
+
+    monkeypatch.setattr(demonstrations, "collect_openings", counting_openings)
     real_round = dagger_module.dagger_round
 
     def counting_round(model, env, expert, index, *args, **kwargs):
@@ -130,8 +139,10 @@ def test_interrupted_relabelling_resumes_at_the_next_round_without_cloning_again
     calls["interrupt"] = False
     train(config, out, resume=True, progress_bar=False)
     assert calls["clone"] == 1 and calls["rounds"] == [0, 1, 2]
+    assert calls["openings"] == 1  # collected before the interruption, loaded on the resume
     record = json.loads((out / "train.json").read_text())
     assert record["num_timesteps"] == 100
+    assert record["demonstrations"]["openings"]["states"] == 3
     rounds = json.loads((out / "relabelling.json").read_text())
     assert [r["round"] for r in rounds] == [0, 1, 2] and all(r["episodes"] == 1 for r in rounds)
     assert rounds[0]["wall_seconds"] <= rounds[1]["wall_seconds"] <= rounds[2]["wall_seconds"]

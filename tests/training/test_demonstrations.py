@@ -12,9 +12,12 @@ from stable_baselines3.common.logger import configure
 from vltsafe_bench.algos.buffer import ReachAvoidReplayBuffer
 from vltsafe_bench.algos.demo_losses import behaviour_cloning_loss, preactivation_penalty, q_filter, saturation_stats
 from vltsafe_bench.demonstrations import (
+    CUT,
+    MAX_OPENINGS,
     DemonstrationError,
     _assemble,
     check_metadata,
+    collect_openings,
     load_demonstrations,
     record_episode,
     save_demonstrations,
@@ -100,6 +103,47 @@ def test_transitions_pair_each_state_with_its_successor_within_an_episode(datase
     np.testing.assert_array_equal(everything["observations"]["tokens"][n], episodes[1]["tokens"][0])
     successes = demos.transitions()
     assert len(successes["actions"]) == sum(len(e["actions"]) for e in episodes if e["outcome"] == "success")
+
+
+def test_an_opening_is_the_first_step_of_an_episode_cut_there(dataset):
+    from vltsafe_bench.scripted import ScriptedPullController
+
+    _, episodes = dataset
+    opening = record_episode(gym.make(ENV_ID), ScriptedPullController(), 100_000, max_steps=1)
+    assert opening["outcome"] == CUT and len(opening["actions"]) == 1 and len(opening["tokens"]) == 2
+    assert not opening["terminations"][0] and not opening["truncations"][0]
+    np.testing.assert_array_equal(opening["tokens"], episodes[0]["tokens"][:2])  # same seed, same first step
+    np.testing.assert_array_equal(opening["actions"], episodes[0]["actions"][:1])
+
+
+def test_openings_join_the_successful_episodes_in_the_demonstration_buffer(dataset, tmp_path):
+    from vltsafe_bench.scripted import ScriptedPullController
+    from vltsafe_bench.training.run import demonstration_buffer
+
+    path, episodes = dataset
+    env = gym.make(ENV_ID)
+    cut = [record_episode(env, ScriptedPullController(), 150_000 + i, max_steps=1) for i in range(2)]
+    save_demonstrations(_assemble(cut, ENV_ID, "scripted", max_steps=1), tmp_path / "openings")
+    openings = load_demonstrations(tmp_path / "openings", ENV_ID)
+    assert openings.meta["max_steps"] == 1 and openings.outcomes == [CUT, CUT]
+    demos = load_demonstrations(path, ENV_ID)
+    successes = sum(len(e["actions"]) for e in episodes if e["outcome"] == "success")
+    buffer = demonstration_buffer(demos, env, openings=openings)
+    assert buffer.size() == successes + 2
+    np.testing.assert_array_equal(buffer.observations["tokens"][successes:successes + 2, 0],
+                                  np.stack([c["tokens"][0] for c in cut]))
+    assert demonstration_buffer(demos, env).size() == successes
+
+
+def test_an_opening_count_out_of_range_is_refused():
+    with pytest.raises(ValueError, match=f"opening_states must lie in 0..{MAX_OPENINGS}, got -1"):
+        dataclasses.replace(TOY, demo_share=0.25, demo_episodes=1, opening_states=-1)
+    with pytest.raises(ValueError, match=f"got {MAX_OPENINGS + 1}"):
+        dataclasses.replace(TOY, demo_share=0.25, demo_episodes=1, opening_states=MAX_OPENINGS + 1)
+    with pytest.raises(ValueError, match="does not learn from them"):
+        dataclasses.replace(TOY, opening_states=10)
+    with pytest.raises(ValueError, match="openings must number 1..50000, got 0"):
+        collect_openings(ENV_ID, count=0)
 
 
 def _copy_with_meta(path, tmp_path, **changes):

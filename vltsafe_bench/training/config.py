@@ -103,6 +103,10 @@ class TrainConfig:
     demo_options: tuple[tuple[str, Any], ...] = ()
     """``(field, value)`` pairs that replace the planner's ``PlannerConfig`` defaults in the
     demonstrator (and the relabelling expert); empty: the ``planner`` method as evaluated."""
+    opening_states: int = 0
+    """Reset states of training-range scenes (seeds ``demonstrations.OPENING_SEED_BASE + i``), each
+    with the demonstrator's first action and the step it leads to, collected into
+    ``<out>/openings/``; they join the demonstration rows (0: none)."""
     demonstrations: str | None = None
     """A dataset folder to use instead of collecting (``vltsafe-bench train --demonstrations``)."""
     demo_share: float = 0.0
@@ -153,7 +157,7 @@ class TrainConfig:
 
     def __post_init__(self):
         from vltsafe_bench.cells import N_OBJECTS
-        from vltsafe_bench.demonstrations import check_demonstrator
+        from vltsafe_bench.demonstrations import MAX_OPENINGS, check_demonstrator
         from vltsafe_bench.domains import check_domain
 
         check_domain(self.domain)
@@ -176,6 +180,8 @@ class TrainConfig:
         for name in ("demo_share", "dagger_demo_share"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"{name} must lie in [0, 1], got {getattr(self, name)!r}")
+        if not 0 <= self.opening_states <= MAX_OPENINGS:
+            raise ValueError(f"opening_states must lie in 0..{MAX_OPENINGS}, got {self.opening_states!r}")
         for name in ("demo_episodes", "bc_pretrain_steps", "critic_pretrain_steps", "bc_weight",
                      "preactivation_penalty", "dagger_rounds", "dagger_cloning_steps", "dagger_noise"):
             if getattr(self, name) < 0:
@@ -188,7 +194,8 @@ class TrainConfig:
             raise ValueError(f"dagger_episodes must be >= 1 when dagger_rounds > 0, got {self.dagger_episodes!r}")
         if self.expert_relabel and not self.bc_weight:
             raise ValueError("expert_relabel needs bc_weight > 0: the labels only enter the cloning term")
-        if not self.uses_demonstrations and (self.demonstrations is not None or self.demo_episodes):
+        if not self.uses_demonstrations and (self.demonstrations is not None or self.demo_episodes
+                                             or self.opening_states):
             raise ValueError("demonstrations are given but this config does not learn from them (demo_share, "
                              "bc_weight, dagger_rounds and the pre-training steps are all 0); pick a preset that "
                              "uses them")
@@ -209,6 +216,7 @@ DEMO_SEEDED: dict[str, Any] = dict(
     demo_episodes=1_500,
     demo_method="planner",
     demo_options=(("lag_feedback", 0.5),),
+    opening_states=20_000,
     demo_share=0.25,
     bc_weight=1.0,
     q_filter=False,
@@ -237,6 +245,14 @@ DEMO_SEEDED: dict[str, Any] = dict(
   training-range scenes of N = 6: 88 % against 95 % in AllFragileConst, 97 % against 95 % in
   RandomConst), while no lag feedback at all (``lag_feedback=0``, 77 % in AllFragileConst) lets
   the box run on into objects after the pull-out.
+- 20 000 openings: the planner's first step from as many more training-range reset states
+  (about 6 minutes on two workers), added to the demonstration rows. The first steps decide
+  which way the box is pulled out from under the top box, and that is where the cloned actors
+  failed: of the 130 object failures of the AllFragileConst-N6 policy of ``cpu-3bcde6`` on the
+  published seeds, 75 came within 25 steps, 64 of them on the object nearest the end-effector;
+  its first action was a safe pull (by the planner's own sweep test) from only 57.5 % of 200
+  held-out training-range reset states. An actor cloned on reset states alone reached 64 % with
+  1 250 of them (about what 1 500 episodes give) and 76 % with 20 000 (6 000 steps at batch 256).
 - A quarter of each batch from them: enough that the critic keeps valuing solved states while
   the run's own data is poor, little enough that three quarters of every batch is on-policy.
 - Every state the run visits is labelled with the demonstrator's action (DAgger-style), and the

@@ -61,6 +61,7 @@ __all__ = ["DEMONSTRATIONS_DIR", "make_env", "make_model", "train", "train_run",
            "demonstration_buffer"]
 
 DEMONSTRATIONS_DIR = "demonstrations"
+OPENINGS_DIR = "openings"
 
 
 def make_env(config: TrainConfig) -> gym.Env:
@@ -158,9 +159,13 @@ def train(config: TrainConfig, out_dir: str | os.PathLike, resume: bool = False,
     demo_record = None
     if config.uses_demonstrations:
         demos = run_demonstrations(config, out)
-        model.set_demonstrations(demonstration_buffer(demos, env, model.device))
+        openings = run_openings(config, out)
+        model.set_demonstrations(demonstration_buffer(demos, env, model.device, openings))
         demo_record = {"path": str(demos_path(config, out)), "episodes": len(demos.lengths),
-                       "success_rate": success_rate(demos), "sha256": demos.meta["episodes_sha256"]}
+                       "success_rate": success_rate(demos), "sha256": demos.meta["episodes_sha256"],
+                       "openings": None if openings is None else {
+                           "path": str(out / OPENINGS_DIR), "states": len(openings.lengths),
+                           "sha256": openings.meta["episodes_sha256"]}}
     if config.expert_relabel:
         from vltsafe_bench.demonstrations import make_demonstrator
 
@@ -229,12 +234,52 @@ def run_demonstrations(config: TrainConfig, out: Path):
     return load_demonstrations(path, config.resolved_env_id())
 
 
-def demonstration_buffer(demos, env: gym.Env, device="cpu"):
-    """A replay buffer of the successful demonstration episodes' transitions."""
+def run_openings(config: TrainConfig, out: Path):
+    """The run's openings (``config.opening_states`` first steps of the demonstrator), collected
+    into ``<out>/openings/`` once and loaded from there on a resume; None if it takes none."""
+    from vltsafe_bench.demonstrations import (
+        DemonstrationError,
+        collect_openings,
+        load_demonstrations,
+        save_demonstrations,
+    )
+
+    if not config.opening_states:
+        return None
+    path = out / OPENINGS_DIR
+    if not (path / "dataset.json").is_file():
+        start = time.perf_counter()
+        openings = collect_openings(config.resolved_env_id(), config.demo_method, config.opening_states,
+                                    workers=config.eval_workers, progress=sys.stderr.isatty(),
+                                    options=config.demo_options)
+        save_demonstrations(openings, path)
+        print(f"collected {config.opening_states} {config.demo_method} openings in {time.perf_counter() - start:.0f} s "
+              f"into {path}", file=sys.stderr, flush=True)
+    openings = load_demonstrations(path, config.resolved_env_id())
+    check_metadata(openings.meta, config.resolved_env_id(), str(path), config.demo_method, config.demo_options)
+    found = (openings.meta.get("max_steps"), len(openings.lengths))
+    if found != (1, config.opening_states):
+        raise DemonstrationError(f"{path} holds {found[1]} episodes cut after {found[0]} steps, but this run "
+                                 f"takes {config.opening_states} openings of one step; move it away to collect anew")
+    return openings
+
+
+def demonstration_buffer(demos, env: gym.Env, device="cpu", openings=None):
+    """A replay buffer of the successful demonstration episodes' transitions, and of the
+    openings' first steps that did not end their episode."""
     from vltsafe_bench.algos.buffer import ReachAvoidReplayBuffer
+    from vltsafe_bench.demonstrations import CUT
 
     rows = demos.transitions(("success",))
+    if openings is not None:
+        rows = join_rows(rows, openings.transitions((CUT,)))
     return ReachAvoidReplayBuffer.from_transitions(env.observation_space, env.action_space, device=device, **rows)
+
+
+def join_rows(first: dict[str, Any], second: dict[str, Any]) -> dict[str, Any]:
+    """The rows of two :meth:`Demonstrations.transitions` results, ``first``'s first."""
+    return {key: join_rows(value, second[key]) if isinstance(value, dict) else np.concatenate([value, second[key]])
+            for key, value in first.items()}
 
 
 def train_run(method: str, domain: str, n_objects: int, seed: int, preset: str, out_dir: str,
