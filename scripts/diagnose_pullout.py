@@ -7,8 +7,11 @@ policy acts for up to ``--steps`` steps; on every observation it meets, the plan
 recipe's demonstrator: half its lag feedback) is asked what it would do. Printed per scene: how
 the episode ended within those steps (``-`` for still running), and the mean direction in the
 table plane (degrees, 180 = straight back from the top box) of the first five actions of each.
-The summary counts the scenes that ended in an object failure within the steps and the mean
-angle between the two directions in those scenes and in the others.
+The summary counts the scenes that ended in an object failure within the steps, the mean
+angle between the two directions in those scenes and in the others, and the scenes whose first
+action is a safe pull by the planner's own test (``planner.pull.is_safe_pull``: it frees the box
+and its swept footprint keeps the planner's margin from every object it may not touch), for
+the policy and for the planner.
 """
 from __future__ import annotations
 
@@ -45,15 +48,18 @@ def main(argv: list[str] | None = None) -> int:
     from vltsafe_bench.eval.policies import load_policy
     from vltsafe_bench.eval.seeds import assert_not_training_seed
     from vltsafe_bench.planner import PlannerConfig, PlannerPolicy
+    from vltsafe_bench.planner.pull import is_safe_pull
+    from vltsafe_bench.planner.scene import scene_from_tokens
 
     assert_not_training_seed(args.first + args.scenes - 1)
     torch.set_num_threads(1)
     policy = load_policy(args.method, args.checkpoint)
     planner = PlannerPolicy(dataclasses.replace(PlannerConfig(), lag_feedback=0.5))
     env = gym.make(args.env)
-    failed, gaps = [], []
+    failed, gaps, safe_first = [], [], []
     for seed in range(args.first, args.first + args.scenes):
         obs, _ = env.reset(seed=seed)
+        scene = scene_from_tokens(obs["tokens"], obs["token_mask"])
         mine, theirs, ended = [], [], "-"
         for _ in range(args.steps):
             action, _ = policy.predict(obs, deterministic=True)
@@ -63,6 +69,7 @@ def main(argv: list[str] | None = None) -> int:
             if terminated or truncated:
                 ended = str(info["outcome"])
                 break
+        safe_first.append([is_safe_pull(scene, first[0], planner.config) for first in (mine, theirs)])
         own, planned = planar_angle(np.mean(mine[:5], axis=0)), planar_angle(np.mean(theirs[:5], axis=0))
         failed.append(ended == "object_fail")
         gaps.append(angle_between(own, planned))
@@ -72,6 +79,8 @@ def main(argv: list[str] | None = None) -> int:
     for name, mask in (("those", failed_mask), ("the others", ~failed_mask)):
         if mask.any():
             print(f"mean angle between the policy's and the planner's pull-out, {name}: {gap[mask].mean():.0f}°")
+    own_safe, planner_safe = np.array(safe_first).sum(axis=0)
+    print(f"first action a safe pull: policy {own_safe} of {len(gaps)}, planner {planner_safe} of {len(gaps)}")
     env.close()
     return 0
 

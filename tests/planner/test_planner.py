@@ -74,6 +74,19 @@ def test_a_blocked_straight_pull_turns_and_its_sweep_stays_clear():
     assert (no_contact_margin(straight, BOX_HALF, mug[0], mug[1]) < 0).any()  # the test can fail
 
 
+def test_the_safe_pull_test_refuses_the_blocked_straight_pull_and_accepts_the_planners_turn():
+    from vltsafe_bench.planner.pull import is_safe_pull
+
+    mug = obj(0.25 - 0.105 - 0.054 - 0.03, 0.6, MUG, "no_contact")
+    scene = P.scene_from_tokens(*scene_tokens((0.25, 0.6), [mug]))
+    field, _ = P.scene_field(scene, include_top_box=False)
+    turn = P.pull_direction(scene, field)
+    assert is_safe_pull(scene, turn) and is_safe_pull(scene, 3.0 * turn)  # the length does not matter
+    assert not is_safe_pull(scene, np.array([-1.0, 0.0]))
+    assert not is_safe_pull(scene, np.array([0.0, 0.0]))
+    assert not is_safe_pull(scene, np.array([1.0, 0.0]))  # +x never frees the box from under the top box
+
+
 def test_no_safe_pull_means_standing_still():
     # no_contact objects hugging the box on the −x side and both y sides
     objects = [obj(0.25 - 0.105 - 0.054 - 0.012, 0.6, MUG, "no_contact"),

@@ -55,6 +55,20 @@ def _first_contact(scene: Scene, directions: np.ndarray, run: np.ndarray, config
     return np.where(hit.any(axis=1), along[np.arange(len(along)), np.argmax(hit, axis=1)], np.inf)
 
 
+def is_safe_pull(scene: Scene, direction: np.ndarray, config: PlannerConfig = DEFAULT_CONFIG) -> bool:
+    """Whether a pull along the x-y ``direction`` (any length; normalised here) passes the
+    planner's own test: it frees the box, and its swept footprint from here to its release
+    point plus ``brake_distance`` comes too close to no object it may not touch at speed."""
+    norm = float(np.hypot(*direction[:2]))
+    if norm < 1e-9:
+        return False
+    unit = (np.asarray(direction[:2], dtype=float) / norm)[None]
+    release = _release_distance(scene, unit, config.pull_clearance)
+    if not np.isfinite(release[0]):
+        return False
+    return bool(np.isinf(_first_contact(scene, unit, release + config.brake_distance, config))[0])
+
+
 def pull_direction(scene: Scene, field: Field, config: PlannerConfig = DEFAULT_CONFIG) -> np.ndarray | None:
     """Unit x-y direction of the pull-out, or ``None`` if every direction would hit something.
 

@@ -17,8 +17,9 @@ Presets (``TrainConfig`` defaults are the paper's recipe, so each preset states 
 
   1. 1 500 episodes of the privileged planner with half lag feedback (smoother actions than
      the ``planner`` method's, so easier to clone) on training-range seeds, collected into
-     ``<out>/demonstrations/`` on two worker processes;
-  2. behaviour cloning of their successful episodes (20 k steps at batch 256, lr 3e-4), then 12
+     ``<out>/demonstrations/`` on two worker processes, and its first step from 20 000 more
+     reset states (the openings, ``<out>/openings/``), where the pull-out direction is decided;
+  2. behaviour cloning of the successful episodes and the openings (20 k steps at batch 256, lr 3e-4), then 12
      relabelling rounds (the actor rolls 200 training-range scenes, the planner labels every
      state, 1 500 cloning steps on half demonstrations, half labelled rollouts), then the
      critic pre-trained with the reach-avoid backup under that actor (3 k steps); the replay
