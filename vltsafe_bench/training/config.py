@@ -233,8 +233,9 @@ DEMO_SEEDED: dict[str, Any] = dict(
 )
 """The demonstration-seeded recipe the ``cpu`` presets share (the ``paper`` presets stay pure).
 
-- 1 500 privileged-planner episodes on training-range seeds (about 4 minutes on two worker
-  processes; 84 % successful in AllFragileConst-N6). More scenes help the cloned actor: on
+- 1 500 privileged-planner episodes on training-range seeds (about 10 minutes on two worker
+  processes with another run beside it on the same two cores; 85 % successful in
+  AllFragileConst-N6, 88 % in RandomConst-N6). More scenes help the cloned actor: on
   held-out planner states of AllFragileConst-N6 its squared action error after 20 k cloning
   steps was 0.14 with 3 000 episodes against 0.15 with 500, and it solved 17 % of 100
   training-range checks against 6-11 %.
@@ -246,7 +247,8 @@ DEMO_SEEDED: dict[str, Any] = dict(
   RandomConst), while no lag feedback at all (``lag_feedback=0``, 77 % in AllFragileConst) lets
   the box run on into objects after the pull-out.
 - 20 000 openings: the planner's first step from as many more training-range reset states
-  (about 6 minutes on two workers), added to the demonstration rows. The first steps decide
+  (about 11 minutes on two workers, with another run beside it on the same two cores), added
+  to the demonstration rows. The first steps decide
   which way the box is pulled out from under the top box, and that is where the cloned actors
   failed: of the 130 object failures of the AllFragileConst-N6 policy of ``cpu-3bcde6`` on the
   published seeds, 75 came within 25 steps, 64 of them on the object nearest the end-effector;
