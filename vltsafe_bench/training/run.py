@@ -213,49 +213,52 @@ def demos_path(config: TrainConfig, out: Path) -> Path:
     return Path(config.demonstrations) if config.demonstrations is not None else out / DEMONSTRATIONS_DIR
 
 
+def collected_dataset(path: Path, env_id: str, collect=None, describe=str):
+    """The dataset in ``path``, checked against ``env_id``; a folder without one is first filled
+    by ``collect()`` (when given), and ``describe(dataset)`` names what was collected on stderr."""
+    from vltsafe_bench.demonstrations import META_FILE, load_demonstrations, save_demonstrations
+
+    if collect is not None and not (path / META_FILE).is_file():
+        start = time.perf_counter()
+        dataset = collect()
+        save_demonstrations(dataset, path)
+        print(f"collected {describe(dataset)} in {time.perf_counter() - start:.0f} s into {path}",
+              file=sys.stderr, flush=True)
+    return load_demonstrations(path, env_id)
+
+
 def run_demonstrations(config: TrainConfig, out: Path):
     """The run's demonstrations: the given dataset, the one collected earlier into the run folder,
     or a new collection of ``config.demo_episodes`` episodes of ``config.demo_method``."""
-    from vltsafe_bench.demonstrations import (
-        collect_demonstrations,
-        load_demonstrations,
-        save_demonstrations,
-    )
+    from vltsafe_bench.demonstrations import collect_demonstrations
 
-    path = demos_path(config, out)
-    if config.demonstrations is None and not (path / "dataset.json").is_file():
-        start = time.perf_counter()
-        demos = collect_demonstrations(config.resolved_env_id(), config.demo_method, config.demo_episodes,
-                                       workers=config.eval_workers, progress=sys.stderr.isatty(),
-                                       options=config.demo_options)
-        save_demonstrations(demos, path)
-        print(f"collected {len(demos.lengths)} {config.demo_method} episodes in {time.perf_counter() - start:.0f} s "
-              f"({100 * success_rate(demos):.0f}% successful) into {path}", file=sys.stderr, flush=True)
-    return load_demonstrations(path, config.resolved_env_id())
+    def collect():
+        return collect_demonstrations(config.resolved_env_id(), config.demo_method, config.demo_episodes,
+                                      workers=config.eval_workers, progress=sys.stderr.isatty(),
+                                      options=config.demo_options)
+
+    return collected_dataset(demos_path(config, out), config.resolved_env_id(),
+                             collect if config.demonstrations is None else None,
+                             lambda demos: f"{len(demos.lengths)} {config.demo_method} episodes "
+                                           f"({100 * success_rate(demos):.0f}% successful)")
 
 
 def run_openings(config: TrainConfig, out: Path):
     """The run's openings (``config.opening_states`` first steps of the demonstrator), collected
     into ``<out>/openings/`` once and loaded from there on a resume; None if it takes none."""
-    from vltsafe_bench.demonstrations import (
-        DemonstrationError,
-        collect_openings,
-        load_demonstrations,
-        save_demonstrations,
-    )
+    from vltsafe_bench.demonstrations import DemonstrationError, collect_openings
 
     if not config.opening_states:
         return None
     path = out / OPENINGS_DIR
-    if not (path / "dataset.json").is_file():
-        start = time.perf_counter()
-        openings = collect_openings(config.resolved_env_id(), config.demo_method, config.opening_states,
-                                    workers=config.eval_workers, progress=sys.stderr.isatty(),
-                                    options=config.demo_options)
-        save_demonstrations(openings, path)
-        print(f"collected {config.opening_states} {config.demo_method} openings in {time.perf_counter() - start:.0f} s "
-              f"into {path}", file=sys.stderr, flush=True)
-    openings = load_demonstrations(path, config.resolved_env_id())
+
+    def collect():
+        return collect_openings(config.resolved_env_id(), config.demo_method, config.opening_states,
+                                workers=config.eval_workers, progress=sys.stderr.isatty(),
+                                options=config.demo_options)
+
+    openings = collected_dataset(path, config.resolved_env_id(), collect,
+                                 lambda found: f"{len(found.lengths)} {config.demo_method} openings")
     check_metadata(openings.meta, config.resolved_env_id(), str(path), config.demo_method, config.demo_options)
     found = (openings.meta.get("max_steps"), len(openings.lengths))
     if found != (1, config.opening_states):
