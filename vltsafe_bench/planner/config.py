@@ -50,6 +50,10 @@ class PlannerConfig:
     """Footprint gap (m) to the top box at which the pull-out ends."""
     pull_margin: float = 0.004
     """Clearance (m) beyond the threshold that the pull-out's swept footprint keeps from objects."""
+    pull_wide_margin: float = 0.0
+    """A wider clearance (m) that the pull-out keeps where some direction allows it, falling back to
+    ``pull_margin`` where none does (0: no preference). Slack for a learner that imitates the pull
+    only roughly."""
     brake_distance: float = 0.025
     """How far (m) the box runs on after the pull-out ends while it brakes."""
     soft_pull_distance: float = 0.015

@@ -6,6 +6,8 @@ touch at speed) with the shortest pull plus cost-to-go from its end.
 """
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from vltsafe_bench.core.margins import CONTACT_THRESHOLD
@@ -96,7 +98,13 @@ def pull_direction(scene: Scene, field: Field, config: PlannerConfig = DEFAULT_C
     velocity = scene.box_velocity[:2]
     speed = float(np.hypot(*velocity))
     turn = speed - directions @ velocity if speed > 1e-6 else np.zeros(len(directions))
-    score = np.where(usable & np.isinf(contact), release + to_go + config.pull_turn_weight * turn, np.inf)
+    cost = release + to_go + config.pull_turn_weight * turn
+    if config.pull_wide_margin > config.pull_margin:
+        wide = _first_contact(scene, directions, run, replace(config, pull_margin=config.pull_wide_margin))
+        score = np.where(usable & np.isinf(wide), cost, np.inf)
+        if np.isfinite(score).any():
+            return directions[int(np.argmin(score))]
+    score = np.where(usable & np.isinf(contact), cost, np.inf)
     if np.isfinite(score).any():
         return directions[int(np.argmin(score))]
     room = np.where(usable, contact - release, -np.inf)

@@ -215,7 +215,8 @@ class TrainConfig:
 DEMO_SEEDED: dict[str, Any] = dict(
     demo_episodes=1_500,
     demo_method="planner",
-    demo_options=(("lag_feedback", 0.5),),
+    demo_options=(("lag_feedback", 0.5), ("pull_wide_margin", 0.04), ("comfort_margin", 0.03),
+                  ("clearance_time", 0.08)),
     opening_states=20_000,
     demo_share=0.25,
     bc_weight=1.0,
