@@ -4,7 +4,7 @@
 
 For each training-range scene (reset seeds ``--first`` onwards, never the published bank) the
 policy acts for up to ``--steps`` steps; on every observation it meets, the planner (the
-recipe's demonstrator: half its lag feedback) is asked what it would do. Printed per scene: how
+``cpu`` recipe's demonstrator, ``DEMO_SEEDED["demo_options"]``) is asked what it would do. Printed per scene: how
 the episode ended within those steps (``-`` for still running), and the mean direction in the
 table plane (degrees, 180 = straight back from the top box) of the first five actions of each.
 The summary counts the scenes that ended in an object failure within the steps, the mean
@@ -16,7 +16,6 @@ the policy and for the planner.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import sys
 
 import numpy as np
@@ -45,16 +44,18 @@ def main(argv: list[str] | None = None) -> int:
     import gymnasium as gym
     import torch
 
+    from vltsafe_bench.demonstrations import make_demonstrator
     from vltsafe_bench.eval.policies import load_policy
     from vltsafe_bench.eval.seeds import assert_not_training_seed
-    from vltsafe_bench.planner import PlannerConfig, PlannerPolicy
     from vltsafe_bench.planner.pull import is_safe_pull
     from vltsafe_bench.planner.scene import scene_from_tokens
 
     assert_not_training_seed(args.first + args.scenes - 1)
     torch.set_num_threads(1)
     policy = load_policy(args.method, args.checkpoint)
-    planner = PlannerPolicy(dataclasses.replace(PlannerConfig(), lag_feedback=0.5))
+    from vltsafe_bench.training.config import DEMO_SEEDED
+
+    planner = make_demonstrator("planner", DEMO_SEEDED["demo_options"])
     env = gym.make(args.env)
     failed, gaps, safe_first = [], [], []
     for seed in range(args.first, args.first + args.scenes):

@@ -87,6 +87,33 @@ def test_the_safe_pull_test_refuses_the_blocked_straight_pull_and_accepts_the_pl
     assert not is_safe_pull(scene, np.array([1.0, 0.0]))  # +x never frees the box from under the top box
 
 
+def test_a_wide_pull_margin_turns_further_from_the_mug_and_falls_back_where_nothing_keeps_it():
+    from dataclasses import replace
+
+    from vltsafe_bench.planner.pull import is_safe_pull
+
+    # a tall mug 6 cm ahead of the box's −x face and 4 cm toward +y: the default turn passes it closely
+    mug = obj(0.25 - 0.105 - 0.054 - 0.06, 0.64, MUG, "no_contact")
+    scene = P.scene_from_tokens(*scene_tokens((0.25, 0.6), [mug]))
+    field, _ = P.scene_field(scene, include_top_box=False)
+    wide = replace(P.DEFAULT_CONFIG, pull_wide_margin=0.04)
+    tight_turn, wide_turn = P.pull_direction(scene, field), P.pull_direction(scene, field, wide)
+    four_cm = replace(P.DEFAULT_CONFIG, pull_margin=0.04)
+    assert is_safe_pull(scene, tight_turn) and not is_safe_pull(scene, tight_turn, four_cm)
+    assert is_safe_pull(scene, wide_turn, four_cm)
+    assert abs(wide_turn[1]) > abs(tight_turn[1])
+    # mugs 12 mm beside the box on both sides and one 21 cm ahead: the straight pull keeps 4 mm from
+    # them but no pull keeps 4 cm, so the wide margin falls back to the default choice
+    corridor = [obj(0.25 - 0.105 - 0.054 - 0.21, 0.6, MUG, "no_contact"),
+                obj(0.2, 0.6 + 0.07 + 0.054 + 0.012, MUG, "no_contact"),
+                obj(0.2, 0.6 - 0.07 - 0.054 - 0.012, MUG, "no_contact")]
+    scene = P.scene_from_tokens(*scene_tokens((0.25, 0.6), corridor))
+    field, _ = P.scene_field(scene, include_top_box=False)
+    straight = P.pull_direction(scene, field)
+    assert straight == pytest.approx([-1.0, 0.0], abs=1e-9) and not is_safe_pull(scene, straight, four_cm)
+    assert P.pull_direction(scene, field, wide).tolist() == straight.tolist()
+
+
 def test_no_safe_pull_means_standing_still():
     # no_contact objects hugging the box on the −x side and both y sides
     objects = [obj(0.25 - 0.105 - 0.054 - 0.012, 0.6, MUG, "no_contact"),

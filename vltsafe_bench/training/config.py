@@ -247,6 +247,15 @@ DEMO_SEEDED: dict[str, Any] = dict(
   training-range scenes of N = 6: 88 % against 95 % in AllFragileConst, 97 % against 95 % in
   RandomConst), while no lag feedback at all (``lag_feedback=0``, 77 % in AllFragileConst) lets
   the box run on into objects after the pull-out.
+- It also leaves room for a learner's errors: it pulls out with 4 cm of clearance where some
+  direction allows that (``pull_wide_margin``, falling back to the usual 4 mm elsewhere), prefers
+  3 cm over 1.5 cm around objects on its way (``comfort_margin``) and slows down near them
+  (``clearance_time`` 0.08 s against 0.05 s). A cloned actor's pull-out was 10-15° off the
+  planner's; turned by ±12°, the planned pull stayed a safe pull in 78 % of 200 training-range
+  AllFragileConst-N6 reset states against 48 % without these margins (RandomConst-N6: 78.5
+  against 57 %; ``python scripts/pull_slack.py``). The demonstrator itself lost nothing
+  measurable: 85 % against 86 % of 100 training-range AllFragileConst-N6 scenes, 86 % against
+  87 % in RandomConst-N6.
 - 20 000 openings: the planner's first step from as many more training-range reset states
   (about 11 minutes on two workers, with another run beside it on the same two cores), added
   to the demonstration rows. The first steps decide

@@ -28,7 +28,7 @@ PRESETS: dict[str, TrainConfig] = {
         transformer=TransformerConfig(attention=FULL.attention, n_embd=64, ff_hidden=128),
         **DEMO_SEEDED,
         **CPU_SCHEDULE,
-        total_steps=60_000,
+        total_steps=30_000,
         batch_size=64,
         buffer_size=250_000,
         eval_every=15_000,

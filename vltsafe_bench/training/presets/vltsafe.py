@@ -12,11 +12,12 @@ Presets (``TrainConfig`` defaults are the paper's recipe, so each preset states 
   week: run it on a GPU (``device="auto"`` picks one).
 - ``cpu``: demonstration-seeded, under two hours on this project's 2-core CPU. The same
   networks with a transformer half as wide (128 -> 64 embedding, feed-forward 128), batch 64,
-  one update per 2 env steps, 60 k env steps (30 k updates), and the demonstration recipe
+  one update per 2 env steps, 30 k env steps (15 k updates), and the demonstration recipe
   ``vltsafe_bench.training.config.DEMO_SEEDED``, whose docstring gives each value and why:
 
   1. 1 500 episodes of the privileged planner with half lag feedback (smoother actions than
-     the ``planner`` method's, so easier to clone) on training-range seeds, collected into
+     the ``planner`` method's, so easier to clone) and wider margins (room for a learner's
+     errors) on training-range seeds, collected into
      ``<out>/demonstrations/`` on two worker processes, and its first step from 20 000 more
      reset states (the openings, ``<out>/openings/``), where the pull-out direction is decided;
   2. behaviour cloning of the successful episodes and the openings (20 k steps at batch 256, lr 3e-4), then 12
@@ -31,6 +32,11 @@ Presets (``TrainConfig`` defaults are the paper's recipe, so each preset states 
      explores, with the usual 0.1 noise), and the paper's learning rate 1e-4 decaying to 1e-5;
   4. a check of 100 training-range episodes right after pre-training and every 15 k steps;
      ``best.zip`` is the best check.
+
+  The RL phase is 30 k env steps (it was 60 k): in both seed-0 runs of the recipe before
+  (``cpu-d64ec7``) it added nothing to the check after pre-training (AllFragileConst-N6 47 %,
+  then 36 % and 35 % at 15 k and 30 k steps; RandomConst-N6 61 %, then 55 % and 62 %), and
+  its second half would cost about 15 minutes.
 
   Measured run times are in the README's Status section.
 - ``smoke``: a few hundred steps, for tests and for checking an installation.
