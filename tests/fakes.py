@@ -178,6 +178,26 @@ class _DyingPolicy:
         return self.policy.predict(observation, deterministic=deterministic)
 
 
+THREADS_SEEN: list[int] = []
+"""Torch's thread count at each ``predict`` of a :func:`load_torch_probe_policy` policy."""
+
+
+class _ThreadProbe(ConstantPolicy):
+    def predict(self, observation, deterministic: bool = True):
+        import torch
+
+        THREADS_SEEN.append(torch.get_num_threads())
+        return super().predict(observation, deterministic)
+
+
+def load_torch_probe_policy(method: str, checkpoint: str | None, device: str = "cpu"):
+    """A constant good policy whose loading imports torch, as the learned methods' loaders do;
+    it records the thread count it acts with in :data:`THREADS_SEEN`."""
+    import torch  # noqa: F401
+
+    return _ThreadProbe((1.0, 0.0, 0.0), method=method)
+
+
 def load_fake_policy_that_may_die(method: str, checkpoint: str | None, device: str = "cpu"):
     """:func:`load_fake_policy`, killed mid-evaluation when ``VLTSAFE_TEST_DIE_AFTER`` is set
     (the number of ``predict`` calls it survives): a sweep killed mid-cell, for fault tests."""

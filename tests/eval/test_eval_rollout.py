@@ -139,3 +139,28 @@ def test_one_pool_serves_several_cells_with_the_serial_records():
             pooled = evaluate(policy, env, episodes=6, pool=pool)
             assert pooled.records == evaluate(policy, env, episodes=6, workers=1).records
             assert pooled.run["workers"] == 2
+
+
+def test_a_serial_evaluation_acts_on_one_torch_thread_even_when_loading_imports_torch():
+    # Two evaluations side by side ran 11x slower while the policy acted on torch's default
+    # threads: its loader imported torch only inside the single-thread section.
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    code = """
+import sys
+import tests.fakes as fakes
+from vltsafe_bench.eval.policies import PolicySpec
+from vltsafe_bench.eval.rollout import evaluate
+assert "torch" not in sys.modules
+spec = PolicySpec("scripted", loader="tests.fakes:load_torch_probe_policy")
+evaluate(spec, fakes.fake_cell_id("RandomConst", 6), seeds=[11, 12], workers=1, progress=False)
+import torch
+print(sorted(set(fakes.THREADS_SEEN)), torch.get_num_threads())
+"""
+    env = {**os.environ, "OMP_NUM_THREADS": "3"}  # torch's default then is more than one thread
+    seen, after = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120,
+                                 cwd=Path(__file__).resolve().parents[2], check=True).stdout.splitlines()[-1].split()
+    assert seen == "[1]" and int(after) > 1  # one thread while acting, the default again afterwards

@@ -159,8 +159,8 @@ def evaluate(
 
     try:
         if pool is None:
-            with single_thread_torch():
-                local_policy = policy.load() if isinstance(policy, PolicySpec) else policy
+            local_policy = policy.load() if isinstance(policy, PolicySpec) else policy
+            with single_thread_torch():  # after the load: loading may be what imports torch
                 env_instance = env_config.make() if todo else None
                 try:
                     for seed in todo:
