@@ -216,7 +216,7 @@ DEMO_SEEDED: dict[str, Any] = dict(
     demo_episodes=1_500,
     demo_method="planner",
     demo_options=(("lag_feedback", 0.5), ("pull_wide_margin", 0.04), ("comfort_margin", 0.03),
-                  ("clearance_time", 0.08)),
+                  ("clearance_time", 0.08), ("cruise_margin", 0.03)),
     opening_states=20_000,
     demo_share=0.25,
     bc_weight=1.0,
@@ -249,13 +249,16 @@ DEMO_SEEDED: dict[str, Any] = dict(
   the box run on into objects after the pull-out.
 - It also leaves room for a learner's errors: it pulls out with 4 cm of clearance where some
   direction allows that (``pull_wide_margin``, falling back to the usual 4 mm elsewhere), prefers
-  3 cm over 1.5 cm around objects on its way (``comfort_margin``) and slows down near them
-  (``clearance_time`` 0.08 s against 0.05 s). A cloned actor's pull-out was 10-15° off the
+  3 cm over 1.5 cm around objects on its way (``comfort_margin``), slows down near them
+  (``clearance_time`` 0.08 s against 0.05 s) and passes 3 cm over the objects it lifts the
+  box over instead of 1.5 cm (``cruise_margin``). A cloned actor's pull-out was 10-15° off the
   planner's; turned by ±12°, the planned pull stayed a safe pull in 78 % of 200 training-range
   AllFragileConst-N6 reset states against 48 % without these margins (RandomConst-N6: 78.5
-  against 57 %; ``python scripts/pull_slack.py``). The demonstrator itself lost nothing
-  measurable: 85 % against 86 % of 100 training-range AllFragileConst-N6 scenes, 86 % against
-  87 % in RandomConst-N6.
+  against 57 %; ``python scripts/pull_slack.py``). Of the 20 object failures of the
+  ``cpu-d64ec7`` AllFragileConst-N6 actor in 40 training-range scenes, 10 came with the box
+  lifted (7 on the tall red mug, with the box 0.12-0.175 m high), 6 in the pull-out and 4 on
+  the table. The demonstrator itself lost little: 83 % against 86 % of 100 training-range
+  AllFragileConst-N6 scenes, 87 % against 87 % in RandomConst-N6.
 - 20 000 openings: the planner's first step from as many more training-range reset states
   (about 11 minutes on two workers, with another run beside it on the same two cores), added
   to the demonstration rows. The first steps decide
