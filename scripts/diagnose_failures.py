@@ -1,0 +1,83 @@
+"""Where a policy's object failures happen: in the pull-out, on the table, or with the box lifted.
+
+    python scripts/diagnose_failures.py results/checkpoints/<run>/best.zip [--scenes 40]
+
+The policy runs whole episodes on training-range scenes (reset seeds ``--first`` onwards, never
+the published bank). Each object failure is put in a phase by the state before its last step:
+``pull-out`` while the bottom box is still under the top box, else ``lifted`` with the box's
+centre above ``LIFTED_Z``, else ``table``. Printed: the outcomes, then per phase the failures
+and the objects they hit, then one line per failed episode (seed, outcome, step, box height).
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from collections import Counter
+
+LIFTED_Z = 0.045
+"""Box-centre height (m) above which the box counts as lifted (it rests on the table at 0.03)."""
+PHASES = ("pull-out", "table", "lifted")
+
+
+def phase_of(under_top_box: bool, box_z: float) -> str:
+    """The phase of a state: the pull-out while the box is under the top box, then by its height."""
+    if under_top_box:
+        return "pull-out"
+    return "lifted" if box_z > LIFTED_Z else "table"
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("checkpoint", nargs="?", help="the policy's checkpoint (none for the planner and scripted)")
+    parser.add_argument("--method", default="vltsafe")
+    parser.add_argument("--env", default="VLTSafe/AllFragileConst-N6-v0")
+    parser.add_argument("--scenes", type=int, default=40)
+    parser.add_argument("--first", type=int, default=700_000, help="first reset seed (training range)")
+    args = parser.parse_args(argv)
+
+    import gymnasium as gym
+    import torch
+
+    from vltsafe_bench.eval.policies import load_policy
+    from vltsafe_bench.eval.seeds import assert_not_training_seed
+    from vltsafe_bench.planner.config import DEFAULT_CONFIG
+    from vltsafe_bench.planner.scene import scene_from_tokens, under_top_box
+
+    assert_not_training_seed(args.first + args.scenes - 1)
+    torch.set_num_threads(1)
+    policy = load_policy(args.method, args.checkpoint)
+    env = gym.make(args.env)
+    outcomes: Counter[str] = Counter()
+    hits: dict[str, Counter[str]] = {phase: Counter() for phase in PHASES}
+    lines = []
+    for seed in range(args.first, args.first + args.scenes):
+        obs, _ = env.reset(seed=seed)
+        steps = 0
+        while True:
+            before = obs
+            action, _ = policy.predict(obs, deterministic=True)
+            obs, _, terminated, truncated, info = env.step(action)
+            steps += 1
+            if terminated or truncated:
+                break
+        outcome = str(info["outcome"])
+        outcomes[outcome] += 1
+        if outcome == "success":
+            continue
+        scene = scene_from_tokens(before["tokens"], before["token_mask"])
+        phase = phase_of(under_top_box(scene, DEFAULT_CONFIG.pull_clearance), float(scene.box[2]))
+        if outcome == "object_fail":
+            hits[phase][str(info.get("violated", ""))] += 1
+        lines.append(f"seed {seed}: {outcome:12s} step {steps:3d}  box at {scene.box[2]:.3f} m  ({phase})")
+    env.close()
+    print(f"{args.env}, {args.scenes} scenes from seed {args.first}: " +
+          ", ".join(f"{name} {count}" for name, count in sorted(outcomes.items())))
+    for phase in PHASES:
+        objects = ", ".join(f"{name} {count}" for name, count in hits[phase].most_common())
+        print(f"object failures, {phase}: {sum(hits[phase].values())}" + (f" ({objects})" if objects else ""))
+    print("\n".join(lines))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
