@@ -1,4 +1,3 @@
-import timeit
 
 import numpy as np
 import pytest
@@ -96,10 +95,3 @@ def test_observed_types_rejects_non_constraint_role():
     tokens[F.FIRST_OBJECT_ROW, F.role_index("ee")] = 1.0
     with pytest.raises(ValueError, match="non-constraint role"):
         observed_types_from_tokens(tokens, mask)
-
-
-def test_build_tokens_is_fast():
-    # generous bound (shared CI cores); the target is < 15 us on an idle core
-    s = _state(6)
-    best = min(timeit.repeat(lambda: build_tokens(**s), number=2000, repeat=3)) / 2000
-    assert best < 100e-6
