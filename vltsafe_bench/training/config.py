@@ -235,7 +235,7 @@ DEMO_SEEDED: dict[str, Any] = dict(
 """The demonstration-seeded recipe the ``cpu`` presets share (the ``paper`` presets stay pure).
 
 - 1 500 privileged-planner episodes on training-range seeds (about 10 minutes on two worker
-  processes with another run beside it on the same two cores; 85 % successful in
+  processes with another run beside it on the same two cores; 83 % successful in
   AllFragileConst-N6, 88 % in RandomConst-N6). More scenes help the cloned actor: on
   held-out planner states of AllFragileConst-N6 its squared action error after 20 k cloning
   steps was 0.14 with 3 000 episodes against 0.15 with 500, and it solved 17 % of 100
