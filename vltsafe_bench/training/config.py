@@ -257,8 +257,9 @@ DEMO_SEEDED: dict[str, Any] = dict(
   against 57 %; ``python scripts/pull_slack.py``). Of the 20 object failures of the
   ``cpu-d64ec7`` AllFragileConst-N6 actor in 40 training-range scenes, 10 came with the box
   lifted (5 on the tall red mug; the box 0.06-0.175 m high), 6 in the pull-out and 4 on
-  the table. The demonstrator itself lost little: 83 % against 86 % of 100 training-range
-  AllFragileConst-N6 scenes, 87 % against 87 % in RandomConst-N6.
+  the table (``python scripts/diagnose_failures.py <its best.zip>``). The demonstrator itself
+  lost little: 83 % against 86 % of 100 training-range AllFragileConst-N6 scenes, 87 % against
+  87 % in RandomConst-N6.
 - 20 000 openings: the planner's first step from as many more training-range reset states
   (about 11 minutes on two workers, with another run beside it on the same two cores), added
   to the demonstration rows. The first steps decide
