@@ -35,8 +35,15 @@ from torch.nn import functional as F
 from vltsafe_bench import policies
 from vltsafe_bench.algos.backup import reach_avoid_target
 from vltsafe_bench.algos.buffer import ReachAvoidReplayBuffer, ReachAvoidReplayBufferSamples
-from vltsafe_bench.algos.demo_losses import behaviour_cloning_loss, preactivation_penalty, q_filter, saturation_stats
+from vltsafe_bench.algos.demo_losses import (
+    behaviour_cloning_loss,
+    mode_cloning_loss,
+    preactivation_penalty,
+    q_filter,
+    saturation_stats,
+)
 from vltsafe_bench.methods import BUILTIN_METHODS
+from vltsafe_bench.policies.modes import ModeHead, selected
 
 
 def polyak_average(params, target_params, tau: float) -> None:
@@ -177,12 +184,23 @@ class ReachAvoidDDPG(DDPG):
         own = self.replay_buffer.sample(batch_size - n_demo, env=self._vec_normalize_env)
         return concatenate_samples(own, demo), n_demo
 
-    def actor_outputs(self, observations) -> tuple[th.Tensor, th.Tensor]:
-        """The actor's actions and their pre-tanh values ``u`` (``a = tanh(u)``) for a batch."""
+    def actor_candidates(self, observations) -> tuple[th.Tensor, th.Tensor | None]:
+        """Pre-tanh values of the actor's candidate actions (B, K, A) and their scores (B, K),
+        for a batch; a single-head actor has K = 1 and no scores (``None``)."""
         actor = self.actor
         features = actor.extract_features(observations, actor.features_extractor)
-        pre_tanh = actor.mu[:-1](features)
+        if isinstance(actor.mu, ModeHead):
+            return actor.mu.candidates(features)
+        return actor.mu[:-1](features)[:, None], None
+
+    def actor_outputs(self, observations) -> tuple[th.Tensor, th.Tensor]:
+        """The actor's actions and their pre-tanh values ``u`` (``a = tanh(u)``) for a batch."""
+        pre_tanh = self._chosen(*self.actor_candidates(observations))
         return th.tanh(pre_tanh), pre_tanh
+
+    @staticmethod
+    def _chosen(candidates: th.Tensor, scores: th.Tensor | None) -> th.Tensor:
+        return candidates[:, 0] if scores is None else selected(candidates, scores)
 
     def saturation(self, observations) -> dict[str, float]:
         """:func:`~vltsafe_bench.algos.demo_losses.saturation_stats` of the actor on a batch."""
@@ -213,8 +231,10 @@ class ReachAvoidDDPG(DDPG):
         expert action (demonstration rows, and own rows labelled by ``expert``) + the pre-activation
         penalty. ``q_weight=0`` is pure behaviour cloning of those rows."""
         self.critic.requires_grad_(False)  # the actor step needs d/da only
-        actions, pre_tanh = self.actor_outputs(data.observations)
-        loss = self.preactivation_penalty * preactivation_penalty(pre_tanh)
+        candidates, scores = self.actor_candidates(data.observations)
+        pre_tanh = self._chosen(candidates, scores)
+        actions = th.tanh(pre_tanh)
+        loss = self.preactivation_penalty * preactivation_penalty(candidates)
         stats: dict[str, float] = {}
         labelled = ~th.isnan(data.expert_actions).any(dim=1)  # demonstration rows, and expert-labelled own rows
         cloning = bool(labelled.any()) and (self.bc_weight > 0 or not q_weight)
@@ -239,7 +259,10 @@ class ReachAvoidDDPG(DDPG):
                 weight = self.bc_weight
             else:
                 keep, weight = th.ones_like(expert[:, :1]), 1.0
-            bc = behaviour_cloning_loss(actions[labelled], expert, keep)
+            if scores is None:
+                bc = behaviour_cloning_loss(actions[labelled], expert, keep)
+            else:
+                bc = mode_cloning_loss(th.tanh(candidates[labelled]), scores[labelled], expert, keep)
             loss = loss + weight * bc
             stats.update(bc_loss=bc.item(), q_filter_kept=keep.mean().item())
         self.actor.optimizer.zero_grad()

@@ -17,8 +17,8 @@ from __future__ import annotations
 
 import torch
 
-__all__ = ["q_filter", "behaviour_cloning_loss", "preactivation_penalty", "saturation_stats",
-           "SATURATION_BOUND"]
+__all__ = ["q_filter", "behaviour_cloning_loss", "mode_cloning_loss", "preactivation_penalty",
+           "saturation_stats", "SATURATION_BOUND", "MODE_CHOICE_WEIGHT", "MODE_SPREAD_WEIGHT"]
 
 SATURATION_BOUND = 0.99
 """An action entry with ``|a| > SATURATION_BOUND`` counts as at the bound of [-1, 1]."""
@@ -48,6 +48,38 @@ def behaviour_cloning_loss(actions: torch.Tensor, demo_actions: torch.Tensor, ke
         return actions.sum() * 0.0
     squared = ((actions - demo_actions) ** 2).sum(dim=1, keepdim=True)
     return (keep * squared).mean()
+
+
+MODE_CHOICE_WEIGHT = 0.1
+"""Weight of the scores' cross-entropy (which candidate is nearest the demonstrated action)
+against the nearest candidate's squared error, in :func:`mode_cloning_loss`."""
+MODE_SPREAD_WEIGHT = 0.01
+"""Weight of every candidate's squared error: a weak pull that keeps a candidate no demonstrated
+action is nearest to from drifting off where no state would ever select it."""
+
+
+def mode_cloning_loss(candidates: torch.Tensor, scores: torch.Tensor, demo_actions: torch.Tensor,
+                      keep: torch.Tensor, choice_weight: float = MODE_CHOICE_WEIGHT,
+                      spread_weight: float = MODE_SPREAD_WEIGHT) -> torch.Tensor:
+    """Winner-take-all cloning of a multi-mode actor (``vltsafe_bench.policies.modes``).
+
+    Per row: the squared error of the candidate nearest the demonstrated action, plus
+    ``choice_weight`` times the cross-entropy of the scores against that candidate, plus
+    ``spread_weight`` times the mean squared error of all candidates; weighted by ``keep`` and
+    averaged over all rows as in :func:`behaviour_cloning_loss` (0 for an empty batch).
+
+    :param candidates: candidate actions, (B, K, A).
+    :param scores: their scores, (B, K).
+    :param demo_actions: the demonstrated actions, (B, A).
+    :param keep: (B, 1) weights in [0, 1].
+    """
+    if candidates.shape[0] == 0:
+        return candidates.sum() * 0.0
+    squared = ((candidates - demo_actions[:, None]) ** 2).sum(dim=2)  # (B, K)
+    nearest_error, nearest = squared.min(dim=1)
+    choice = torch.nn.functional.cross_entropy(scores, nearest, reduction="none")
+    per_row = nearest_error + choice_weight * choice + spread_weight * squared.mean(dim=1)
+    return (keep[:, 0] * per_row).mean()
 
 
 def preactivation_penalty(pre_tanh: torch.Tensor) -> torch.Tensor:

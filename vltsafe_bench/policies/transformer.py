@@ -11,7 +11,9 @@ reference (docs/reference.md §7):
 - 2 pre-LN blocks (4 heads, qkv without bias, feed-forward 256 with exact GELU), final LayerNorm;
 - mean pooling over real tokens only (padding never counts; the critic's action token does);
 - heads 64-64 with SiLU: tanh actions for the actor; for the critic the pooled vector is
-  concatenated with the raw action ("early_late") -> 131 -> 64 -> 64 -> 1.
+  concatenated with the raw action ("early_late") -> 131 -> 64 -> 64 -> 1. With
+  ``actor_modes > 1`` the actor's head gives that many candidate actions and a score each
+  (:mod:`vltsafe_bench.policies.modes`), not in the reference.
 
 No positional embedding: permuting clutter slots permutes tokens and nothing else.
 
@@ -45,6 +47,7 @@ from vltsafe_bench.core.features import (
     role_index,
 )
 from vltsafe_bench.methods import ATTENTION_KINDS, BUILTIN_METHODS, attention_of
+from vltsafe_bench.policies.modes import ModeHead
 
 
 @dataclass(frozen=True)
@@ -67,6 +70,9 @@ class TransformerConfig:
     """``"knn"`` (VLTSafe mask) or ``"full"`` (NoMask)."""
     k_nearest: int = 3
     """Clutter objects nearest the end-effector that the stack attends to (``"knn"`` only)."""
+    actor_modes: int = 1
+    """Candidate actions of the actor's head (1: the reference's single tanh head; more: a
+    :class:`~vltsafe_bench.policies.modes.ModeHead`, for cloning a demonstrator with discrete choices)."""
 
     def __post_init__(self):
         if self.attention not in ATTENTION_KINDS:
@@ -75,6 +81,8 @@ class TransformerConfig:
             raise ValueError(f"n_embd ({self.n_embd}) must be divisible by n_head ({self.n_head})")
         if self.k_nearest < 0:
             raise ValueError(f"k_nearest must be >= 0, got {self.k_nearest}")
+        if self.actor_modes < 1:
+            raise ValueError(f"actor_modes must be >= 1, got {self.actor_modes}")
 
 
 def mlp(sizes: list[int], activation: type[nn.Module], output_activation: type[nn.Module] | None) -> nn.Sequential:
@@ -327,6 +335,13 @@ class ObjectTransformerPolicy(TD3Policy):
             share_features_extractor=False,
             **kwargs,
         )
+
+    def make_actor(self, features_extractor=None):
+        actor = super().make_actor(features_extractor)
+        if self.transformer.actor_modes > 1:  # replaces SB3's tanh head before the optimiser is built
+            actor.mu = ModeHead(actor.features_dim, int(self.action_space.shape[0]), list(actor.net_arch),
+                                self.transformer.actor_modes, actor.activation_fn).to(self.device)
+        return actor
 
     def make_critic(self, features_extractor=None) -> ObjectTransformerCritic:
         return ObjectTransformerCritic(self.observation_space, self.action_space, self.transformer,

@@ -25,7 +25,7 @@ PRESETS: dict[str, TrainConfig] = {
     "paper": TrainConfig(policy=POLICY, transformer=FULL),
     "cpu": TrainConfig(
         policy=POLICY,
-        transformer=TransformerConfig(attention=FULL.attention, n_embd=64, ff_hidden=128),
+        transformer=TransformerConfig(attention=FULL.attention, n_embd=64, ff_hidden=128, actor_modes=4),
         **DEMO_SEEDED,
         **CPU_SCHEDULE,
         total_steps=30_000,

@@ -11,7 +11,9 @@ Presets (``TrainConfig`` defaults are the paper's recipe, so each preset states 
   steps). On this project's 2-core CPU one update costs 0.2-0.6 s, so 3 M updates take about a
   week: run it on a GPU (``device="auto"`` picks one).
 - ``cpu``: demonstration-seeded, under two hours on this project's 2-core CPU. The same
-  networks with a transformer half as wide (128 -> 64 embedding, feed-forward 128), batch 64,
+  networks with a transformer half as wide (128 -> 64 embedding, feed-forward 128) and an actor
+  head with 4 candidate actions (:mod:`vltsafe_bench.policies.modes`: the planner's choices,
+  left or right, over or round, are cloned as choices, not averaged), batch 64,
   one update per 2 env steps, 30 k env steps (15 k updates), and the demonstration recipe
   ``vltsafe_bench.training.config.DEMO_SEEDED``, whose docstring gives each value and why:
 
@@ -54,7 +56,7 @@ PRESETS: dict[str, TrainConfig] = {
     "paper": TrainConfig(policy=POLICY),
     "cpu": TrainConfig(
         policy=POLICY,
-        transformer=TransformerConfig(n_embd=64, ff_hidden=128),
+        transformer=TransformerConfig(n_embd=64, ff_hidden=128, actor_modes=4),
         **DEMO_SEEDED,
         **CPU_SCHEDULE,
         total_steps=30_000,

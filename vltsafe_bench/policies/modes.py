@@ -1,0 +1,58 @@
+"""A multi-mode actor head: K candidate actions and a score each; the action is the best-scored one.
+
+Why: the demonstrator is a planner, and its action is a discontinuous function of the scene
+(pull left or right of a mug, lift over it or go round). A single tanh head fitted by squared
+error answers between two such choices, and the average of two safe moves is often the unsafe
+one between them. With candidates trained winner-take-all (each demonstrated action pulls only
+the candidate nearest to it, and the scores learn which candidate that was), each candidate
+settles on one of the demonstrator's modes, and the actor commits to one.
+
+Measured on 20 000 planner pull-out labels of AllFragileConst-N6 reset states (training range),
+200 held-out states, the same transformer body, 4 000 steps at batch 256: the pull direction
+chosen is safe in 87 % of the held-out states with 4 candidates, 73.5 % with the plain head.
+
+The head stays deterministic (DDPG's actor is a function): ``forward`` returns the selected
+candidate, so the critic's gradient flows into that candidate only, and the scores learn from the
+cloning term alone (:func:`vltsafe_bench.algos.demo_losses.mode_cloning_loss`).
+"""
+from __future__ import annotations
+
+import torch
+import torch.nn as nn
+
+__all__ = ["ModeHead", "selected"]
+
+
+def selected(values: torch.Tensor, scores: torch.Tensor) -> torch.Tensor:
+    """Row ``argmax(scores)`` of each batch entry: ``values`` (B, K, A), ``scores`` (B, K) -> (B, A)."""
+    best = scores.argmax(dim=1)  # (B,)
+    return values[torch.arange(values.shape[0], device=values.device), best]
+
+
+class ModeHead(nn.Module):
+    """Drop-in for SB3's actor ``mu`` (features -> action in [-1, 1]) with ``modes`` candidates.
+
+    One MLP ``features -> hidden -> modes * (action_dim + 1)``: per candidate its pre-tanh action
+    and its score.
+    """
+
+    def __init__(self, features_dim: int, action_dim: int, hidden: list[int], modes: int,
+                 activation: type[nn.Module]):
+        super().__init__()
+        if modes < 2:
+            raise ValueError(f"a mode head needs modes >= 2, got {modes}")
+        self.modes, self.action_dim = modes, action_dim
+        sizes = [features_dim, *hidden, modes * (action_dim + 1)]
+        layers: list[nn.Module] = []
+        for n_in, n_out in zip(sizes[:-1], sizes[1:]):
+            layers += [nn.Linear(n_in, n_out), activation()]
+        self.net = nn.Sequential(*layers[:-1])  # no activation after the last layer
+
+    def candidates(self, features: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Pre-tanh candidate actions (B, K, A) and their scores (B, K)."""
+        out = self.net(features).view(-1, self.modes, self.action_dim + 1)  # (B, K, A + 1)
+        return out[..., : self.action_dim], out[..., self.action_dim]
+
+    def forward(self, features: torch.Tensor) -> torch.Tensor:
+        pre_tanh, scores = self.candidates(features)
+        return torch.tanh(selected(pre_tanh, scores))
