@@ -10,6 +10,9 @@ with Demonstrations" (Nair et al., 2018) do, on the reach-avoid critic:
   critic prefers the actor's action, imitation stops pulling it back;
 - a small penalty on the actor's pre-tanh outputs keeps it off the tanh plateau, where its
   gradient vanishes and it can no longer learn (the saturated actor outputs ±1 on every step).
+- an actor with several candidate actions (``vltsafe_bench.policies.modes``) clones
+  winner-take-all: a demonstrated action trains only the candidate nearest to it, and the
+  candidates' scores learn which one that was.
 
 Every function here takes plain tensors and returns tensors; :class:`ReachAvoidDDPG` wires them.
 """
