@@ -7,9 +7,10 @@ one between them. With candidates trained winner-take-all (each demonstrated act
 the candidate nearest to it, and the scores learn which candidate that was), each candidate
 settles on one of the demonstrator's modes, and the actor commits to one.
 
-Measured on 20 000 planner pull-out labels of AllFragileConst-N6 reset states (training range),
-200 held-out states, the same transformer body, 4 000 steps at batch 256: the pull direction
-chosen is safe in 87 % of the held-out states with 4 candidates, 73.5 % with the plain head.
+Measured with ``scripts/clone_pullout.py`` (the 20 000 openings of an AllFragileConst-N6 ``cpu``
+run, 4 000 cloning steps at batch 256, the same transformer body): on 200 held-out
+training-range reset states the actor's pull-out is safe in 96 % of them with 4 candidates, in
+87 % with the plain head (the planner: 98.5 %).
 
 The head stays deterministic (DDPG's actor is a function): ``forward`` returns the selected
 candidate, so the critic's gradient flows into that candidate only, and the scores learn from the
