@@ -1,7 +1,8 @@
 """Publish a finished training run: its small records into results/checkpoints/, then evaluations.
 
     python scripts/publish_run.py runs/vltsafe-cpu-s0 --method vltsafe --cells RandomConst:6,8,10,12
-    python scripts/publish_run.py runs/vltsafe-afc-s0 --method vltsafe --cells AllFragileConst:2,4,6,8,10,12,14
+    python scripts/publish_run.py runs/vltsafe-afc-s0 --method vltsafe --cells AllFragileConst:2,4,6,8,10,12,14 \
+        --paper-cells AllFragileConst:6
 
 Copies ``best.zip``, ``train.json``, ``config.json``, ``evaluations.json``, ``relabelling.json``
 (if the run had relabelling rounds) and the demonstrations' ``dataset.json`` (never the replay
@@ -9,7 +10,8 @@ buffer or the demonstration arrays) into
 ``<results>/checkpoints/<run_id>/``, with ``run_id = <method>-<domain>-N<n>-s<seed>-<preset>``,
 then evaluates that ``best.zip`` on the published seeds of each cell into
 ``<results>/raw/<run_id>/<cell>/``. Cells already evaluated are skipped, so a rerun resumes; a
-checkpoint folder that holds another ``best.zip`` is refused.
+checkpoint folder that holds another ``best.zip`` is refused. ``--paper-cells`` are evaluated
+once more under the paper's protocol (``<cell>-paper`` folders; Table 1 shows them beside ours).
 """
 from __future__ import annotations
 
@@ -36,6 +38,14 @@ def parse_cells(text: str) -> list[tuple[str, int]]:
             raise ValueError(f"cell group {part!r} is not of the form Domain:n,n,...")
         cells += [(domain, int(n)) for n in counts.split(",")]
     return cells
+
+
+def evaluation_jobs(cells: list[tuple[str, int]], paper_cells: list[tuple[str, int]]) -> list[tuple[str, int, str]]:
+    """``(domain, n, protocol)`` of every evaluation to run: each cell under the benchmark's
+    protocol, then each paper cell under the paper's."""
+    from vltsafe_bench.eval.protocols import DEFAULT_PROTOCOL
+
+    return [(d, n, DEFAULT_PROTOCOL) for d, n in cells] + [(d, n, "paper") for d, n in paper_cells]
 
 
 def publish(run_dir: Path, method: str, results: Path) -> tuple[str, Path]:
@@ -80,12 +90,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("run_dir", type=Path)
     parser.add_argument("--method", required=True, choices=method_names(trainable=True, builtin=True))
     parser.add_argument("--cells", required=True, help="e.g. 'RandomConst:6,8,10,12;FixedConst:6'")
+    parser.add_argument("--paper-cells", default="", help="cells to evaluate also under the paper's protocol, "
+                        "same form as --cells (e.g. 'AllFragileConst:6')")
     parser.add_argument("--results", type=Path, default=Path("results"))
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args(argv)
     try:
-        cells = parse_cells(args.cells)
+        jobs = evaluation_jobs(parse_cells(args.cells), parse_cells(args.paper_cells))
         run_id, best = publish(args.run_dir, args.method, args.results)
     except (ValueError, FileNotFoundError) as error:
         print(f"publish_run: {error}", file=sys.stderr)
@@ -97,12 +109,13 @@ def main(argv: list[str] | None = None) -> int:
     to_half = "not reached" if times["time_to_level"] is None else f"{times['time_to_level'] / 60:.0f} min"
     print(f"checks: SafeSucc 50 % {to_half}; best {100 * times['best_safe_succ']:.0f} % at step "
           f"{times['best_step']:,}, {times['time_to_best'] / 60:.0f} min of run wall time")
-    for domain, n in cells:
-        if complete_evaluation(evaluation_dir(args.results, run_id, domain, n)):
-            print(f"{run_id} {domain}-N{n}: already evaluated")
+    for domain, n, protocol in jobs:
+        if complete_evaluation(evaluation_dir(args.results, run_id, domain, n, protocol)):
+            print(f"{run_id} {domain}-N{n} ({protocol} protocol): already evaluated")
             continue
         code = command(["evaluate", "--method", args.method, "--checkpoint", str(best), "--domain", domain,
-                        "--n-objects", str(n), "--results", str(args.results), "--run-id", run_id,
+                        "--n-objects", str(n), "--protocol", protocol, "--results", str(args.results),
+                        "--run-id", run_id,
                         "--workers", str(args.workers), *(["--no-progress"] if args.no_progress else [])])
         if code:
             return code

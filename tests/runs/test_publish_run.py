@@ -16,6 +16,14 @@ def test_cells_are_parsed_per_domain():
         publish_run.parse_cells("RandomConst")
 
 
+def test_paper_cells_are_evaluated_once_more_under_the_paper_protocol():
+    cells = publish_run.parse_cells("AllFragileConst:6,8")
+    assert publish_run.evaluation_jobs(cells, publish_run.parse_cells("AllFragileConst:6")) == [
+        ("AllFragileConst", 6, "benchmark"), ("AllFragileConst", 8, "benchmark"), ("AllFragileConst", 6, "paper")]
+    assert publish_run.evaluation_jobs(cells, []) == [
+        ("AllFragileConst", 6, "benchmark"), ("AllFragileConst", 8, "benchmark")]
+
+
 def test_learning_times_take_the_first_check_at_the_level_and_the_earlier_best():
     history = [{"step": 0, "wall_seconds": 500.0, "rates": {"success": 0.1}},
                {"step": 15_000, "wall_seconds": 1000.0, "rates": {"success": 0.55}},
