@@ -20,6 +20,7 @@ import sys
 from pathlib import Path
 
 from vltsafe_bench.eval.policies import SHIPPED_MANIFEST, training_info
+from vltsafe_bench.eval.protocols import DEFAULT_PROTOCOL
 from vltsafe_bench.eval.records import file_sha256
 from vltsafe_bench.files import write_bytes_atomic
 from vltsafe_bench.methods import method_names
@@ -43,8 +44,6 @@ def parse_cells(text: str) -> list[tuple[str, int]]:
 def evaluation_jobs(cells: list[tuple[str, int]], paper_cells: list[tuple[str, int]]) -> list[tuple[str, int, str]]:
     """``(domain, n, protocol)`` of every evaluation to run: each cell under the benchmark's
     protocol, then each paper cell under the paper's."""
-    from vltsafe_bench.eval.protocols import DEFAULT_PROTOCOL
-
     return [(d, n, DEFAULT_PROTOCOL) for d, n in cells] + [(d, n, "paper") for d, n in paper_cells]
 
 
@@ -115,8 +114,8 @@ def main(argv: list[str] | None = None) -> int:
             continue
         code = command(["evaluate", "--method", args.method, "--checkpoint", str(best), "--domain", domain,
                         "--n-objects", str(n), "--protocol", protocol, "--results", str(args.results),
-                        "--run-id", run_id,
-                        "--workers", str(args.workers), *(["--no-progress"] if args.no_progress else [])])
+                        "--run-id", run_id, "--workers", str(args.workers),
+                        *(["--no-progress"] if args.no_progress else [])])
         if code:
             return code
     return 0
