@@ -120,7 +120,9 @@ def test_no_safe_pull_means_standing_still():
                obj(0.2, 0.6 + 0.07 + 0.054 + 0.012, MUG, "no_contact"),
                obj(0.2, 0.6 - 0.07 - 0.054 - 0.012, MUG, "no_contact")]
     tokens, mask = scene_tokens((0.25, 0.6), objects)
-    assert P.planner_action(tokens, mask).tolist() == [0.0, 0.0, -1.0]
+    assert P.planner_action(tokens, mask).tolist() == list(P.NO_PULL_ACTION)
+    # an abstaining planner (the labeller of a learner's states) says it has no plan instead
+    assert np.isnan(P.planner_action(tokens, mask, P.PlannerConfig(abstain=True))).all()
 
 
 # --- transfer ---------------------------------------------------------------------------------
@@ -171,6 +173,14 @@ def test_a_goal_covered_by_no_over_objects_leaves_the_box_where_it_is():
     assert not np.isfinite(field.cost).any()
     action = P.planner_action(tokens, mask)
     assert np.allclose(action[:2], 0.0) and action[2] == -1.0
+    assert np.isnan(P.planner_action(tokens, mask, P.PlannerConfig(abstain=True))).all()
+
+
+def test_an_abstaining_planner_acts_as_the_planner_wherever_it_has_a_plan():
+    wall = [obj(-0.1, y, WIDE, "no_contact") for y in (0.3, 0.46, 0.62, 0.78)]
+    abstaining = P.PlannerConfig(abstain=True)
+    for tokens, mask in (scene_tokens((0.25, 0.6), []), scene_tokens((0.15, 0.45), wall, pulled_out_top=(0.4, 0.45))):
+        assert P.planner_action(tokens, mask, abstaining).tolist() == P.planner_action(tokens, mask).tolist()
 
 
 def test_a_soft_contact_object_may_be_entered_slowly_where_a_no_contact_one_blocks():

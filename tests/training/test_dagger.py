@@ -146,3 +146,14 @@ def test_interrupted_relabelling_resumes_at_the_next_round_without_cloning_or_co
     rounds = json.loads((out / "relabelling.json").read_text())
     assert [r["round"] for r in rounds] == [0, 1, 2] and all(r["episodes"] == 1 for r in rounds)
     assert rounds[0]["wall_seconds"] <= rounds[1]["wall_seconds"] <= rounds[2]["wall_seconds"]
+
+
+def test_states_an_abstaining_expert_leaves_unlabelled_are_not_cloned():
+    model, env = _toy_model(demo_share=0.25, demo_episodes=1, learning_rate=3e-3, min_learning_rate=None)
+    model.set_demonstrations(_toy_buffer(env, 64, -0.6))
+    obs = {"state": torch.zeros(8, 2)}
+    result = dagger_round(model, env, Constant(float("nan")), 0, seeds=[1, 2, 3], cloning_steps=300,
+                          batch_size=32, demo_share=0.5, noise=0.05, rng=np.random.default_rng(0))
+    assert np.isnan(model.replay_buffer.expert_actions[:result.states]).all()
+    # only the demonstrations were cloned: the actor follows them, and the loss is a number
+    assert np.isfinite(result.cloning_loss) and (model.actor(obs).detach() + 0.6).abs().max() < 0.1

@@ -135,6 +135,35 @@ def test_openings_join_the_successful_episodes_in_the_demonstration_buffer(datas
     assert demonstration_buffer(demos, env).size() == successes
 
 
+def test_openings_where_the_planner_stays_put_are_left_out_when_labels_abstain(dataset, tmp_path):
+    from vltsafe_bench.planner import NO_PULL_ACTION
+    from vltsafe_bench.scripted import ScriptedPullController
+    from vltsafe_bench.training.run import demonstration_buffer
+
+    path, episodes = dataset
+    env = gym.make(ENV_ID)
+    cut = [record_episode(env, ScriptedPullController(), 160_000 + i, max_steps=1) for i in range(3)]
+    cut[1]["actions"][0] = NO_PULL_ACTION  # as the planner answers where no pull-out frees the box
+    save_demonstrations(_assemble(cut, ENV_ID, "scripted", max_steps=1), tmp_path / "openings")
+    openings = load_demonstrations(tmp_path / "openings", ENV_ID)
+    demos = load_demonstrations(path, ENV_ID)
+    successes = sum(len(e["actions"]) for e in episodes if e["outcome"] == "success")
+    assert demonstration_buffer(demos, env, openings=openings).size() == successes + 3
+    kept = demonstration_buffer(demos, env, openings=openings, drop_unplanned=True)
+    assert kept.size() == successes + 2
+    np.testing.assert_array_equal(kept.observations["tokens"][successes:successes + 2, 0],
+                                  np.stack([cut[0]["tokens"][0], cut[2]["tokens"][0]]))
+
+
+def test_abstaining_labels_need_the_planner_and_reach_the_labeller():
+    with pytest.raises(ValueError, match="labels_abstain needs the planner as demonstrator.*'scripted'"):
+        dataclasses.replace(TOY, demo_share=0.25, demo_episodes=1, demo_method="scripted", labels_abstain=True)
+    config = dataclasses.replace(TOY, demo_share=0.25, demo_episodes=1, demo_options=(("lag_feedback", 0.5),),
+                                 labels_abstain=True)
+    assert config.labeller_options() == (("lag_feedback", 0.5), ("abstain", True))
+    assert dataclasses.replace(config, labels_abstain=False).labeller_options() == (("lag_feedback", 0.5),)
+
+
 def test_an_opening_count_out_of_range_is_refused():
     with pytest.raises(ValueError, match=f"opening_states must lie in 0..{MAX_OPENINGS}, got -1"):
         dataclasses.replace(TOY, demo_share=0.25, demo_episodes=1, opening_states=-1)

@@ -63,7 +63,14 @@ from vltsafe_bench.planner.field import (
 from vltsafe_bench.planner.field import _cached_field as _cached_field
 from vltsafe_bench.planner.follow import _cell as _cell
 from vltsafe_bench.planner.follow import current_layer, in_sight, planned_path, start_node, transfer_velocity
-from vltsafe_bench.planner.policy import LAG_S, PlannerPolicy, action_for_velocity, planner_action
+from vltsafe_bench.planner.policy import (
+    LAG_S,
+    NO_PLAN,
+    NO_PULL_ACTION,
+    PlannerPolicy,
+    action_for_velocity,
+    planner_action,
+)
 from vltsafe_bench.planner.pull import pull_direction
 from vltsafe_bench.planner.scene import Obstacles, Scene, obstacles_of, scene_from_tokens, under_top_box
 
@@ -74,6 +81,7 @@ __all__ = ["PlannerConfig", "PlannerPolicy", "Scene", "Obstacles", "Field", "pla
            "scene_from_tokens", "obstacles_of", "cost_to_go", "scene_field", "start_node",
            "planned_path", "pull_direction", "GRID_X", "GRID_Y",
            # the constants and finer pieces
-           "DEFAULT_CONFIG", "LAG_S", "SUCTION_OFFSET_X", "GRID_STEP", "N_LAYERS", "TABLE", "HOVER", "CRUISE",
+           "DEFAULT_CONFIG", "LAG_S", "NO_PLAN", "NO_PULL_ACTION",
+           "SUCTION_OFFSET_X", "GRID_STEP", "N_LAYERS", "TABLE", "HOVER", "CRUISE",
            "FIELD_CACHE", "under_top_box", "layer_heights", "layer_margins", "current_layer", "in_sight",
            "transfer_velocity", "action_for_velocity"]

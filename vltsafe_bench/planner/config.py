@@ -42,6 +42,10 @@ class PlannerConfig:
     """How far (m) inside the goal region's faces the field's goal cells lie."""
     top_box_margin: float = 0.002
     """Clearance (m) kept from the fallen top box (touching it is no violation, pushing it far is)."""
+    abstain: bool = False
+    """Where there is no plan (no pull-out frees the box, or no path leads to the goal), answer NaN
+    instead of the hold-still fallback. For labelling a learner's states: the fallback is a way to
+    time out safely, not a demonstration, and a learner that clones it learns to stand still."""
 
     # --- the pull-out
     pull_speed: float = 0.7

@@ -10,10 +10,15 @@ import numpy as np
 from vltsafe_bench.envs.pull_from_stack import DT
 from vltsafe_bench.planner.config import DEFAULT_CONFIG, PlannerConfig
 from vltsafe_bench.planner.field import scene_field
-from vltsafe_bench.planner.follow import transfer_velocity
+from vltsafe_bench.planner.follow import start_node, transfer_velocity
 from vltsafe_bench.planner.pull import pull_direction
 from vltsafe_bench.planner.scene import scene_from_tokens, under_top_box
 from vltsafe_bench.sim.simulator import ACTION_SCALE
+
+NO_PULL_ACTION = (0.0, 0.0, -1.0)
+"""The planner's action under the top box when no pull-out frees the box: stay put, pressed down."""
+NO_PLAN = (float("nan"),) * 3
+"""The answer of an abstaining planner (``PlannerConfig.abstain``) where it has no plan."""
 
 LAG_S = 0.04
 """How far (s) the mocap target leads the end-effector per unit of its velocity (fitted on
@@ -38,15 +43,18 @@ def action_for_velocity(velocity: np.ndarray, ee_velocity: np.ndarray, press_dow
 
 def planner_action(tokens: np.ndarray, token_mask: np.ndarray | None = None,
                    config: PlannerConfig = DEFAULT_CONFIG) -> np.ndarray:
-    """The planner's action (float32 (3,) in [−1, 1]) for one token matrix ``(N_TOKENS, N_FEATURES)``."""
+    """The planner's action (float32 (3,) in [−1, 1]) for one token matrix ``(N_TOKENS, N_FEATURES)``;
+    :data:`NO_PLAN` where it has none and ``config.abstain`` is set."""
     scene = scene_from_tokens(tokens, token_mask)
     if under_top_box(scene, config.pull_clearance):
         field, _ = scene_field(scene, include_top_box=False, config=config)
         direction = pull_direction(scene, field, config)
         if direction is None:  # every pull would hit something: stay put
-            return np.array([0.0, 0.0, -1.0], dtype=np.float32)
+            return np.array(NO_PLAN if config.abstain else NO_PULL_ACTION, dtype=np.float32)
         return np.array([*(config.pull_speed * direction), -1.0], dtype=np.float32)
     field, obstacles = scene_field(scene, include_top_box=True, config=config)
+    if config.abstain and start_node(field, scene.box, config) is None:
+        return np.array(NO_PLAN, dtype=np.float32)
     velocity, press = transfer_velocity(scene, field, obstacles, config)
     return action_for_velocity(velocity, scene.ee_velocity, press, config.lag_feedback)
 

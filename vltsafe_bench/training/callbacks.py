@@ -195,7 +195,7 @@ class DemonstrationCallback(BaseCallback):
         record_path = self.checkpoint_dir.parent / RELABELLING_FILE
         done = self.progress["dagger_rounds"]
         history = json.loads(record_path.read_text())[:done] if record_path.is_file() else []
-        expert = self.expert or make_demonstrator(config.demo_method, config.demo_options)
+        expert = self.expert or make_demonstrator(config.demo_method, config.labeller_options())
         seeds = dagger_seeds(config.seed, config.dagger_rounds, config.dagger_episodes)
         env = gym.make(config.resolved_env_id())
         try:

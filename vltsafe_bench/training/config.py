@@ -139,6 +139,10 @@ class TrainConfig:
     """Batch size of the pre-training steps (None: ``batch_size``)."""
     preactivation_penalty: float = 0.0
     """Weight of ``mean(u²)`` on the actor's pre-tanh outputs ``u``: keeps it off the tanh plateau."""
+    labels_abstain: bool = False
+    """The planner's hold-still fallback where it has no plan (no pull-out frees the box, no path
+    leads to the goal) is no demonstration: such states get no label in the relabelling rounds and
+    the RL phase, and such openings are left out. Needs ``demo_method="planner"``."""
     expert_relabel: bool = False
     """Label every state the run visits with ``demo_method``'s action (DAgger-style; the expert
     runs only while collecting, never in the learned policy), so the Q-filtered cloning term
@@ -192,6 +196,9 @@ class TrainConfig:
         check_demonstrator(self.demo_method, self.demo_options)
         if self.dagger_rounds and self.dagger_episodes < 1:
             raise ValueError(f"dagger_episodes must be >= 1 when dagger_rounds > 0, got {self.dagger_episodes!r}")
+        if self.labels_abstain and self.demo_method != "planner":
+            raise ValueError(f"labels_abstain needs the planner as demonstrator (it knows when it has no plan), "
+                             f"got demo_method={self.demo_method!r}")
         if self.expert_relabel and not self.bc_weight:
             raise ValueError("expert_relabel needs bc_weight > 0: the labels only enter the cloning term")
         if not self.uses_demonstrations and (self.demonstrations is not None or self.demo_episodes
@@ -204,6 +211,11 @@ class TrainConfig:
     def uses_demonstrations(self) -> bool:
         return bool(self.demo_share or self.bc_weight or self.bc_pretrain_steps or self.critic_pretrain_steps
                     or self.dagger_rounds)
+
+    def labeller_options(self) -> tuple[tuple[str, Any], ...]:
+        """The planner settings of the expert that labels the learner's states: the demonstrator's,
+        and abstaining where it has no plan if ``labels_abstain``."""
+        return (*self.demo_options, ("abstain", True)) if self.labels_abstain else self.demo_options
 
     def resolved_env_id(self) -> str:
         """The env trained in: ``env_id`` if given, else the registered id of the config's cell."""
@@ -222,6 +234,7 @@ DEMO_SEEDED: dict[str, Any] = dict(
     bc_weight=1.0,
     q_filter=False,
     expert_relabel=True,
+    labels_abstain=True,
     bc_pretrain_steps=20_000,
     dagger_rounds=12,
     dagger_episodes=200,
@@ -290,6 +303,14 @@ DEMO_SEEDED: dict[str, Any] = dict(
 - Then 3 k critic steps under that actor, on batches mixed as in the RL phase: it values the
   actor's own labelled rollouts, failures included, as well as the demonstrations. The first env
   step is taken by an actor that already imitates the planner on its own states.
+- Where the planner has no plan it holds still (a safe way to time out), and that is no label
+  for a learner (``labels_abstain``): such states of the rounds and the RL phase carry none, and
+  openings where no pull-out frees the box are left out. The 4-candidate actor of the
+  ``cpu-b83c27`` AllFragileConst-N6 run had learned a candidate that outputs about (0, 0, 0),
+  and 7 of its 20 training-range rollouts timed out standing still: 3 in states where the
+  planner has no plan (from step 17-18 on), the others where it has one but the zero
+  candidate's score was highest. 892 of those rollouts' 3 782 states (24 %) had no plan, and 4
+  of 30 reset states under the demonstrator's settings had no pull-out: all labelled "hold still".
 - A pre-activation penalty of 1e-3 on ``mean(u²)``: negligible for ``|u|`` near 1, but about 1
   at the ``|u| ≈ 30`` of a saturated actor, so it pulls such an actor back where tanh has slope.
 """

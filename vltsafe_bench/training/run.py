@@ -160,7 +160,8 @@ def train(config: TrainConfig, out_dir: str | os.PathLike, resume: bool = False,
     if config.uses_demonstrations:
         demos = run_demonstrations(config, out)
         openings = run_openings(config, out)
-        model.set_demonstrations(demonstration_buffer(demos, env, model.device, openings))
+        model.set_demonstrations(demonstration_buffer(demos, env, model.device, openings,
+                                                      drop_unplanned=config.labels_abstain))
         demo_record = {"path": str(demos_path(config, out)), "episodes": len(demos.lengths),
                        "success_rate": success_rate(demos), "sha256": demos.meta["episodes_sha256"],
                        "openings": None if openings is None else {
@@ -169,7 +170,7 @@ def train(config: TrainConfig, out_dir: str | os.PathLike, resume: bool = False,
     if config.expert_relabel:
         from vltsafe_bench.demonstrations import make_demonstrator
 
-        model.set_expert(make_demonstrator(config.demo_method, config.demo_options))
+        model.set_expert(make_demonstrator(config.demo_method, config.labeller_options()))
     checker = PeriodicChecker(config.resolved_env_id(), config.eval_episodes, EVAL_SEED_BASE, config.eval_workers)
     callbacks: list[BaseCallback | None] = [ThreadsCallback(n_threads) if model.device.type == "cpu" else None,
                  DemonstrationCallback(config, out / CHECKPOINT_DIR, clock, state, model.expert)
@@ -267,16 +268,33 @@ def run_openings(config: TrainConfig, out: Path):
     return openings
 
 
-def demonstration_buffer(demos, env: gym.Env, device="cpu", openings=None):
+def demonstration_buffer(demos, env: gym.Env, device="cpu", openings=None, drop_unplanned: bool = False):
     """A replay buffer of the successful demonstration episodes' transitions, and of the
-    openings' first steps that did not end their episode."""
+    openings' first steps that did not end their episode; ``drop_unplanned`` leaves out the
+    openings where the planner found no pull-out and stayed put."""
     from vltsafe_bench.algos.buffer import ReachAvoidReplayBuffer
     from vltsafe_bench.demonstrations import CUT
 
     rows = demos.transitions(("success",))
     if openings is not None:
-        rows = join_rows(rows, openings.transitions((CUT,)))
+        opening_rows = openings.transitions((CUT,))
+        if drop_unplanned:
+            opening_rows = select_rows(opening_rows, ~stayed_put(opening_rows["actions"]))
+        rows = join_rows(rows, opening_rows)
     return ReachAvoidReplayBuffer.from_transitions(env.observation_space, env.action_space, device=device, **rows)
+
+
+def stayed_put(actions: np.ndarray) -> np.ndarray:
+    """``(N,)`` True where an opening's action is the planner's stay-put under the top box
+    (no pull-out frees the box)."""
+    from vltsafe_bench.planner import NO_PULL_ACTION
+
+    return (np.asarray(actions) == np.asarray(NO_PULL_ACTION, dtype=np.float32)).all(axis=1)
+
+
+def select_rows(rows: dict[str, Any], keep: np.ndarray) -> dict[str, Any]:
+    """The rows of a :meth:`Demonstrations.transitions` result where ``keep`` is True."""
+    return {key: select_rows(value, keep) if isinstance(value, dict) else value[keep] for key, value in rows.items()}
 
 
 def join_rows(first: dict[str, Any], second: dict[str, Any]) -> dict[str, Any]:
