@@ -306,12 +306,13 @@ DEMO_SEEDED: dict[str, Any] = dict(
 - Where the planner has no plan it holds still (a safe way to time out), and that is no label
   for a learner (``labels_abstain``): such states of the rounds and the RL phase carry none, and
   openings where no pull-out frees the box are left out. The 4-candidate actor of the
-  ``cpu-b83c27`` AllFragileConst-N6 run had learned a candidate that outputs about (0, 0, 0),
-  and 7 of its 20 training-range rollouts timed out standing still: 3 in states where the
-  planner has no plan (from step 17-18 on), the others where it has one but the zero
-  candidate's score was highest. 892 of those rollouts' 3 782 states (24 %) had no plan, all
-  labelled "hold still"; of the 20 000 openings of a run, 417 in AllFragileConst-N6 and 490 in
-  RandomConst-N6 (2.1 and 2.4 %) are the stay-put of a scene where no pull-out frees the box.
+  ``cpu-b83c27`` AllFragileConst-N6 run had learned a candidate that outputs about (0, 0, 0):
+  all 4 timeouts of 16 training-range rollouts ended standing still on it, its score the
+  highest, in 3 of them where the planner's label was a move. In 20 more rollouts, 892 of 3 782
+  states (24 %) had no plan, all labelled "hold still" (3 of their 7 timeouts stood in such
+  states from step 17-18 on); of the 20 000 openings of a run, 417 in AllFragileConst-N6 and
+  490 in RandomConst-N6 (2.1 and 2.4 %) are the stay-put of a scene where no pull-out frees
+  the box.
 - A pre-activation penalty of 1e-3 on ``mean(u²)``: negligible for ``|u|`` near 1, but about 1
   at the ``|u| ≈ 30`` of a saturated actor, so it pulls such an actor back where tanh has slope.
 """
