@@ -26,8 +26,7 @@ Presets (``TrainConfig`` defaults are the paper's recipe, so each preset states 
      relabelling rounds (the actor rolls 200 training-range scenes, the planner labels every
      state where it has a plan, 1 500 cloning steps on half demonstrations, half labelled
      rollouts), then the critic pre-trained with the reach-avoid backup under that actor
-     (3 k steps); the replay
-     buffer (250 k) keeps the labelled rollouts for the RL phase;
+     (3 k steps); the replay buffer (250 k) keeps the labelled rollouts for the RL phase;
   3. DDPG with a quarter of every batch from the demonstrations, every visited state labelled
      with the demonstrator's action and the cloning error of all labelled rows in the actor's
      loss (DAgger-style, next to a Q term normalised as in TD3+BC), a small penalty on the
