@@ -21,13 +21,16 @@ from vltsafe_bench.training.dagger import DAGGER_SEED_RANGE, dagger_round, dagge
 
 
 class Constant:
-    """An expert (or policy) that answers every single observation with the same 1-D action."""
+    """An expert (or policy) that answers every observation with the same 1-D action: ``(1,)`` for
+    one observation, ``(B, 1)`` for a batch."""
 
     def __init__(self, value: float):
         self.value = value
 
     def predict(self, observation, state=None, episode_start=None, deterministic=True):
-        return np.array([self.value], dtype=np.float32), state
+        batched = np.ndim(observation["state"]) == 2
+        shape = (len(observation["state"]), 1) if batched else (1,)
+        return np.full(shape, self.value, dtype=np.float32), state
 
 
 def test_rollout_seeds_are_distinct_training_range_seeds_drawn_by_the_run_seed():
@@ -54,6 +57,24 @@ def test_rollouts_store_every_transition_with_the_experts_label_and_its_margins(
     terminal = (l_next > 0) | (g_next < 0)
     timeouts = buffer.timeouts[:stored, 0].astype(bool)
     np.testing.assert_array_equal(terminal | timeouts, buffer.dones[:stored, 0].astype(bool))
+
+
+def test_rollouts_on_several_envs_store_the_same_episodes_as_on_one():
+    def rolled(envs):
+        model, _ = _toy_model(demo_share=0.25, demo_episodes=1)
+        outcomes, stored = label_rollouts(envs, Constant(-0.2), Constant(0.3), range(10, 17), noise=0.0,
+                                          rng=np.random.default_rng(0), buffer=model.replay_buffer)
+        buffer = model.replay_buffer
+        rows = np.column_stack([buffer.observations["state"][:stored, 0], buffer.actions[:stored, 0],
+                                buffer.dones[:stored]])
+        return outcomes, stored, rows[np.lexsort(rows.T[::-1])]
+
+    _, env = _toy_model(demo_share=0.25, demo_episodes=1)
+    one = rolled(env)
+    several = rolled([PointReachAvoidEnv() for _ in range(3)])
+    assert one[0] == several[0] and len(one[0]) == 7  # outcomes in the order of the seeds
+    assert one[1] == several[1]
+    np.testing.assert_allclose(one[2], several[2], atol=1e-6)  # the same transitions, interleaved
 
 
 def test_a_time_limit_end_is_stored_as_a_timeout_not_a_termination():

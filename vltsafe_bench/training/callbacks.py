@@ -189,7 +189,7 @@ class DemonstrationCallback(BaseCallback):
         import numpy as np
 
         from vltsafe_bench.demonstrations import make_demonstrator
-        from vltsafe_bench.training.dagger import dagger_round, dagger_seeds
+        from vltsafe_bench.training.dagger import ROLLOUT_ENVS, dagger_round, dagger_seeds
 
         config = self.config
         record_path = self.checkpoint_dir.parent / RELABELLING_FILE
@@ -197,11 +197,11 @@ class DemonstrationCallback(BaseCallback):
         history = json.loads(record_path.read_text())[:done] if record_path.is_file() else []
         expert = self.expert or make_demonstrator(config.demo_method, config.labeller_options())
         seeds = dagger_seeds(config.seed, config.dagger_rounds, config.dagger_episodes)
-        env = gym.make(config.resolved_env_id())
+        envs = [gym.make(config.resolved_env_id()) for _ in range(min(ROLLOUT_ENVS, config.dagger_episodes))]
         try:
             for index in range(done, config.dagger_rounds):
                 start = time.perf_counter()
-                result = dagger_round(model, env, expert, index, seeds[index], config.dagger_cloning_steps, batch_size,
+                result = dagger_round(model, envs, expert, index, seeds[index], config.dagger_cloning_steps, batch_size,
                                       config.dagger_demo_share, config.dagger_noise,
                                       np.random.default_rng([config.seed, index]))
                 print(f"relabelling round {index + 1}/{config.dagger_rounds}: SafeSucc "
@@ -216,7 +216,8 @@ class DemonstrationCallback(BaseCallback):
                 self.progress["dagger_rounds"] = index + 1
                 self._save(model)
         finally:
-            env.close()
+            for env in envs:
+                env.close()
 
     def _on_step(self) -> bool:
         return True

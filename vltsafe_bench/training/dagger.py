@@ -16,7 +16,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["DAGGER_SEED_RANGE", "RoundResult", "dagger_seeds", "store_transition", "label_rollouts", "dagger_round"]
+__all__ = ["DAGGER_SEED_RANGE", "ROLLOUT_ENVS", "RoundResult", "dagger_seeds", "store_transition", "label_rollouts",
+           "dagger_round"]
 
 DAGGER_SEED_RANGE = (200_000, 900_000)
 """Reset seeds of the relabelling rollouts: training range, above the demonstrations' seeds
@@ -60,34 +61,59 @@ def store_transition(buffer, obs: dict, next_obs: dict, action: np.ndarray, rewa
                np.array([terminated or truncated]), [info])
 
 
-def label_rollouts(env, policy, expert, seeds, noise: float, rng: np.random.Generator,
+ROLLOUT_ENVS = 16
+"""Envs a round rolls side by side: the actor acts on all of them in one batched forward pass
+(one observation at a time, its call overhead was about half of a round's time)."""
+
+
+def label_rollouts(envs, policy, expert, seeds, noise: float, rng: np.random.Generator,
                    buffer) -> tuple[list[str], int]:
     """Roll ``policy`` (deterministic, plus Gaussian ``noise`` on its actions) once from each reset
     seed; store every transition in ``buffer`` labelled with ``expert``'s action for its state.
-    Returns the episodes' ``info["outcome"]`` and the number of transitions stored."""
-    low, high = env.action_space.low, env.action_space.high
-    outcomes, stored = [], 0
-    for seed in seeds:
-        obs, _ = env.reset(seed=int(seed))
-        while True:
+
+    ``envs`` is one env or a list of them: each takes the next seed when its episode ends, and
+    the policy acts on all running ones in one batch. Returns the episodes' ``info["outcome"]``
+    (in the order of ``seeds``) and the number of transitions stored."""
+    envs = list(envs) if isinstance(envs, (list, tuple)) else [envs]
+    low, high = envs[0].action_space.low, envs[0].action_space.high
+    queue = list(enumerate(seeds))
+    outcomes: dict[int, str] = {}
+    running: dict[int, tuple[int, dict]] = {}  # env slot -> (episode index, observation)
+    stored = 0
+
+    def start(slot: int) -> None:
+        if queue:
+            episode, seed = queue.pop(0)
+            running[slot] = (episode, envs[slot].reset(seed=int(seed))[0])
+
+    for slot in range(len(envs)):
+        start(slot)
+    while running:
+        slots = sorted(running)
+        batch = {key: np.stack([np.asarray(running[s][1][key]) for s in slots]) for key in running[slots[0]][1]}
+        actions, _ = policy.predict(batch, deterministic=True)
+        actions = np.asarray(actions).reshape(len(slots), -1)
+        actions = np.clip(actions + noise * rng.standard_normal(actions.shape), low, high).astype(np.float32)
+        for slot, action in zip(slots, actions):
+            episode, obs = running.pop(slot)
             label, _ = expert.predict(obs, deterministic=True)
-            action, _ = policy.predict(obs, deterministic=True)
-            action = np.clip(action + noise * rng.standard_normal(np.shape(action)), low, high).astype(np.float32)
-            next_obs, reward, terminated, truncated, info = env.step(action)
+            next_obs, reward, terminated, truncated, info = envs[slot].step(action)
             store_transition(buffer, obs, next_obs, action, float(reward), terminated, truncated, info, label)
-            obs, stored = next_obs, stored + 1
+            stored += 1
             if terminated or truncated:
-                outcomes.append(str(info.get("outcome")))
-                break
-    return outcomes, stored
+                outcomes[episode] = str(info.get("outcome"))
+                start(slot)
+            else:
+                running[slot] = (episode, next_obs)
+    return [outcomes[i] for i in range(len(outcomes))], stored
 
 
-def dagger_round(model, env, expert, index: int, seeds, cloning_steps: int, batch_size: int, demo_share: float,
+def dagger_round(model, envs, expert, index: int, seeds, cloning_steps: int, batch_size: int, demo_share: float,
                  noise: float, rng: np.random.Generator) -> RoundResult:
-    """One round: relabelled rollouts into ``model.replay_buffer``, then ``cloning_steps`` of
-    :meth:`~vltsafe_bench.algos.ReachAvoidDDPG.clone_step`."""
+    """One round: relabelled rollouts (on ``envs``, one env or a list) into ``model.replay_buffer``,
+    then ``cloning_steps`` of :meth:`~vltsafe_bench.algos.ReachAvoidDDPG.clone_step`."""
     model.policy.set_training_mode(False)
-    outcomes, stored = label_rollouts(env, model.policy, expert, seeds, noise, rng, model.replay_buffer)
+    outcomes, stored = label_rollouts(envs, model.policy, expert, seeds, noise, rng, model.replay_buffer)
     losses = [model.clone_step(batch_size, demo_share) for _ in range(cloning_steps)]
     return RoundResult(round=index, episodes=len(outcomes), success_rate=outcomes.count("success") / len(outcomes),
                        states=stored, cloning_loss=float(np.mean(losses[-100:])) if losses else float("nan"))
