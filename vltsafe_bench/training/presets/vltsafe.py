@@ -10,11 +10,11 @@ Presets (``TrainConfig`` defaults are the paper's recipe, so each preset states 
 - ``paper``: docs/reference.md §6 / App. Table 2 (batch 200, AdamW 1e-4, 3 M steps, 50 updates every 50
   steps). On this project's 2-core CPU one update costs 0.2-0.6 s, so 3 M updates take about a
   week: run it on a GPU (``device="auto"`` picks one).
-- ``cpu``: demonstration-seeded, under two hours on this project's 2-core CPU. The same
-  networks with a transformer half as wide (128 -> 64 embedding, feed-forward 128) and an actor
-  head with 4 candidate actions (:mod:`vltsafe_bench.policies.modes`: the planner's choices,
-  left or right, over or round, are cloned as choices, not averaged), batch 64,
-  one update per 2 env steps, 30 k env steps (15 k updates), and the demonstration recipe
+- ``cpu``: demonstration-seeded, about two hours on this project's 2-core CPU. The paper's
+  networks (embedding 128, feed-forward 256) with an actor head of 4 candidate actions
+  (:mod:`vltsafe_bench.policies.modes`: the planner's choices, left or right, over or round, are
+  cloned as choices, not averaged), batch 64,
+  one update per 2 env steps, 15 k env steps (7.5 k updates), and the demonstration recipe
   ``vltsafe_bench.training.config.DEMO_SEEDED``, whose docstring gives each value and why:
 
   1. 1 500 episodes of the privileged planner with half lag feedback (smoother actions than
@@ -35,10 +35,16 @@ Presets (``TrainConfig`` defaults are the paper's recipe, so each preset states 
   4. a check of 100 training-range episodes right after pre-training and every 15 k steps;
      ``best.zip`` is the best check.
 
-  The RL phase is 30 k env steps (it was 60 k): in both seed-0 runs of the recipe before
-  (``cpu-d64ec7``) it added nothing to the check after pre-training (AllFragileConst-N6 47 %,
-  then 36 % and 35 % at 15 k and 30 k steps; RandomConst-N6 61 %, then 55 % and 62 %), and
-  its second half would cost about 15 minutes.
+  The RL phase is 15 k env steps (it was 60 k, then 30 k): in the six seed-0 runs of the three
+  recipes before its checks never rose more than a few points above the one after pre-training
+  (``cpu-a5f120``: AllFragileConst-N6 55 %, then 41 % and 39 % at 15 k and 30 k steps;
+  RandomConst-N6 61 %, then 56 % and 63 %), and 30 k steps cost 20-25 minutes.
+
+  The transformer is the paper's width again (it was half as wide, 64 / 128): cloned afresh for
+  10 k steps on the demonstrations and the labelled rollouts of the ``cpu-a5f120``
+  AllFragileConst-N6 run, the wider actor solved 34 of 100 training-range checks against 26 (one
+  seed each, so within the noise of 100 episodes), at a cloning loss of 0.189 against 0.199; a
+  cloning step at batch 256 costs about 2.3x as much (61 against 26 ms on one core).
 
   Measured run times are in the README's Status section.
 - ``smoke``: a few hundred steps, for tests and for checking an installation.
@@ -56,10 +62,10 @@ PRESETS: dict[str, TrainConfig] = {
     "paper": TrainConfig(policy=POLICY),
     "cpu": TrainConfig(
         policy=POLICY,
-        transformer=TransformerConfig(n_embd=64, ff_hidden=128, actor_modes=4),
+        transformer=TransformerConfig(actor_modes=4),
         **DEMO_SEEDED,
         **CPU_SCHEDULE,
-        total_steps=30_000,
+        total_steps=15_000,
         batch_size=64,
         buffer_size=250_000,
         eval_every=15_000,
