@@ -16,6 +16,8 @@ from typing import Any
 
 import numpy as np
 
+from vltsafe_bench.eval.periodic import stack_observations
+
 __all__ = ["DAGGER_SEED_RANGE", "ROLLOUT_ENVS", "RoundResult", "dagger_seeds", "store_transition", "label_rollouts",
            "dagger_round"]
 
@@ -90,7 +92,7 @@ def label_rollouts(envs, policy, expert, seeds, noise: float, rng: np.random.Gen
         start(slot)
     while running:
         slots = sorted(running)
-        batch = {key: np.stack([np.asarray(running[s][1][key]) for s in slots]) for key in running[slots[0]][1]}
+        batch = stack_observations([running[s][1] for s in slots])
         actions, _ = policy.predict(batch, deterministic=True)
         actions = np.asarray(actions).reshape(len(slots), -1)
         actions = np.clip(actions + noise * rng.standard_normal(actions.shape), low, high).astype(np.float32)
