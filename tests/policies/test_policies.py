@@ -252,3 +252,39 @@ def test_masked_attention_equals_torch_sdpa():
     mask |= torch.eye(18, dtype=torch.bool)  # as in the policies' masks: every token sees itself
     expected = F.scaled_dot_product_attention(q, k, v, attn_mask=mask)
     torch.testing.assert_close(masked_attention(q, k, v, mask), expected, rtol=1e-5, atol=1e-6)
+
+
+def test_box_relative_features_give_offsets_and_axis_gaps_to_the_bottom_box_in_decimetres():
+    from vltsafe_bench.core.features import HALF_EXTENTS
+    from vltsafe_bench.policies.transformer import box_relative_features
+
+    tokens, token_mask = scene([((0.35, 0.0, -0.1), "no_contact")])
+    tokens[0, BOTTOM_ROW, HALF_EXTENTS] = torch.tensor([0.1, 0.05, 0.03])
+    tokens[0, FIRST_OBJECT_ROW, HALF_EXTENTS] = torch.tensor([0.04, 0.04, 0.05])
+    features = box_relative_features(tokens, token_mask)[0]
+    # the object sits 0.3 m along +x of the box: 0.3 - 0.04 - 0.1 = 0.16 m of gap in x
+    torch.testing.assert_close(features[FIRST_OBJECT_ROW], torch.tensor([3.0, 0.0, 0.0, 1.6, -0.9, -0.8]))
+    torch.testing.assert_close(features[BOTTOM_ROW, :3], torch.zeros(3))  # the box against itself
+    assert not features[FIRST_OBJECT_ROW + 1 :].any()  # padding stays zero
+
+
+@pytest.mark.parametrize("cls", [VLTSafePolicy, NoMaskPolicy])
+def test_box_relative_inputs_keep_slot_and_padding_invariance(cls):
+    torch.manual_seed(0)
+    attention = "full" if cls is NoMaskPolicy else "knn"
+    config = TransformerConfig(attention=attention, box_relative=True)
+    policy = cls(OBS_SPACE, ACT_SPACE, lambda _: 1e-4, n_critics=1, transformer=config)
+    tokens, token_mask = _random_scene(4, 6)
+    clutter = np.random.default_rng(5).permutation(N_TOKENS - FIRST_OBJECT_ROW) + FIRST_OBJECT_ROW
+    order = torch.cat([torch.arange(FIRST_OBJECT_ROW), torch.as_tensor(clutter)])
+    garbage = tokens.clone()
+    pad = token_mask[0] < 0.5
+    garbage[0, pad] = torch.randn(int(pad.sum()), N_FEATURES) * 10
+    action = torch.tensor([[0.2, 0.4, -0.3]])
+    a1, q1 = _actor_and_q(policy, tokens, token_mask, action)
+    for other_tokens, other_mask in ((tokens[:, order], token_mask[:, order]), (garbage, token_mask)):
+        a2, q2 = _actor_and_q(policy, other_tokens, other_mask, action)
+        torch.testing.assert_close(a1, a2, rtol=0, atol=1e-6)
+        torch.testing.assert_close(q1, q2, rtol=0, atol=1e-6)
+    plain = TransformerConfig()
+    assert policy.actor.features_extractor.transformer.object_tokenizer[0].in_features == plain.n_features + 6

@@ -39,8 +39,10 @@ import torch
 import torch.nn as nn
 
 from vltsafe_bench.core.features import (
+    BOTTOM_ROW,
     EE_ROW,
     FIRST_OBJECT_ROW,
+    HALF_EXTENTS,
     N_FEATURES,
     N_STACK_TOKENS,
     POSITION,
@@ -73,6 +75,14 @@ class TransformerConfig:
     actor_modes: int = 1
     """Candidate actions of the actor's head (1: the reference's single tanh head; more: a
     :class:`~vltsafe_bench.policies.modes.ModeHead`, for cloning a demonstrator with discrete choices)."""
+    box_relative: bool = False
+    """Append to every token its offset from the bottom box and its per-axis gap to the box
+    (:func:`box_relative_features`) before the tokenizers; not in the reference."""
+
+    @property
+    def token_width(self) -> int:
+        """Features per token as the tokenizers see them."""
+        return self.n_features + (N_BOX_RELATIVE if self.box_relative else 0)
 
     def __post_init__(self):
         if self.attention not in ATTENTION_KINDS:
@@ -83,6 +93,27 @@ class TransformerConfig:
             raise ValueError(f"k_nearest must be >= 0, got {self.k_nearest}")
         if self.actor_modes < 1:
             raise ValueError(f"actor_modes must be >= 1, got {self.actor_modes}")
+
+
+N_BOX_RELATIVE = 6
+BOX_RELATIVE_SCALE = 10.0
+"""The relative features are in decimetres: clearances of a few millimetres then differ by
+hundredths, not thousandths, of the inputs' unit."""
+
+
+def box_relative_features(tokens: torch.Tensor, token_mask: torch.Tensor) -> torch.Tensor:
+    """``(B, T, 6)``: each token's centre offset from the bottom box and its gap to the box along
+    each axis (``|offset| - own half-extent - box half-extent``; negative where they overlap), in
+    decimetres, zero on padding.
+
+    Why: safety here is a matter of millimetre gaps between axis-aligned boxes. From raw positions
+    the network has to form these differences itself, across tokens; given them, a token's
+    embedding sees its own clearance directly.
+    """
+    box = tokens[:, BOTTOM_ROW : BOTTOM_ROW + 1]  # (B, 1, F)
+    offset = tokens[..., POSITION] - box[..., POSITION]
+    gap = offset.abs() - tokens[..., HALF_EXTENTS] - box[..., HALF_EXTENTS]
+    return torch.cat([offset, gap], dim=-1) * BOX_RELATIVE_SCALE * token_mask[..., None]
 
 
 def mlp(sizes: list[int], activation: type[nn.Module], output_activation: type[nn.Module] | None) -> nn.Sequential:
@@ -218,8 +249,8 @@ class ObjectTransformer(nn.Module):
         super().__init__()
         self.config = config
         sizes = [*config.tokenizer_hidden, config.n_embd]
-        self.ee_tokenizer = mlp([config.n_features, *sizes], nn.SiLU, nn.SiLU)
-        self.object_tokenizer = mlp([config.n_features, *sizes], nn.SiLU, nn.SiLU)
+        self.ee_tokenizer = mlp([config.token_width, *sizes], nn.SiLU, nn.SiLU)
+        self.object_tokenizer = mlp([config.token_width, *sizes], nn.SiLU, nn.SiLU)
         self.action_tokenizer = mlp([action_dim, *sizes], nn.SiLU, nn.SiLU) if action_dim else None
         self.blocks = nn.ModuleList([Block(config) for _ in range(config.n_layer)])
         self.ln_f = nn.LayerNorm(config.n_embd)
@@ -241,6 +272,8 @@ class ObjectTransformer(nn.Module):
         used = max(int(real_slots.max()) + 1 if len(real_slots) else 0, N_STACK_TOKENS)
         tokens, token_mask = tokens[:, :used], token_mask[:, :used]  # (B, T, F), (B, T)
         mask = self.attention_mask(tokens, token_mask)  # (B, T', T'), T' = T (+1 with an action)
+        if self.config.box_relative:
+            tokens = torch.cat([tokens, box_relative_features(tokens, token_mask)], dim=-1)
         x = torch.cat(
             [self.ee_tokenizer(tokens[:, EE_ROW : EE_ROW + 1]), self.object_tokenizer(tokens[:, EE_ROW + 1 :])], dim=1
         )  # (B, T, n_embd)

@@ -46,6 +46,13 @@ Presets (``TrainConfig`` defaults are the paper's recipe, so each preset states 
   seed each, so within the noise of 100 episodes), at a cloning loss of 0.189 against 0.199; a
   cloning step at batch 256 costs about 2.3x as much (61 against 26 ms on one core).
 
+  Both networks see every token with its offset from the bottom box and its per-axis gap to it
+  appended (``TransformerConfig(box_relative=True)``,
+  :func:`vltsafe_bench.policies.transformer.box_relative_features`; not in the paper): cloned
+  afresh for 4 000 steps on the demonstrations and labelled rollouts of the ``cpu-6bdbc4``
+  AllFragileConst-N6 run, the actor with them solved 115 of 200 training-range scenes against
+  16 without (loss 0.153 against 0.185), more than that run's own relabelled actor (109).
+
   Measured run times are in the README's Status section.
 - ``smoke``: a few hundred steps, for tests and for checking an installation.
 
@@ -62,7 +69,7 @@ PRESETS: dict[str, TrainConfig] = {
     "paper": TrainConfig(policy=POLICY),
     "cpu": TrainConfig(
         policy=POLICY,
-        transformer=TransformerConfig(actor_modes=4),
+        transformer=TransformerConfig(actor_modes=4, box_relative=True),
         **DEMO_SEEDED,
         **CPU_SCHEDULE,
         total_steps=15_000,
