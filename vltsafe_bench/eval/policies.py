@@ -208,14 +208,23 @@ RECIPE_FIELDS_IGNORED = ("seed", "domain", "n_objects", "env_id", "device", "n_t
 which files; everything else (steps, sizes, rates, the demonstration recipe) does."""
 
 
+NEUTRAL_OPTIONS: dict[tuple[str, str], Any] = {("transformer", "box_relative"): False}
+"""Options added after recipes were published, at the value that changes nothing: a config that
+has them at that value names the same recipe as one written before they existed."""
+
+
 def recipe_fingerprint(config: dict[str, Any]) -> str:
     """Six hex digits that name a training recipe: the sha256 of the config without
-    :data:`RECIPE_FIELDS_IGNORED`. Two runs of one preset name but different recipes (a preset
-    changed between them) get different fingerprints, so they are never pooled into one row."""
+    :data:`RECIPE_FIELDS_IGNORED` (and without :data:`NEUTRAL_OPTIONS` at their neutral values).
+    Two runs of one preset name but different recipes (a preset changed between them) get
+    different fingerprints, so they are never pooled into one row."""
     import hashlib
     import json
 
     kept = {k: v for k, v in config.items() if k not in RECIPE_FIELDS_IGNORED}
+    for (section, option), neutral in NEUTRAL_OPTIONS.items():
+        if isinstance(kept.get(section), dict) and kept[section].get(option, neutral) == neutral:
+            kept[section] = {k: v for k, v in kept[section].items() if k != option}
     return hashlib.sha256(json.dumps(kept, sort_keys=True, default=str).encode()).hexdigest()[:6]
 
 
