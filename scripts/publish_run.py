@@ -70,9 +70,17 @@ def publish(run_dir: Path, method: str, results: Path) -> tuple[str, Path]:
 
 def update_manifest(checkpoints: Path) -> Path:
     """Rewrite ``SHA256SUMS`` (sha256sum's format) for every ``*/best.zip`` in ``checkpoints``:
-    the list of shipped checkpoints that loading verifies."""
-    lines = [f"{file_sha256(path)}  {path.parent.name}/{path.name}" for path in sorted(checkpoints.glob("*/best.zip"))]
-    return write_bytes_atomic(checkpoints / SHIPPED_MANIFEST, ("\n".join(lines) + "\n").encode())
+    the list of shipped checkpoints that loading verifies.
+
+    Listing and writing happen under an exclusive lock: two publications side by side would
+    otherwise each write the list they saw, and the later one could drop the other's entry."""
+    import fcntl
+
+    with open(checkpoints / f".{SHIPPED_MANIFEST}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)  # released when the file closes
+        lines = [f"{file_sha256(path)}  {path.parent.name}/{path.name}"
+                 for path in sorted(checkpoints.glob("*/best.zip"))]
+        return write_bytes_atomic(checkpoints / SHIPPED_MANIFEST, ("\n".join(lines) + "\n").encode())
 
 
 def learning_times(history: list[dict], level: float = 0.5) -> dict[str, float | None]:

@@ -37,3 +37,21 @@ def test_an_unfinished_run_is_not_published(tmp_path):
     (tmp_path / "best.zip").write_bytes(b"x")
     with pytest.raises(ValueError, match="no train.json"):
         publish_run.publish(tmp_path, "vltsafe", tmp_path / "results")
+
+
+def test_the_manifest_lists_every_checkpoint_and_waits_for_a_publication_beside_it(tmp_path):
+    import fcntl
+    import threading
+
+    for name in ("a-run", "b-run"):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "best.zip").write_bytes(name.encode())
+    manifest = tmp_path / publish_run.SHIPPED_MANIFEST
+    with open(tmp_path / f".{publish_run.SHIPPED_MANIFEST}.lock", "w") as held:
+        fcntl.flock(held, fcntl.LOCK_EX)  # another publication is writing the manifest
+        writer = threading.Thread(target=publish_run.update_manifest, args=(tmp_path,))
+        writer.start()
+        writer.join(timeout=0.5)
+        assert writer.is_alive() and not manifest.exists()
+    writer.join(timeout=10)
+    assert [line.split("  ")[1] for line in manifest.read_text().splitlines()] == ["a-run/best.zip", "b-run/best.zip"]
