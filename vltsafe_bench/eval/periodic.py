@@ -18,7 +18,7 @@ from __future__ import annotations
 import multiprocessing
 import pickle
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
@@ -27,7 +27,7 @@ import numpy as np
 from vltsafe_bench.eval.metrics import outcome_counts, wilson_interval
 from vltsafe_bench.processes import exit_with_parent
 
-__all__ = ["PeriodicChecker", "roll_batch", "summarise_outcomes"]
+__all__ = ["PeriodicChecker", "roll_batch", "step_in_lockstep", "summarise_outcomes"]
 
 BATCH_ENVS = 16
 """Envs stepped in lockstep per worker (more only adds memory: the forward pass is already cheap)."""
@@ -46,46 +46,65 @@ def summarise_outcomes(outcomes: Sequence[str], actions_at_bound: float) -> dict
     }
 
 
+def step_in_lockstep(envs: list, seeds: Sequence[int], act: Callable[[Any, int], np.ndarray],
+                     on_step: Callable[..., None] | None = None) -> tuple[list[dict], list[int]]:
+    """One episode per reset seed on ``envs`` in lockstep: each env takes the next seed when its
+    episode ends, and ``act(batch, n)`` gives the actions of all ``n`` running envs, ``(n, A)``,
+    from one stacked batch of their observations (one forward pass instead of ``n``).
+    ``on_step(episode, obs, action, next_obs, reward, terminated, truncated, info)`` sees every
+    transition, ``episode`` being the seed's index.
+
+    :return: each episode's last ``info`` and its length, in seed order.
+    """
+    queue = list(enumerate(seeds))
+    last_infos: list[dict] = [{}] * len(seeds)
+    lengths = [0] * len(seeds)
+    running: dict[int, tuple[int, Any]] = {}  # env index -> (episode, observation)
+
+    def start(env_index: int) -> None:
+        if queue:
+            episode, seed = queue.pop(0)
+            running[env_index] = (episode, envs[env_index].reset(seed=int(seed))[0])
+
+    for env_index in range(min(len(envs), len(seeds))):
+        start(env_index)
+    while running:
+        order = sorted(running)
+        actions = np.asarray(act(stack_observations([running[i][1] for i in order]), len(order)), dtype=np.float32)
+        for env_index, action in zip(order, actions.reshape(len(order), -1)):
+            episode, obs = running.pop(env_index)
+            next_obs, reward, terminated, truncated, info = envs[env_index].step(action)
+            lengths[episode] += 1
+            if on_step is not None:
+                on_step(episode, obs, action, next_obs, reward, terminated, truncated, info)
+            if terminated or truncated:
+                last_infos[episode] = info
+                start(env_index)
+            else:
+                running[env_index] = (episode, next_obs)
+    return last_infos, lengths
+
+
 def roll_batch(envs: list, policy, seeds: Sequence[int]) -> tuple[list[str], list[int], float]:
-    """Episodes of ``seeds`` on ``envs`` in lockstep (each env takes the next seed when done).
+    """Deterministic episodes of ``policy`` for ``seeds`` on ``envs`` (:func:`step_in_lockstep`).
 
     :return: outcomes and lengths in seed order, and the share of action entries at the bound.
     """
     from vltsafe_bench.algos.demo_losses import SATURATION_BOUND
 
-    queue = list(enumerate(seeds))
-    outcomes: list[str | None] = [None] * len(seeds)
-    lengths = [0] * len(seeds)
-    running: dict[int, tuple[int, dict]] = {}  # env index -> (seed index, observation)
-    at_bound = total = 0
+    counted = {"at_bound": 0, "total": 0}
 
-    def start(env_index: int) -> None:
-        if queue:
-            index, seed = queue.pop(0)
-            obs, _ = envs[env_index].reset(seed=int(seed))
-            running[env_index] = (index, obs)
-
-    for env_index in range(min(len(envs), len(seeds))):
-        start(env_index)
-    while running:
-        order = list(running)
-        batch = stack_observations([running[i][1] for i in order])
+    def act(batch, n: int) -> np.ndarray:
         actions, _ = policy.predict(batch, deterministic=True)
-        actions = np.asarray(actions, dtype=np.float32).reshape(len(order), -1)
-        at_bound += int((np.abs(actions) > SATURATION_BOUND).sum())
-        total += actions.size
-        for env_index, action in zip(order, actions):
-            index, _ = running[env_index]
-            obs, _, terminated, truncated, info = envs[env_index].step(action)
-            lengths[index] += 1
-            if terminated or truncated:
-                outcome = str(info["outcome"])
-                outcomes[index] = "timeout" if outcome == "running" else outcome
-                del running[env_index]
-                start(env_index)
-            else:
-                running[env_index] = (index, obs)
-    return [str(o) for o in outcomes], lengths, at_bound / max(total, 1)
+        actions = np.asarray(actions, dtype=np.float32)
+        counted["at_bound"] += int((np.abs(actions) > SATURATION_BOUND).sum())
+        counted["total"] += actions.size
+        return actions
+
+    last_infos, lengths = step_in_lockstep(envs, seeds, act)
+    outcomes = [str(info["outcome"]) for info in last_infos]
+    outcomes = ["timeout" if outcome == "running" else outcome for outcome in outcomes]
+    return outcomes, lengths, counted["at_bound"] / max(counted["total"], 1)
 
 
 def stack_observations(observations: list) -> Any:

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from vltsafe_bench.eval.periodic import stack_observations
+from vltsafe_bench.eval.periodic import step_in_lockstep
 
 __all__ = ["DAGGER_SEED_RANGE", "ROLLOUT_ENVS", "RoundResult", "dagger_seeds", "store_transition", "label_rollouts",
            "dagger_round"]
@@ -73,41 +73,22 @@ def label_rollouts(envs, policy, expert, seeds, noise: float, rng: np.random.Gen
     """Roll ``policy`` (deterministic, plus Gaussian ``noise`` on its actions) once from each reset
     seed; store every transition in ``buffer`` labelled with ``expert``'s action for its state.
 
-    ``envs`` is one env or a list of them: each takes the next seed when its episode ends, and
-    the policy acts on all running ones in one batch. Returns the episodes' ``info["outcome"]``
-    (in the order of ``seeds``) and the number of transitions stored."""
+    ``envs`` is one env or a list of them, stepped in lockstep (:func:`step_in_lockstep`: the policy
+    acts on all running ones in one batch). Returns the episodes' ``info["outcome"]`` (in the order
+    of ``seeds``) and the number of transitions stored."""
     envs = list(envs) if isinstance(envs, (list, tuple)) else [envs]
     low, high = envs[0].action_space.low, envs[0].action_space.high
-    queue = list(enumerate(seeds))
-    outcomes: dict[int, str] = {}
-    running: dict[int, tuple[int, dict]] = {}  # env slot -> (episode index, observation)
-    stored = 0
 
-    def start(slot: int) -> None:
-        if queue:
-            episode, seed = queue.pop(0)
-            running[slot] = (episode, envs[slot].reset(seed=int(seed))[0])
+    def act(batch, n: int) -> np.ndarray:
+        actions = np.asarray(policy.predict(batch, deterministic=True)[0]).reshape(n, -1)
+        return np.clip(actions + noise * rng.standard_normal(actions.shape), low, high)
 
-    for slot in range(len(envs)):
-        start(slot)
-    while running:
-        slots = sorted(running)
-        batch = stack_observations([running[s][1] for s in slots])
-        actions, _ = policy.predict(batch, deterministic=True)
-        actions = np.asarray(actions).reshape(len(slots), -1)
-        actions = np.clip(actions + noise * rng.standard_normal(actions.shape), low, high).astype(np.float32)
-        for slot, action in zip(slots, actions):
-            episode, obs = running.pop(slot)
-            label, _ = expert.predict(obs, deterministic=True)
-            next_obs, reward, terminated, truncated, info = envs[slot].step(action)
-            store_transition(buffer, obs, next_obs, action, float(reward), terminated, truncated, info, label)
-            stored += 1
-            if terminated or truncated:
-                outcomes[episode] = str(info.get("outcome"))
-                start(slot)
-            else:
-                running[slot] = (episode, next_obs)
-    return [outcomes[i] for i in range(len(outcomes))], stored
+    def store(episode, obs, action, next_obs, reward, terminated, truncated, info) -> None:
+        label, _ = expert.predict(obs, deterministic=True)
+        store_transition(buffer, obs, next_obs, action, float(reward), terminated, truncated, info, label)
+
+    last_infos, lengths = step_in_lockstep(envs, seeds, act, store)
+    return [str(info.get("outcome")) for info in last_infos], sum(lengths)
 
 
 def dagger_round(model, envs, expert, index: int, seeds, cloning_steps: int, batch_size: int, demo_share: float,
