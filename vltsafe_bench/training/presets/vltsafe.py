@@ -48,10 +48,11 @@ Presets (``TrainConfig`` defaults are the paper's recipe, so each preset states 
 
   Both networks see every token with its offset from the bottom box and its per-axis gap to it
   appended (``TransformerConfig(box_relative=True)``,
-  :func:`vltsafe_bench.policies.transformer.box_relative_features`; not in the paper): cloned
-  afresh for 4 000 steps on the demonstrations and labelled rollouts of the ``cpu-6bdbc4``
-  AllFragileConst-N6 run, the actor with them solved 115 of 200 training-range scenes against
-  16 without (loss 0.153 against 0.185), more than that run's own relabelled actor (109).
+  :func:`vltsafe_bench.policies.transformer.box_relative_features`; not in the paper). Cloned
+  afresh on the demonstrations, openings and labelled rollouts of the ``cpu-6bdbc4``
+  AllFragileConst-N6 run (``scripts/clone_offline.py``), the actor with them solved 89 and 115
+  of 200 training-range scenes after 2 000 and 4 000 steps, against 49 and 16 without (cloning
+  loss 0.153 against 0.185 at 4 000), and more than that run's own relabelled actor (109).
 
   Measured run times are in the README's Status section.
 - ``smoke``: a few hundred steps, for tests and for checking an installation.
