@@ -42,7 +42,7 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
-SHIPPED_POLICY = ("vltsafe", "results/checkpoints/vltsafe-RandomConst-N6-s0-cpu-d64ec7@30000-of-60000/best.zip")
+SHIPPED_POLICY = ("vltsafe", "results/checkpoints/vltsafe-RandomConst-N6-s0-cpu-763ffd/best.zip")
 """The learned policy the demo compares: method and checkpoint, relative to the repository root."""
 
 
