@@ -50,9 +50,11 @@ Presets (``TrainConfig`` defaults are the paper's recipe, so each preset states 
   appended (``TransformerConfig(box_relative=True)``,
   :func:`vltsafe_bench.policies.transformer.box_relative_features`; not in the paper). Cloned
   afresh on the demonstrations, openings and labelled rollouts of the ``cpu-6bdbc4``
-  AllFragileConst-N6 run (``scripts/clone_offline.py``), the actor with them solved 89 and 115
-  of 200 training-range scenes after 2 000 and 4 000 steps, against 49 and 16 without (cloning
-  loss 0.153 against 0.185 at 4 000), and more than that run's own relabelled actor (109).
+  AllFragileConst-N6 run (``scripts/clone_offline.py``), the actor with them solved 100 and 119
+  of 200 training-range scenes after 2 000 and 4 000 steps, against 29 and 26 without (cloning
+  loss 0.156 against 0.184 at 4 000), and more than that run's own relabelled actor (109). With
+  them the two seed-0 runs of this preset scored 81.5 % (AllFragileConst-N6) and 70.0 %
+  (RandomConst-N6) on the published seeds, from 58.5 % and 60.5 % (README, Status).
 
   Measured run times are in the README's Status section.
 - ``smoke``: a few hundred steps, for tests and for checking an installation.
