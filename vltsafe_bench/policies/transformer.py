@@ -7,7 +7,9 @@ reference (docs/reference.md §7):
 
 - tokenizers: F -> 64 -> 64 -> 128 with SiLU after every layer, one for the end-effector and one
   shared by the boxes and all clutter objects (so clutter slots are interchangeable); the critic
-  has a third, 3 -> 64 -> 64 -> 128, for the action, appended as the last token;
+  has a third, 3 -> 64 -> 64 -> 128, for the action, appended as the last token. With
+  ``box_relative`` (not in the reference) each token first gains 6 features, its offset from
+  and its gap to the bottom box (:func:`box_relative_features`), so F becomes F + 6;
 - 2 pre-LN blocks (4 heads, qkv without bias, feed-forward 256 with exact GELU), final LayerNorm;
 - mean pooling over real tokens only (padding never counts; the critic's action token does);
 - heads 64-64 with SiLU: tanh actions for the actor; for the critic the pooled vector is
