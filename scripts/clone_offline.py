@@ -50,6 +50,7 @@ def main(argv: list[str] | None = None) -> int:
     from torch.optim.lr_scheduler import CosineAnnealingLR
 
     from vltsafe_bench.algos import ReachAvoidDDPG
+    from vltsafe_bench.eval.metrics import outcome_counts
     from vltsafe_bench.eval.periodic import roll_batch
     from vltsafe_bench.eval.seeds import assert_not_training_seed
     from vltsafe_bench.training.dagger import ROLLOUT_ENVS
@@ -68,7 +69,7 @@ def main(argv: list[str] | None = None) -> int:
     def report(name: str, policy) -> None:
         policy.set_training_mode(False)
         outcomes, _, _ = roll_batch(envs, policy, seeds)
-        counts = {o: outcomes.count(o) for o in sorted(set(outcomes))}
+        counts = {o: n for o, n in outcome_counts(outcomes).items() if n}
         print(f"{name}: SafeSucc {counts.get('success', 0)}/{len(outcomes)} {counts}", flush=True)
 
     report("the run's best.zip", ReachAvoidDDPG.load(args.run / "best.zip", device="cpu").policy)
