@@ -89,6 +89,28 @@ def test_a_saved_dataset_loads_back_with_its_episodes_and_metadata(dataset):
     assert meta["layout"]["n_tokens"] == 17 and len(meta["layout"]["feature_names"]) == 18
 
 
+def test_a_run_without_a_checkpoint_still_counts_the_collection_time_of_its_datasets(dataset, tmp_path,
+                                                                                    monkeypatch):
+    import types
+
+    from vltsafe_bench.training import run
+
+    path, _ = dataset
+    demos = load_demonstrations(path, ENV_ID)
+    ticks = iter([100.0, 142.5])  # the collection's start and end
+    monkeypatch.setattr(run, "time", types.SimpleNamespace(perf_counter=lambda: next(ticks)))
+    folder = tmp_path / "run" / run.DEMONSTRATIONS_DIR
+    run.collected_dataset(folder, ENV_ID, collect=lambda: demos)
+    assert json.loads((folder / "dataset.json").read_text())[run.COLLECTION_SECONDS] == 42.5
+    with_demos = dataclasses.replace(TOY, demo_share=0.25, demo_episodes=1)
+    assert run.earlier_collection_seconds(with_demos, tmp_path / "run") == 42.5
+    # nothing to count: a dataset given by path, a run without demonstrations, an empty folder
+    assert run.earlier_collection_seconds(dataclasses.replace(with_demos, demonstrations=str(path)),
+                                          tmp_path / "run") == 0.0
+    assert run.earlier_collection_seconds(TOY, tmp_path / "run") == 0.0
+    assert run.earlier_collection_seconds(with_demos, tmp_path / "empty") == 0.0
+
+
 def test_transitions_pair_each_state_with_its_successor_within_an_episode(dataset):
     path, episodes = dataset
     demos = load_demonstrations(path, ENV_ID)

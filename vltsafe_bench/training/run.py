@@ -62,6 +62,7 @@ __all__ = ["DEMONSTRATIONS_DIR", "make_env", "make_model", "train", "train_run",
 
 DEMONSTRATIONS_DIR = "demonstrations"
 OPENINGS_DIR = "openings"
+COLLECTION_SECONDS = "collection_seconds"  # a run-folder dataset's metadata: its collection time
 
 
 def make_env(config: TrainConfig) -> gym.Env:
@@ -151,7 +152,8 @@ def train(config: TrainConfig, out_dir: str | os.PathLike, resume: bool = False,
     env = make_env(config)
     tb = str(out / "tb")
     model, state = load_checkpoint(out / CHECKPOINT_DIR, env, config, tb) if resume else (None, {})
-    clock = RunClock(state.get("wall_seconds", 0.0))
+    # without a checkpoint, datasets collected into the run folder by an interrupted session still count
+    clock = RunClock(state.get("wall_seconds", 0.0) if model is not None else earlier_collection_seconds(config, out))
     resumed_from = None if model is None else int(model.num_timesteps)
     if model is None:
         model = make_model(config, env, tensorboard_log=tb)
@@ -216,16 +218,30 @@ def demos_path(config: TrainConfig, out: Path) -> Path:
 
 def collected_dataset(path: Path, env_id: str, collect=None, describe=str):
     """The dataset in ``path``, checked against ``env_id``; a folder without one is first filled
-    by ``collect()`` (when given), and ``describe(dataset)`` names what was collected on stderr."""
+    by ``collect()`` (when given), its collection time recorded in its metadata, and
+    ``describe(dataset)`` names what was collected on stderr."""
     from vltsafe_bench.demonstrations import META_FILE, load_demonstrations, save_demonstrations
 
     if collect is not None and not (path / META_FILE).is_file():
         start = time.perf_counter()
         dataset = collect()
+        dataset.meta[COLLECTION_SECONDS] = seconds = round(time.perf_counter() - start, 1)
         save_demonstrations(dataset, path)
-        print(f"collected {describe(dataset)} in {time.perf_counter() - start:.0f} s into {path}",
+        print(f"collected {describe(dataset)} in {seconds:.0f} s into {path}",
               file=sys.stderr, flush=True)
     return load_demonstrations(path, env_id)
+
+
+def earlier_collection_seconds(config: TrainConfig, out: Path) -> float:
+    """Seconds spent collecting the datasets already in the run folder, as their metadata records
+    (0 for a dataset given by path, or one recorded before the time was kept)."""
+    from vltsafe_bench.demonstrations import META_FILE
+
+    if not config.uses_demonstrations:
+        return 0.0
+    folders = [out / OPENINGS_DIR] + ([out / DEMONSTRATIONS_DIR] if config.demonstrations is None else [])
+    return sum(float(read_metadata(folder).get(COLLECTION_SECONDS, 0.0)) for folder in folders
+               if (folder / META_FILE).is_file())
 
 
 def run_demonstrations(config: TrainConfig, out: Path):
