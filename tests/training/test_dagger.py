@@ -169,6 +169,32 @@ def test_interrupted_relabelling_resumes_at_the_next_round_without_cloning_or_co
     assert rounds[0]["wall_seconds"] <= rounds[1]["wall_seconds"] <= rounds[2]["wall_seconds"]
 
 
+def test_a_run_interrupted_before_its_first_checkpoint_keeps_its_collection_time(
+        dataset, tmp_path, monkeypatch):  # noqa: F811
+    path, _ = dataset
+    config = dataclasses.replace(
+        TOY, env_id=ENV_ID, demonstrations=str(path), demo_method="scripted", demo_share=0.25,
+        bc_pretrain_steps=5, pretrain_batch_size=16, total_steps=100, eval_every=0, checkpoint_every=0,
+        opening_states=3)
+    out = tmp_path / "run"
+    from vltsafe_bench.algos import ReachAvoidDDPG
+
+    def interrupted(self, *args, **kwargs):
+        raise KeyboardInterrupt
+
+    with monkeypatch.context() as patched:
+        patched.setattr(ReachAvoidDDPG, "pretrain_actor", interrupted)
+        with pytest.raises(KeyboardInterrupt):
+            train(config, out, progress_bar=False)
+    assert not (out / "checkpoint" / "state.json").exists()
+    meta_file = out / "openings" / "dataset.json"
+    meta = json.loads(meta_file.read_text())
+    assert meta["collection_seconds"] >= 0
+    meta_file.write_text(json.dumps({**meta, "collection_seconds": 1e6}))  # as if it had taken that long
+    train(config, out, resume=True, progress_bar=False)
+    assert json.loads((out / "train.json").read_text())["wall_seconds"] >= 1e6
+
+
 def test_states_an_abstaining_expert_leaves_unlabelled_are_not_cloned():
     model, env = _toy_model(demo_share=0.25, demo_episodes=1, learning_rate=3e-3, min_learning_rate=None)
     model.set_demonstrations(_toy_buffer(env, 64, -0.6))
