@@ -299,7 +299,13 @@ DEMO_SEEDED: dict[str, Any] = dict(
   updates did not close that gap (checks 16 % after cloning and 11-19 % over 75 k env steps).
   Measured from the same cloned VLTSafe actor in AllFragileConst-N6 (one loaded core): 20 % of
   100 training-range checks before, 37 % after the 12 rounds (29 min); the rounds' own rollouts
-  went from 13.5 % to 26-31.5 %.
+  went from 13.5 % to 26-31.5 %. More was no better with the VLTSafe ``cpu`` actor of
+  ``cpu-763ffd``: with 16 rounds (and a 10 k-step RL phase) the seed-0 actors after
+  pre-training solved 151 (AllFragileConst-N6) and 153 (RandomConst-N6) of 200 training-range
+  scenes (seeds 780 000 + i), the 12-round ones 152 and 154; the four extra rounds took 21-22
+  minutes in those runs (3-3.6 minutes a round in the 12-round runs). Nor did 4 000 more
+  cloning steps at a learning rate falling from 1e-4 to 1e-5 on the 12-round actors' own data:
+  159 of 200 and 148 after them.
 - Then 3 k critic steps under that actor, on batches mixed as in the RL phase: it values the
   actor's own labelled rollouts, failures included, as well as the demonstrations. The first env
   step is taken by an actor that already imitates the planner on its own states.
