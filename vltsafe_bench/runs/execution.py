@@ -45,22 +45,28 @@ from vltsafe_bench.files import write_json_atomic
 from vltsafe_bench.report.results import evaluation_dir
 from vltsafe_bench.runs.sweep_file import Run, SweepFile, TrainRequest
 
-__all__ = ["execute_run", "default_train", "describe_runs", "PARTIAL_FILE", "TRAIN_FILE"]
+__all__ = ["execute_run", "default_train", "describe_runs", "PARTIAL_FILE", "TRAIN_FILE", "DATASET_CACHE_DIR"]
 
 PARTIAL_FILE = "episodes.partial.csv"
 TRAIN_FILE = "sweep_train.json"  # beside the trainer's own train.json, never over it
+DATASET_CACHE_DIR = "datasets"  # under the checkpoints root; no run id has this name
 
 
 
 def default_train(request: TrainRequest) -> tuple[str, dict[str, Any]]:
     """Train through :func:`vltsafe_bench.training.train_run` (the training package's entry):
     ``train_run(method, domain, n_objects, seed, preset, out_dir, resume) -> (checkpoint_path,
-    resolved_config)``. A ``train_fn`` given instead takes the :class:`TrainRequest` itself."""
+    resolved_config)``. A ``train_fn`` given instead takes the :class:`TrainRequest` itself.
+
+    The runs of a sweep share their demonstrations and openings through the cache folder
+    ``DATASET_CACHE_DIR`` beside their run folders: the first run of a domain collects them, the
+    others copy them (:mod:`vltsafe_bench.training.dataset_cache`)."""
     from vltsafe_bench.training import train_run
 
     checkpoint, config = train_run(method=request.method, domain=request.domain, n_objects=request.n_objects,
                                    seed=request.seed, preset=request.preset, out_dir=request.out_dir,
-                                   resume=request.resume)
+                                   resume=request.resume,
+                                   dataset_cache=str(Path(request.out_dir).parent / DATASET_CACHE_DIR))
     return str(checkpoint), dict(config)
 
 

@@ -37,6 +37,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--demonstrations", metavar="DIR",
                         help="a demonstration dataset to learn from instead of collecting one (presets "
                              "with demo_episodes > 0 collect their own into <out>/demonstrations)")
+    parser.add_argument("--dataset-cache", metavar="DIR",
+                        help="a folder of datasets shared between runs: copy the demonstrations and openings "
+                             "from there if an earlier run collected the same ones, store there what this run "
+                             "collects")
     parser.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
     parser.add_argument("--stop-at", type=int, help="end after this many env steps; the schedule still spans "
                                                      "the planned total, and train.json records both")
@@ -56,8 +60,8 @@ def main(argv: list[str] | None = None) -> int:
         from vltsafe_bench.training.run import train  # torch and SB3 only for a run, not for --list
 
         path = train(config, args.out, resume=args.resume, method=args.method, preset_name=args.preset,
-                     stop_at=args.stop_at)
-    except (ValueError, FileExistsError, FileNotFoundError, RuntimeError) as error:  # DemonstrationError too
+                     stop_at=args.stop_at, dataset_cache=args.dataset_cache)
+    except (ValueError, OSError, RuntimeError) as error:  # DemonstrationError and missing or wrong paths too
         print(f"vltsafe-bench train: {error}", file=sys.stderr)
         return 2
     print(f"saved {path}")

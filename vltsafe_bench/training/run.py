@@ -52,6 +52,14 @@ from vltsafe_bench.training.checkpoints import (
     steps_recorded,
 )
 from vltsafe_bench.training.config import EVAL_SEED_BASE, CosineSchedule, TrainConfig
+from vltsafe_bench.training.dataset_cache import (
+    COPIED_FROM,
+    cache_entry,
+    copy_from_cache,
+    dataset_key,
+    source_fingerprint,
+    store_in_cache,
+)
 from vltsafe_bench.training.presets import get_preset
 
 if TYPE_CHECKING:
@@ -117,7 +125,7 @@ def make_model(config: TrainConfig, env: gym.Env, tensorboard_log: str | None = 
 
 def train(config: TrainConfig, out_dir: str | os.PathLike, resume: bool = False, method: str | None = None,
           preset_name: str | None = None, progress_bar: bool = True, extra_callbacks: list | None = None,
-          stop_at: int | None = None) -> Path:
+          stop_at: int | None = None, dataset_cache: str | os.PathLike | None = None) -> Path:
     """Train one run into ``out_dir``; returns the path of the final ``model.zip``.
 
     With ``resume`` a finished run is returned as is and an unfinished one continues from its
@@ -127,6 +135,10 @@ def train(config: TrainConfig, out_dir: str | os.PathLike, resume: bool = False,
     ``config.total_steps``: the learning-rate schedule keeps spanning the planned total, and
     ``train.json`` records both numbers, so a shortened run is never mistaken for a full one.
     It can be resumed later (without ``stop_at``) to the planned total.
+
+    ``dataset_cache``: a folder of datasets shared between runs
+    (:mod:`vltsafe_bench.training.dataset_cache`); the run copies its demonstrations and openings
+    from there when an earlier run collected them, and stores there what it collects.
     """
     import torch
     from stable_baselines3.common.callbacks import CallbackList
@@ -143,6 +155,8 @@ def train(config: TrainConfig, out_dir: str | os.PathLike, resume: bool = False,
     if not resume and complete_checkpoint(out / CHECKPOINT_DIR) is not None:
         raise FileExistsError(f"{out} already holds a run; pass --resume to continue it or choose another --out")
     assert_not_training_seed(config.seed)
+    if dataset_cache is not None and Path(dataset_cache).exists() and not Path(dataset_cache).is_dir():
+        raise NotADirectoryError(f"dataset cache {dataset_cache} is a file, not a folder")
     if config.demonstrations is not None:  # checked before anything of the run is written
         check_metadata(read_metadata(config.demonstrations), config.resolved_env_id(), config.demonstrations,
                        config.demo_method, config.demo_options)
@@ -152,23 +166,25 @@ def train(config: TrainConfig, out_dir: str | os.PathLike, resume: bool = False,
     env = make_env(config)
     tb = str(out / "tb")
     model, state = load_checkpoint(out / CHECKPOINT_DIR, env, config, tb) if resume else (None, {})
-    # without a checkpoint, datasets collected into the run folder by an interrupted session still count
-    clock = RunClock(state.get("wall_seconds", 0.0) if model is not None else earlier_collection_seconds(config, out))
+    clock = RunClock(state.get("wall_seconds", 0.0)) if model is not None else None
     resumed_from = None if model is None else int(model.num_timesteps)
     if model is None:
         model = make_model(config, env, tensorboard_log=tb)
         model.set_random_seed(config.seed)
     demo_record = None
     if config.uses_demonstrations:
-        demos = run_demonstrations(config, out)
-        openings = run_openings(config, out)
+        demos = run_demonstrations(config, out, dataset_cache)
+        openings = run_openings(config, out, dataset_cache)
         model.set_demonstrations(demonstration_buffer(demos, env, model.device, openings,
                                                       drop_unplanned=config.labels_abstain))
         demo_record = {"path": str(demos_path(config, out)), "episodes": len(demos.lengths),
                        "success_rate": success_rate(demos), "sha256": demos.meta["episodes_sha256"],
+                       COPIED_FROM: demos.meta.get(COPIED_FROM),
                        "openings": None if openings is None else {
                            "path": str(out / OPENINGS_DIR), "states": len(openings.lengths),
-                           "sha256": openings.meta["episodes_sha256"]}}
+                           "sha256": openings.meta["episodes_sha256"], COPIED_FROM: openings.meta.get(COPIED_FROM)}}
+    if clock is None:  # a run's time counts the collection of its datasets, whoever collected them
+        clock = RunClock(earlier_collection_seconds(config, out))
     if config.expert_relabel:
         from vltsafe_bench.demonstrations import make_demonstrator
 
@@ -216,25 +232,43 @@ def demos_path(config: TrainConfig, out: Path) -> Path:
     return Path(config.demonstrations) if config.demonstrations is not None else out / DEMONSTRATIONS_DIR
 
 
-def collected_dataset(path: Path, env_id: str, collect=None, describe=str):
-    """The dataset in ``path``, checked against ``env_id``; a folder without one is first filled
-    by ``collect()`` (when given), its collection time recorded in its metadata, and
-    ``describe(dataset)`` names what was collected on stderr."""
+def collected_dataset(path: Path, env_id: str, collect=None, describe=str, cached: Path | None = None):
+    """The dataset in ``path``, checked against ``env_id``. A folder without one is first filled
+    (when ``collect`` is given): copied from the cache entry ``cached`` if that exists, else by
+    ``collect()``, its collection time recorded in its metadata and a copy stored as ``cached``;
+    ``describe(dataset)`` names what was collected or copied on stderr."""
     from vltsafe_bench.demonstrations import META_FILE, load_demonstrations, save_demonstrations
 
     if collect is not None and not (path / META_FILE).is_file():
-        start = time.perf_counter()
-        dataset = collect()
-        dataset.meta[COLLECTION_SECONDS] = seconds = round(time.perf_counter() - start, 1)
-        save_demonstrations(dataset, path)
-        print(f"collected {describe(dataset)} in {seconds:.0f} s into {path}",
-              file=sys.stderr, flush=True)
+        if cached is not None and copy_from_cache(cached, path):
+            print(f"copied {describe(load_demonstrations(path, env_id))} from {cached} into {path}",
+                  file=sys.stderr, flush=True)
+        else:
+            start = time.perf_counter()
+            dataset = collect()
+            dataset.meta[COLLECTION_SECONDS] = seconds = round(time.perf_counter() - start, 1)
+            save_demonstrations(dataset, path)
+            print(f"collected {describe(dataset)} in {seconds:.0f} s into {path}",
+                  file=sys.stderr, flush=True)
+            if cached is not None:
+                store_in_cache(path, cached)
     return load_demonstrations(path, env_id)
 
 
+def dataset_entry(cache: str | os.PathLike | None, kind: str, config: TrainConfig, count: int) -> Path | None:
+    """The cache entry of the run's ``kind`` dataset (``demonstrations`` or ``openings``), or None
+    without a cache."""
+    if cache is None:
+        return None
+    key = dataset_key(kind, config.resolved_env_id(), config.demo_method, config.demo_options, count,
+                      source_fingerprint())
+    return cache_entry(cache, kind, config.resolved_env_id(), key)
+
+
 def earlier_collection_seconds(config: TrainConfig, out: Path) -> float:
-    """Seconds spent collecting the datasets already in the run folder, as their metadata records
-    (0 for a dataset given by path, or one recorded before the time was kept)."""
+    """Seconds spent collecting the datasets in the run folder (by this run, by an interrupted
+    session of it, or by the run whose cache entry it copied), as their metadata records (0 for a
+    dataset given by path, or one recorded before the time was kept)."""
     from vltsafe_bench.demonstrations import META_FILE
 
     if not config.uses_demonstrations:
@@ -244,9 +278,10 @@ def earlier_collection_seconds(config: TrainConfig, out: Path) -> float:
                if (folder / META_FILE).is_file())
 
 
-def run_demonstrations(config: TrainConfig, out: Path):
+def run_demonstrations(config: TrainConfig, out: Path, cache: str | os.PathLike | None = None):
     """The run's demonstrations: the given dataset, the one collected earlier into the run folder,
-    or a new collection of ``config.demo_episodes`` episodes of ``config.demo_method``."""
+    a copy of the one in ``cache``, or a new collection of ``config.demo_episodes`` episodes of
+    ``config.demo_method``."""
     from vltsafe_bench.demonstrations import collect_demonstrations
 
     def collect():
@@ -257,12 +292,14 @@ def run_demonstrations(config: TrainConfig, out: Path):
     return collected_dataset(demos_path(config, out), config.resolved_env_id(),
                              collect if config.demonstrations is None else None,
                              lambda demos: f"{len(demos.lengths)} {config.demo_method} episodes "
-                                           f"({100 * success_rate(demos):.0f}% successful)")
+                                           f"({100 * success_rate(demos):.0f}% successful)",
+                             dataset_entry(cache, DEMONSTRATIONS_DIR, config, config.demo_episodes))
 
 
-def run_openings(config: TrainConfig, out: Path):
+def run_openings(config: TrainConfig, out: Path, cache: str | os.PathLike | None = None):
     """The run's openings (``config.opening_states`` first steps of the demonstrator), collected
-    into ``<out>/openings/`` once and loaded from there on a resume; None if it takes none."""
+    (or copied from ``cache``) into ``<out>/openings/`` once and loaded from there on a resume;
+    None if it takes none."""
     from vltsafe_bench.demonstrations import DemonstrationError, collect_openings
 
     if not config.opening_states:
@@ -275,7 +312,8 @@ def run_openings(config: TrainConfig, out: Path):
                                 options=config.demo_options)
 
     openings = collected_dataset(path, config.resolved_env_id(), collect,
-                                 lambda found: f"{len(found.lengths)} {config.demo_method} openings")
+                                 lambda found: f"{len(found.lengths)} {config.demo_method} openings",
+                                 dataset_entry(cache, OPENINGS_DIR, config, config.opening_states))
     check_metadata(openings.meta, config.resolved_env_id(), str(path), config.demo_method, config.demo_options)
     found = (openings.meta.get("max_steps"), len(openings.lengths))
     if found != (1, config.opening_states):
@@ -320,11 +358,13 @@ def join_rows(first: dict[str, Any], second: dict[str, Any]) -> dict[str, Any]:
 
 
 def train_run(method: str, domain: str, n_objects: int, seed: int, preset: str, out_dir: str,
-              resume: bool = True) -> tuple[str, dict[str, Any]]:
+              resume: bool = True, dataset_cache: str | None = None) -> tuple[str, dict[str, Any]]:
     """Entry for ``vltsafe_bench.runs.sweep``: (checkpoint path, resolved config). The checkpoint
     is the run's ``best.zip`` (the benchmark's rule for the policy a run stands for: the best
-    periodic check), or ``model.zip`` for a run that made no check."""
+    periodic check), or ``model.zip`` for a run that made no check. ``dataset_cache`` as in
+    :func:`train`."""
     config = get_preset(method, preset, domain=domain, n_objects=n_objects, seed=seed)
-    final = train(config, out_dir, resume=resume, method=method, preset_name=preset, progress_bar=False)
+    final = train(config, out_dir, resume=resume, method=method, preset_name=preset, progress_bar=False,
+                  dataset_cache=dataset_cache)
     best = final.parent / "best.zip"
     return str(best if best.is_file() else final), {"method": method, "preset": preset, **dataclasses.asdict(config)}
