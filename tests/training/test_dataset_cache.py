@@ -1,6 +1,7 @@
 """Datasets shared between runs through a cache folder: keys, copies, and runs that use them."""
 import dataclasses
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -67,6 +68,9 @@ def test_a_second_run_folder_copies_what_the_first_collected_with_its_collection
     assert copied.meta[run.COLLECTION_SECONDS] == recorded[run.COLLECTION_SECONDS]
     assert (second / "episodes.npz").stat().st_ino == (entry / "episodes.npz").stat().st_ino  # linked, not copied
     assert sorted(p.name for p in entry.parent.iterdir()) == ["entry"]  # no staging folder left behind
+    umask = os.umask(0)
+    os.umask(umask)
+    assert entry.stat().st_mode & 0o777 == 0o777 & ~umask  # the usual folder mode: other users can read it
 
 
 def test_an_entry_is_never_replaced_and_a_missing_one_copies_nothing(dataset, tmp_path):  # noqa: F811

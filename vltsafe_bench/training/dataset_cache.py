@@ -23,7 +23,7 @@ import hashlib
 import json
 import os
 import shutil
-import tempfile
+import uuid
 from pathlib import Path
 from typing import Any
 
@@ -106,7 +106,8 @@ def store_in_cache(source: Path, entry: Path) -> None:
         return
     entry.parent.mkdir(parents=True, exist_ok=True)
     meta = {k: v for k, v in read_metadata(source).items() if k != COPIED_FROM}
-    staging = Path(tempfile.mkdtemp(prefix=f".{entry.name}.", dir=entry.parent))
+    staging = entry.parent / f".{entry.name}.{uuid.uuid4().hex}"
+    staging.mkdir()  # not mkdtemp: an entry gets the usual folder mode, readable by other users' runs
     try:
         _copy_dataset(source, staging, meta)
         try:
