@@ -12,6 +12,12 @@ run, 4 000 cloning steps at batch 256, the same transformer body): on 200 held-o
 training-range reset states the actor's pull-out is safe in 96 % of them with 4 candidates, in
 87 % with the plain head (the planner: 98.5 %).
 
+Choosing among the candidates by the learned critic (argmax of ``min(Q1, Q2)``) instead of the
+scores was worse: the ``cpu-763ffd`` RandomConst-N6 actor solved 111 of 200 training-range
+scenes (seeds 780 000 + i) that way, 134 when the critic chose only among candidates scored
+within ``log(1/0.3)`` of the best, and 154 by its scores (2026-12-21). Holding on to the
+previous step's candidate unless another scores clearly higher did not help either.
+
 The head stays deterministic (DDPG's actor is a function): ``forward`` returns the selected
 candidate, so the critic's gradient flows into that candidate only, and the scores learn from the
 cloning term alone (:func:`vltsafe_bench.algos.demo_losses.mode_cloning_loss`).
