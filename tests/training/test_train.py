@@ -270,3 +270,24 @@ def test_a_sweep_evaluates_the_runs_best_checkpoint(tmp_path, monkeypatch, with_
     path, config = training_run.train_run("vltsafe", "AllFragileConst", 6, 0, "smoke", str(tmp_path / "run"))
     assert Path(path).name == ("best.zip" if with_best else "model.zip")
     assert config["method"] == "vltsafe" and config["preset"] == "smoke" and config["domain"] == "AllFragileConst"
+
+
+def test_the_runs_of_a_sweep_share_one_dataset_cache_beside_their_run_folders(tmp_path, monkeypatch):
+    from vltsafe_bench.runs import execution
+    from vltsafe_bench.runs.sweep_file import TrainRequest
+    from vltsafe_bench.training import run as training_run
+
+    seen = []
+
+    def fake_train(config, out_dir, **kwargs):
+        seen.append(kwargs["dataset_cache"])
+        (Path(out_dir) / "model.zip").parent.mkdir(parents=True, exist_ok=True)
+        (Path(out_dir) / "model.zip").write_bytes(b"final")
+        return Path(out_dir) / "model.zip"
+
+    monkeypatch.setattr(training_run, "train", fake_train)
+    for seed in (0, 1):
+        request = TrainRequest(method="vltsafe", domain="AllFragileConst", n_objects=6, seed=seed, preset="smoke",
+                               out_dir=str(tmp_path / "checkpoints" / f"run-s{seed}"), resume=True)
+        execution.default_train(request)
+    assert seen == [str(tmp_path / "checkpoints" / execution.DATASET_CACHE_DIR)] * 2
