@@ -155,7 +155,7 @@ def test_interrupted_relabelling_resumes_at_the_next_round_without_cloning_or_co
     with pytest.raises(KeyboardInterrupt):
         train(config, out, progress_bar=False)
     state = json.loads((out / "checkpoint" / "state.json").read_text())
-    assert state["pretraining"] == {"done": False, "cloned": True, "dagger_rounds": 1}
+    assert state["pretraining"] == {"done": False, "cloning_steps": 5, "cloned": True, "dagger_rounds": 1}
     assert state["num_timesteps"] == 0 and state["buffer_transitions"] > 0
     calls["interrupt"] = False
     train(config, out, resume=True, progress_bar=False)
@@ -167,6 +167,36 @@ def test_interrupted_relabelling_resumes_at_the_next_round_without_cloning_or_co
     rounds = json.loads((out / "relabelling.json").read_text())
     assert [r["round"] for r in rounds] == [0, 1, 2] and all(r["episodes"] == 1 for r in rounds)
     assert rounds[0]["wall_seconds"] <= rounds[1]["wall_seconds"] <= rounds[2]["wall_seconds"]
+
+
+def test_interrupted_cloning_resumes_after_its_last_finished_chunk(dataset, tmp_path, monkeypatch):  # noqa: F811
+    from vltsafe_bench.algos import ReachAvoidDDPG
+    from vltsafe_bench.training import callbacks
+
+    path, _ = dataset
+    config = dataclasses.replace(
+        TOY, env_id=ENV_ID, demonstrations=str(path), demo_method="scripted", demo_share=0.25,
+        bc_pretrain_steps=5, critic_pretrain_steps=3, pretrain_batch_size=16, total_steps=100, eval_every=0,
+        checkpoint_every=0)
+    monkeypatch.setattr(callbacks, "CLONING_CHUNK", 2)
+    real_clone, calls = ReachAvoidDDPG.pretrain_actor, []
+
+    def counting_clone(self, steps, *args, **kwargs):
+        if len(calls) == 1 and interrupt:
+            raise KeyboardInterrupt
+        calls.append(steps)
+        return real_clone(self, steps, *args, **kwargs)
+
+    monkeypatch.setattr(ReachAvoidDDPG, "pretrain_actor", counting_clone)
+    interrupt, out = True, tmp_path / "run"
+    with pytest.raises(KeyboardInterrupt):
+        train(config, out, progress_bar=False)
+    state = json.loads((out / "checkpoint" / "state.json").read_text())
+    assert state["pretraining"] == {"done": False, "cloning_steps": 2} and calls == [2]
+    interrupt = False
+    train(config, out, resume=True, progress_bar=False)
+    assert calls == [2, 2, 1]  # the 2 steps of the first chunk are not cloned again
+    assert json.loads((out / "train.json").read_text())["num_timesteps"] == 100
 
 
 def test_a_run_interrupted_before_its_first_checkpoint_keeps_its_collection_time(

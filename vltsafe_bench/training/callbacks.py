@@ -20,7 +20,7 @@ if TYPE_CHECKING:
     from vltsafe_bench.algos import ReachAvoidDDPG
     from vltsafe_bench.training.config import TrainConfig
 
-__all__ = ["METRIC_NAMES", "RELABELLING_FILE",
+__all__ = ["METRIC_NAMES", "RELABELLING_FILE", "CLONING_CHUNK",
            "SATURATED_SHARE", "actor_snapshot", "saturation_report", "saturation_warning", "RunClock",
            "OutcomeEvalCallback", "DemonstrationCallback", "CheckpointCallback", "StopAtCallback", "ThreadsCallback",
            "ProgressBarCallback", "progress_line"]
@@ -32,6 +32,10 @@ METRIC_NAMES = {"success": "safe_succ", "stack_fail": "stack_fail", "object_fail
 RELABELLING_FILE = "relabelling.json"
 """The relabelling rounds of a run, one entry per round (``training.dagger.RoundResult`` and the
 run's wall time at its end)."""
+
+CLONING_CHUNK = 2_500
+"""Cloning steps between the pre-training's progress lines and checkpoints (20 k steps of the
+transformer ``cpu`` presets take about 27 minutes on one core; a chunk about 3)."""
 
 SATURATED_SHARE = 0.9
 """An actor with at least this share of its action entries at ±1 is reported as saturated."""
@@ -136,9 +140,9 @@ class OutcomeEvalCallback(BaseCallback):
 class DemonstrationCallback(BaseCallback):
     """Before the first env step of a fresh run, the pre-training stages: behaviour cloning of the
     demonstrations, the relabelling rounds (:mod:`vltsafe_bench.training.dagger`) and the critic's
-    pre-training. A checkpoint follows the cloning, every round and the critic, and records the
-    stages done in its ``state.json``, so that a resume goes on where they stopped and never
-    repeats one. Each round's result is appended to ``<out>/relabelling.json``.
+    pre-training. A checkpoint follows every chunk of the cloning, every round and the critic,
+    and records the stages done in its ``state.json``, so that a resume goes on where they
+    stopped and never repeats one. Each round's result is appended to ``<out>/relabelling.json``.
 
     :param state: the ``state.json`` of the checkpoint the run resumes from (``{}`` for a fresh
         run). A checkpoint without a ``pretraining`` record was written after all pre-training.
@@ -166,10 +170,7 @@ class DemonstrationCallback(BaseCallback):
                 group["lr"] = rate  # train() sets the schedule's rate again on its first call
         batch = config.pretrain_batch_size or config.batch_size
         if not self.progress.get("cloned"):
-            start = time.perf_counter()
-            losses = model.pretrain_actor(config.bc_pretrain_steps, batch)
-            print(f"cloned the demonstrations: {config.bc_pretrain_steps} steps in {time.perf_counter() - start:.0f} s "
-                  f"({_losses(losses)})", file=sys.stderr, flush=True)
+            self._clone(model, batch)
             self.progress.update(cloned=True, dagger_rounds=0)
             if config.dagger_rounds:
                 self._save(model)
@@ -181,6 +182,22 @@ class DemonstrationCallback(BaseCallback):
               f"({_losses(losses)})", file=sys.stderr, flush=True)
         self.progress["done"] = True
         self._save(model)
+
+    def _clone(self, model, batch_size: int) -> None:
+        """The cloning stage in chunks of :data:`CLONING_CHUNK` steps, each reported on stderr and
+        followed by a checkpoint (cheap: the replay buffer is still empty), so that an interrupted
+        run resumes at its last chunk instead of cloning from the start."""
+        total, done = self.config.bc_pretrain_steps, int(self.progress.get("cloning_steps", 0))
+        start = time.perf_counter()
+        while done < total:
+            steps = min(CLONING_CHUNK, total - done)
+            losses = model.pretrain_actor(steps, batch_size)
+            done += steps
+            self.progress["cloning_steps"] = done
+            print(f"cloning the demonstrations: {done}/{total} steps, {time.perf_counter() - start:.0f} s "
+                  f"({_losses(losses)})", file=sys.stderr, flush=True)
+            if done < total:
+                self._save(model)
 
     def _relabel(self, model, batch_size: int) -> None:
         import dataclasses
