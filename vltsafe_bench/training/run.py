@@ -241,8 +241,9 @@ def collected_dataset(path: Path, env_id: str, collect=None, describe=str, cache
 
     if collect is not None and not (path / META_FILE).is_file():
         if cached is not None and copy_from_cache(cached, path):
-            print(f"copied {describe(load_demonstrations(path, env_id))} from {cached} into {path}",
-                  file=sys.stderr, flush=True)
+            copied = load_demonstrations(path, env_id)  # loaded (and its hash checked) once
+            print(f"copied {describe(copied)} from {cached} into {path}", file=sys.stderr, flush=True)
+            return copied
         else:
             start = time.perf_counter()
             dataset = collect()
