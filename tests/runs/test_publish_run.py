@@ -55,3 +55,47 @@ def test_the_manifest_lists_every_checkpoint_and_waits_for_a_publication_beside_
         assert writer.is_alive() and not manifest.exists()
     writer.join(timeout=10)
     assert [line.split("  ")[1] for line in manifest.read_text().splitlines()] == ["a-run/best.zip", "b-run/best.zip"]
+
+
+def _training_run(run_dir: Path, **overrides) -> dict:
+    """A run folder as training leaves it before it finishes: config.json, a check, the dataset record."""
+    import dataclasses
+    import json
+
+    from vltsafe_bench.training.presets import get_preset
+
+    config = json.loads(json.dumps(dataclasses.asdict(get_preset("vltsafe", "cpu", **overrides))))
+    (run_dir / "demonstrations").mkdir(parents=True)
+    (run_dir / "config.json").write_text(json.dumps(config))
+    (run_dir / "evaluations.json").write_text('[{"step": 0}]')
+    (run_dir / "demonstrations" / "dataset.json").write_text('{"episodes": 3}')
+    return config
+
+
+def test_a_run_in_progress_is_recorded_under_its_preset_and_removed_when_published(tmp_path):
+    import json
+
+    run, results = tmp_path / "run", tmp_path / "results"
+    config = _training_run(run, seed=1, domain="RandomConst")
+    target = publish_run.record_in_progress(run, "vltsafe", results)
+    assert target.name == f"vltsafe-RandomConst-N6-s1-cpu-{publish_run.recipe_fingerprint(config)}"
+    assert sorted(p.name for p in target.iterdir()) == ["config.json", "demonstrations.json", "evaluations.json"]
+    assert (target / "demonstrations.json").read_text() == '{"episodes": 3}'
+
+    (run / "best.zip").write_bytes(b"policy")
+    (run / "train.json").write_text(json.dumps({"preset": "cpu", "config": config}))
+    with pytest.raises(ValueError, match="publish it instead"):
+        publish_run.record_in_progress(run, "vltsafe", results)
+    run_id, best = publish_run.publish(run, "vltsafe", results)
+    assert run_id == target.name and best.read_bytes() == b"policy"
+    assert not target.exists()
+
+
+def test_a_run_of_no_preset_needs_its_preset_named(tmp_path):
+    config = _training_run(tmp_path / "run", batch_size=7)
+    with pytest.raises(ValueError, match="none of the vltsafe presets .*--preset"):
+        publish_run.record_in_progress(tmp_path / "run", "vltsafe", tmp_path / "results")
+    target = publish_run.record_in_progress(tmp_path / "run", "vltsafe", tmp_path / "results", preset="mine")
+    assert target.name.endswith(f"-mine-{publish_run.recipe_fingerprint(config)}")
+    with pytest.raises(FileNotFoundError, match="no config.json"):
+        publish_run.record_in_progress(tmp_path, "vltsafe", tmp_path / "results")
