@@ -65,26 +65,28 @@ def publish(run_dir: Path, method: str, results: Path) -> tuple[str, Path]:
     train = training_info(run_dir / "best.zip")
     if train is None:
         raise ValueError(f"{run_dir} has no train.json: only a finished run can be published")
-    run_id = f"{method}-{train['domain']}-N{train['n_objects']}-s{train['seed']}-{train['preset']}"
+    run_id = run_name(method, train)
     target = results / "checkpoints" / run_id
     best = target / "best.zip"
     if best.is_file() and file_sha256(best) != file_sha256(run_dir / "best.zip"):
         raise ValueError(f"{target} already holds another best.zip; remove it first if it is to be replaced")
     for name in SMALL_FILES:
         write_bytes_atomic(target / name, (run_dir / name).read_bytes())
-    relabelling = run_dir / "relabelling.json"  # runs with relabelling rounds only
-    if relabelling.is_file():
-        write_bytes_atomic(target / relabelling.name, relabelling.read_bytes())
-    copy_dataset_record(run_dir, target)
+    copy_if_present(run_dir / "relabelling.json", target / "relabelling.json")  # runs with relabelling rounds only
+    copy_if_present(run_dir / "demonstrations" / "dataset.json", target / "demonstrations.json")
     update_manifest(target.parent)
     shutil.rmtree(results / "in-progress" / run_id, ignore_errors=True)  # superseded by the published run
     return run_id, best
 
 
-def copy_dataset_record(run_dir: Path, target: Path) -> None:
-    dataset = run_dir / "demonstrations" / "dataset.json"
-    if dataset.is_file():
-        write_bytes_atomic(target / "demonstrations.json", dataset.read_bytes())
+def run_name(method: str, info: dict) -> str:
+    """``<method>-<domain>-N<n>-s<seed>-<preset>``: the run id of published and in-progress records."""
+    return f"{method}-{info['domain']}-N{info['n_objects']}-s{info['seed']}-{info['preset']}"
+
+
+def copy_if_present(source: Path, target: Path) -> None:
+    if source.is_file():
+        write_bytes_atomic(target, source.read_bytes())
 
 
 def preset_label(method: str, config: dict, preset: str | None = None) -> str:
@@ -111,13 +113,10 @@ def record_in_progress(run_dir: Path, method: str, results: Path, preset: str | 
     if (run_dir / "train.json").is_file():
         raise ValueError(f"{run_dir} has finished (it has train.json): publish it instead")
     config = json.loads(config_path.read_text())
-    label = preset_label(method, config, preset)
-    run_id = f"{method}-{config['domain']}-N{config['n_objects']}-s{config['seed']}-{label}"
-    target = results / "in-progress" / run_id
+    target = results / "in-progress" / run_name(method, {**config, "preset": preset_label(method, config, preset)})
     for name in IN_PROGRESS_FILES:
-        if (run_dir / name).is_file():
-            write_bytes_atomic(target / name, (run_dir / name).read_bytes())
-    copy_dataset_record(run_dir, target)
+        copy_if_present(run_dir / name, target / name)
+    copy_if_present(run_dir / "demonstrations" / "dataset.json", target / "demonstrations.json")
     return target
 
 
