@@ -36,7 +36,7 @@ import numpy as np
 from vltsafe_bench.files import write_text_atomic
 from vltsafe_bench.methods import builtin_method
 from vltsafe_bench.report.paper import paper_numbers
-from vltsafe_bench.report.results import Evaluated, load_evaluations, policy_key
+from vltsafe_bench.report.results import Evaluated, load_evaluations, policy_key, preferred_preset
 from vltsafe_bench.training.config import CPU_SCHEDULE, DEMO_SEEDED
 
 SHARED_RECIPE_KEYS = tuple(sorted({*DEMO_SEEDED, *CPU_SCHEDULE}))
@@ -151,7 +151,7 @@ def select_policy(evaluations: list[Evaluated], method: str, train_domain: str |
         recipes.setdefault(preset, shared_recipe(training_config(entry)))
     if not by_preset:
         return None
-    preset = max(by_preset, key=lambda p: (len(by_preset[p]), newest[p], p))
+    preset = preferred_preset({p: len(seeds) for p, seeds in by_preset.items()}, newest)
     runs = tuple(by_preset[preset][seed] for seed in sorted(by_preset[preset]))
     return Policy(label=_label(method), preset=preset, runs=runs, recipe=recipes[preset])
 

@@ -11,6 +11,12 @@ Both figures also draw the untrained methods (the scripted controller and the pr
 in grey and red, and outside methods brought with ``--policy module:callable --name LABEL``,
 under their own label) as reference lines. Every series carries the ``label`` it is drawn with.
 
+Each learned method is drawn by one recipe per training domain, the one the claims report uses:
+the preset with the most training seeds, on a tie the newest
+(:func:`~vltsafe_bench.report.results.representative_presets`), so the figure compares the
+methods rather than a project's recipe history; ``all_presets=True`` (``vltsafe-bench plot
+--all-presets``) draws every recipe.
+
 Our points are percentages of episodes pooled over training seeds with Wilson 95 % intervals
 (error bars), each training run's own value as a small dot beside them when a series has several,
 and every label says how many runs and episodes per point stand behind it; the paper's values
@@ -29,7 +35,14 @@ from vltsafe_bench.eval.metrics import outcome_rates
 from vltsafe_bench.files import write_file_atomic
 from vltsafe_bench.methods import registered_methods
 from vltsafe_bench.report.paper import paper_numbers
-from vltsafe_bench.report.results import Evaluated, load_evaluations, method_label, method_of, policy_key
+from vltsafe_bench.report.results import (
+    Evaluated,
+    load_evaluations,
+    method_label,
+    method_of,
+    policy_key,
+    representative_presets,
+)
 
 __all__ = ["fig3_series", "fig4_series", "fig4_reference_series", "plot_fig3", "plot_fig4", "write_figures"]
 
@@ -52,6 +65,20 @@ def _colour(method: str) -> str | None:
 def _untrained(entry: Evaluated) -> bool:
     method = method_of(entry)
     return method is not None and not method.trainable
+
+
+def _drawn(evaluations: list[Evaluated], all_presets: bool) -> list[Evaluated]:
+    """The evaluations a figure draws: the untrained methods' and, of each learned policy, those
+    of its representative recipe (every recipe's with ``all_presets``)."""
+    if all_presets:
+        return evaluations
+    chosen = representative_presets(evaluations)
+    kept = []
+    for entry in evaluations:
+        method, domain, n_train, preset = policy_key(entry)
+        if n_train is None or chosen.get((method, domain, n_train)) == preset:
+            kept.append(entry)
+    return kept
 
 
 def _pooled_by_n(entries: list[Evaluated]) -> dict[int, dict[str, list]]:
@@ -86,13 +113,14 @@ def _count_label(series: dict) -> str:
     return f"{runs} run{'s' if runs != 1 else ''}, {per_point} ep/point"
 
 
-def fig3_series(evaluations: list[Evaluated]) -> dict[tuple[str, str], dict[str, dict]]:
+def fig3_series(evaluations: list[Evaluated], all_presets: bool = False) -> dict[tuple[str, str], dict[str, dict]]:
     """``{(method, preset): {metric: series}}`` for policies trained in AllFragileConst-N6
     (and the untrained methods), tested in AllFragileConst; a series' ``label`` is the method's
-    label, with the preset of a trained policy in brackets."""
+    label, with the preset of a trained policy in brackets. One preset per method unless
+    ``all_presets`` (module docstring)."""
     spec = paper_numbers()["fig3"]
     groups: dict[tuple[str, str], list[Evaluated]] = defaultdict(list)
-    for entry in evaluations:
+    for entry in _drawn(evaluations, all_presets):
         if entry.domain != spec["eval_domain"]:
             continue
         method, train_domain, train_n, preset = policy_key(entry)
@@ -106,13 +134,14 @@ def fig3_series(evaluations: list[Evaluated]) -> dict[tuple[str, str], dict[str,
     return out
 
 
-def fig4_series(evaluations: list[Evaluated]) -> dict[tuple[str, str], dict]:
+def fig4_series(evaluations: list[Evaluated], all_presets: bool = False) -> dict[tuple[str, str], dict]:
     """``{(train domain, preset): {"curve": series, "star": rate or None}}`` for VLTsafe trained
-    with 6 objects in FixedConst or RandomConst."""
+    with 6 objects in FixedConst or RandomConst; one preset per training domain unless
+    ``all_presets``."""
     spec = paper_numbers()["fig4"]
     curves: dict[tuple[str, str], list[Evaluated]] = defaultdict(list)
     stars: dict[tuple[str, str], list] = defaultdict(list)
-    for entry in evaluations:
+    for entry in _drawn(evaluations, all_presets):
         method, train_domain, train_n, preset = policy_key(entry)
         if method != spec["method"] or train_domain not in spec["policies"] or train_n != spec["train_n_objects"]:
             continue
@@ -171,10 +200,10 @@ def _errorbar(ax, series: dict, **style) -> None:
                 markersize=5, alpha=0.5, color=style.get("color"))
 
 
-def plot_fig3(evaluations: list[Evaluated], out_dir: str | os.PathLike) -> list[Path]:
+def plot_fig3(evaluations: list[Evaluated], out_dir: str | os.PathLike, all_presets: bool = False) -> list[Path]:
     plt = _pyplot()
     spec = paper_numbers()["fig3"]
-    ours = fig3_series(evaluations)
+    ours = fig3_series(evaluations, all_presets)
     fig, axes = plt.subplots(1, 3, figsize=(13, 3.8), sharex=True)
     for ax, metric in zip(axes, FIG3_METRICS):
         for (method, preset), by_metric in sorted(ours.items()):
@@ -192,8 +221,9 @@ def plot_fig3(evaluations: list[Evaluated], out_dir: str | os.PathLike) -> list[
     missing = [registered_methods()[m].label for m in spec["methods"] if not any(k[0] == m for k in ours)]
     note = f"no results yet: {', '.join(missing)}" if missing else ""
     handles, labels = axes[0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="lower center", ncol=max(1, min(4, len(labels))), fontsize=8,
-               bbox_to_anchor=(0.5, -0.12))
+    # Below the axes, never over them: its top edge at the figure's bottom (saved with a tight box).
+    fig.legend(handles, labels, loc="upper center", ncol=max(1, min(3, len(labels))), fontsize=8,
+               bbox_to_anchor=(0.5, 0.0))
     fig.suptitle("Fig. 3: clutter generalisation (trained in AllFragileConst, 6 objects, dotted line; "
                  "tested in AllFragileConst)" + (f"\n{note}" if note else ""), fontsize=10,
                  y=1.08 if note else 1.02)
@@ -202,10 +232,10 @@ def plot_fig3(evaluations: list[Evaluated], out_dir: str | os.PathLike) -> list[
     return written
 
 
-def plot_fig4(evaluations: list[Evaluated], out_dir: str | os.PathLike) -> list[Path]:
+def plot_fig4(evaluations: list[Evaluated], out_dir: str | os.PathLike, all_presets: bool = False) -> list[Path]:
     plt = _pyplot()
     spec = paper_numbers()["fig4"]
-    ours = fig4_series(evaluations)
+    ours = fig4_series(evaluations, all_presets)
     fig, ax = plt.subplots(figsize=(5.5, 4))
     for (train_domain, preset), data in ours.items():
         colour = _DOMAIN_COLOURS.get(train_domain)
@@ -232,21 +262,23 @@ def plot_fig4(evaluations: list[Evaluated], out_dir: str | os.PathLike) -> list[
     ax.set_xticks(list(N_OBJECTS))
     ax.set_ylim(-2, 102)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, loc="lower left")
+    ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.02, 0.5))  # beside the axes, never over a curve
     written = _save(fig, Path(out_dir), "fig4")
     plt.close(fig)
     return written
 
 
 def write_figures(results_root: str | os.PathLike, out_dir: str | os.PathLike | None = None,
-                  which: tuple[str, ...] = ("fig3", "fig4"), invalid: list[str] | None = None) -> list[Path]:
+                  which: tuple[str, ...] = ("fig3", "fig4"), invalid: list[str] | None = None,
+                  all_presets: bool = False) -> list[Path]:
     """Write the requested figures (default folder ``<results_root>/figures``); with ``invalid``
-    a list, unreadable evaluations are left out and named there."""
+    a list, unreadable evaluations are left out and named there; ``all_presets`` draws every
+    recipe of a learned method, not only its representative one."""
     out = Path(out_dir) if out_dir is not None else Path(results_root) / "figures"
     evaluations = load_evaluations(results_root, invalid)
     written: list[Path] = []
     if "fig3" in which:
-        written += plot_fig3(evaluations, out)
+        written += plot_fig3(evaluations, out, all_presets)
     if "fig4" in which:
-        written += plot_fig4(evaluations, out)
+        written += plot_fig4(evaluations, out, all_presets)
     return written

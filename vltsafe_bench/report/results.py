@@ -26,7 +26,8 @@ asked for others (:mod:`vltsafe_bench.eval.protocols`), and never merges two pro
 from __future__ import annotations
 
 import os
-from collections.abc import Collection
+from collections import defaultdict
+from collections.abc import Collection, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -45,7 +46,8 @@ from vltsafe_bench.eval.seeds import cell_name
 from vltsafe_bench.methods import Method, recorded_method
 
 __all__ = ["RAW_DIR", "USER_RESULTS", "Evaluated", "evaluation_dir", "load_evaluations", "method_of", "method_label",
-           "policy_key", "policy_identity", "merge_duplicates", "complete_evaluation", "check_results_root"]
+           "policy_key", "policy_identity", "preferred_preset", "representative_presets", "merge_duplicates",
+           "complete_evaluation", "check_results_root"]
 
 RAW_DIR = "raw"
 USER_RESULTS = "runs/results"
@@ -138,6 +140,33 @@ def policy_key(entry: Evaluated) -> tuple[str, str, int | None, str]:
             return entry.method, "unknown", None, "unknown"
         return entry.method, "—", None, "—"
     return entry.method, str(train["domain"]), int(train["n_objects"]), str(train.get("preset", "—"))
+
+
+def preferred_preset(seeds: Mapping[str, int], newest: Mapping[str, str]) -> str:
+    """The recipe that represents a learned policy: the preset with the most training seeds, on a
+    tie the one evaluated most recently (``newest``: the latest ``started_utc`` per preset), then
+    the name, so the choice never depends on the order results were read in."""
+    if not seeds:
+        raise ValueError("no presets to choose from")
+    return max(seeds, key=lambda preset: (seeds[preset], newest.get(preset, ""), preset))
+
+
+def representative_presets(evaluations: list[Evaluated]) -> dict[tuple[str, str, int], str]:
+    """``{(method, train domain, train n): preset}`` for every learned policy in ``evaluations``,
+    chosen by :func:`preferred_preset` over all its cells; shortened runs (presets with ``@``)
+    and policies without a training record are left out."""
+    seeds: dict[tuple[str, str, int], dict[str, set[int]]] = defaultdict(lambda: defaultdict(set))
+    newest: dict[tuple[str, str, int], dict[str, str]] = defaultdict(dict)
+    for entry in evaluations:
+        method, domain, n_train, preset = policy_key(entry)
+        if n_train is None or "@" in preset or entry.train is None:
+            continue
+        key = (method, domain, n_train)
+        seeds[key][preset].add(int(entry.train.get("seed", 0)))
+        started = str(entry.run.get("started_utc") or "")
+        newest[key][preset] = max(newest[key].get(preset, ""), started)
+    return {key: preferred_preset({p: len(s) for p, s in by_preset.items()}, newest[key])
+            for key, by_preset in seeds.items()}
 
 
 def policy_identity(entry: Evaluated) -> str:

@@ -215,9 +215,12 @@ def _cmd_plot(argv: list[str]) -> int:
     p.add_argument("--out", help="output folder (default <results>/figures)")
     p.add_argument("--which", nargs="+", choices=("fig3", "fig4"), default=["fig3", "fig4"])
     p.add_argument("--skip-invalid", action="store_true", help="leave unreadable evaluations out, naming each")
+    p.add_argument("--all-presets", action="store_true",
+                   help="draw every recipe (preset) of a learned method, not only the one with the most "
+                        "training seeds (newest on a tie)")
     args = p.parse_args(argv)
     invalid: list[str] | None = [] if args.skip_invalid else None
-    for path in write_figures(args.results, args.out, tuple(args.which), invalid):
+    for path in write_figures(args.results, args.out, tuple(args.which), invalid, all_presets=args.all_presets):
         print(f"wrote {path}")
     _report_skipped(invalid)
     return 0
