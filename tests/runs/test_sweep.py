@@ -89,6 +89,9 @@ def test_shipped_sweep_files_are_valid():
         ({"grid": [{"kind": "evaluate", "methods": ["scripted"], "domains": ["RandomConst"], "n_objects": [6],
                     "episodes": 0}]}, "episodes=0"),
         ({"grid": [{"kind": "train", "methods": ["mlp"], "domains": ["RandomConst"], "n_objects": [6]}]}, "kind"),
+        ({"grid": [{"kind": "evaluate", "methods": ["scripted"], "domains": ["RandomConst"], "n_objects": [6],
+                    "protocol": "contact"}]},
+         r"protocol \['contact'\] not valid; choose from \['benchmark', 'paper'\]"),
     ],
 )
 def test_invalid_sweeps_name_the_problem(change, message):
@@ -114,6 +117,35 @@ def test_local_sweep_runs_then_skips_what_is_complete(tmp_path):
     again = run(tmp_path, train_fn="tests.fakes:failing_train")
     assert [s["status"] for s in again] == ["skipped"] * 5
     assert all(v == "skipped" for s in again for v in s["cells"].values())
+
+
+PAPER_GRID = {"methods": ["vltsafe"], "domains": ["AllFragileConst"], "n_objects": [6], "seeds": [0],
+              "presets": ["smoke"], "episodes": 4, "protocol": "paper"}
+
+
+def test_a_paper_protocol_grid_adds_its_cells_to_the_same_runs():
+    sweep = expand({**SWEEP, "grid": SWEEP["grid"] + [PAPER_GRID]})
+    assert len(sweep.runs) == 5  # no new run: the same training, more evaluations
+    vltsafe = sweep.runs[1]
+    assert vltsafe.cells == (("AllFragileConst", 2), ("AllFragileConst", 6))
+    assert vltsafe.paper_cells == (("AllFragileConst", 6),)
+    assert vltsafe.evaluations[-1] == ("AllFragileConst", 6, "paper")
+    assert sweep.runs[2].paper_cells == ()  # seed 1 is not in the paper grid
+
+
+def test_paper_protocol_cells_are_evaluated_under_it_into_their_own_folders(tmp_path):
+    spec = {**SWEEP, "grid": [SWEEP["grid"][1], PAPER_GRID]}
+    statuses = run(tmp_path, spec)
+    run_id = f"vltsafe-AllFragileConst-N6-s0-{recipe_label('vltsafe', 'smoke')}"
+    status = next(s for s in statuses if s["run_id"] == run_id)
+    assert status["cells"] == {"AllFragileConst-N2": "done", "AllFragileConst-N6": "done",
+                               "AllFragileConst-N6-paper": "done"}
+    paper = evaluation_dir(tmp_path / "results", run_id, "AllFragileConst", 6, "paper")
+    assert read_run_record(paper / "run.json")["protocol"] == "paper"
+    benchmark = load_evaluations(tmp_path / "results")
+    assert {e.protocol for e in benchmark} == {"benchmark"} and not any(e.path == paper for e in benchmark)
+    again = next(s for s in run(tmp_path, spec) if s["run_id"] == run_id)
+    assert again["status"] == "skipped" and again["cells"]["AllFragileConst-N6-paper"] == "skipped"
 
 
 def test_pool_sweep_equals_serial_sweep(tmp_path):

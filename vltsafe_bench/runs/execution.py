@@ -37,10 +37,7 @@ from vltsafe_bench.eval.records import (
     software_versions,
 )
 from vltsafe_bench.eval.rollout import EvaluationPool
-from vltsafe_bench.eval.seeds import (
-    cell_name,
-    eval_seeds,
-)
+from vltsafe_bench.eval.seeds import eval_seeds
 from vltsafe_bench.files import write_json_atomic
 from vltsafe_bench.report.results import evaluation_dir
 from vltsafe_bench.runs.sweep_file import Run, SweepFile, TrainRequest
@@ -216,13 +213,13 @@ def execute_run(run: Run, results_root: str, checkpoints_root: str, *, train_fn:
         versions = software_versions()
         todo = []
         known_sha256 = _known_checkpoint_sha256(run, checkpoints_root)
-        for domain, n in run.cells:
-            folder = evaluation_dir(results_root, run.run_id, domain, n)
+        for domain, n, protocol in run.evaluations:
+            folder = evaluation_dir(results_root, run.run_id, domain, n, protocol)
             seeds = eval_seeds(domain, n, run.episodes)
             if not force and _evaluation_complete(folder, seeds, env_version(run.env_id(domain, n)), known_sha256):
-                status["cells"][cell_name(domain, n)] = "skipped"
+                status["cells"][folder.name] = "skipped"
             else:
-                todo.append((domain, n, folder, seeds))
+                todo.append((domain, n, protocol, folder, seeds))
         if not todo:
             return status
         policy_info: dict[str, Any] = {}
@@ -261,7 +258,7 @@ def _evaluate_cells(run, spec, todo, pool, versions, policy_info, force, progres
     from vltsafe_bench.eval.rollout import env_version, evaluate
 
     identity = _policy_identity(spec)
-    for domain, n, folder, seeds in todo:
+    for domain, n, protocol, folder, seeds in todo:
         env_id = run.env_id(domain, n)
         partial_path = folder / PARTIAL_FILE
         if force:
@@ -271,18 +268,22 @@ def _evaluate_cells(run, spec, todo, pool, versions, policy_info, force, progres
         try:
             evaluation = evaluate(spec, env_id, seeds, workers=1, pool=pool, progress=progress,
                                   policy_info=policy_info, skip_records=skip, on_record=writer,
-                                  config={"sweep_run": _jsonable(run)})
+                                  config={"sweep_run": _jsonable(run)}, protocol=protocol)
         finally:
             writer.close()
         evaluation = dataclasses.replace(evaluation, run=evaluation.run.with_run_id(run.run_id))
         evaluation.save(folder)
         partial_path.unlink(missing_ok=True)
-        status["cells"][cell_name(domain, n)] = "done"
+        status["cells"][folder.name] = "done"
 
 
 def _jsonable(run: Run) -> dict[str, Any]:
     data = asdict(run)
     data["cells"] = [list(c) for c in run.cells]
+    if run.paper_cells:
+        data["paper_cells"] = [list(c) for c in run.paper_cells]
+    else:  # a run without them keeps the record it always had
+        del data["paper_cells"]
     for key in ("factory", "label"):  # a registered method's run keeps the record it always had
         if data[key] is None:
             del data[key]
@@ -297,8 +298,8 @@ def describe_runs(sweep: SweepFile, results: str | None = None) -> str:
     out = io.StringIO()
     for run in sweep.runs:
         known_sha256 = _known_checkpoint_sha256(run, sweep.checkpoints)
-        for domain, n in run.cells:
-            folder = evaluation_dir(results_root, run.run_id, domain, n)
+        for domain, n, protocol in run.evaluations:
+            folder = evaluation_dir(results_root, run.run_id, domain, n, protocol)
             seeds = eval_seeds(domain, n, run.episodes)
             if _evaluation_complete(folder, seeds, env_version(run.env_id(domain, n)), known_sha256):
                 state = "complete"
@@ -306,5 +307,5 @@ def describe_runs(sweep: SweepFile, results: str | None = None) -> str:
                 state = "partial"
             else:
                 state = "pending"
-            out.write(f"{run.run_id:40s} {cell_name(domain, n):22s} {run.episodes:4d} ep  {state}\n")
+            out.write(f"{run.run_id:40s} {folder.name:28s} {run.episodes:4d} ep  {state}\n")
     return out.getvalue()

@@ -44,7 +44,8 @@ def preflight(runs: Sequence[Run], train_fn: Callable | str | None) -> None:
     import gymnasium as gym
 
     for run in runs:
-        for domain, n in run.cells + ((run.train.domain, run.train.n_objects),) if run.train else run.cells:
+        trained_on = ((run.train.domain, run.train.n_objects),) if run.train else ()
+        for domain, n in run.cells + run.paper_cells + trained_on:
             env_id = run.env_id(domain, n)
             if ":" not in env_id and env_id not in gym.registry:
                 raise SweepError(f"run {run.run_id}: env id {env_id!r} is not registered "

@@ -18,14 +18,19 @@ Sweep file (TOML or JSON, same keys)::
     eval_domains = ["RandomConst"] # optional; default: the training domain
     eval_n_objects = [2, 6, 10]    # optional; default: the training n
     episodes = 200                 # optional; first k published seeds (default 200)
+    protocol = "paper"             # optional; "benchmark" (default) or the paper's evaluation
+                                   # protocol (vltsafe_bench.eval.protocols)
 
 A ``train+evaluate`` grid expands into ``methods x domains x n_objects x seeds x presets``
 runs; each run trains once (through ``train_fn``) and is then evaluated on
-``eval_domains x eval_n_objects``. An ``evaluate`` grid has no training: ``methods`` are
-untrained (``scripted``, ``planner``) or learned methods with a ``checkpoint = "path"``, and ``domains x n_objects`` are
-the evaluated cells directly. Methods are the registered ones (:mod:`vltsafe_bench.methods`,
-entry points included); an outside method gets an ``evaluate`` grid of its own, with
-``policy`` and ``name`` instead of ``methods``, as ``vltsafe-bench evaluate --policy --name``::
+``eval_domains x eval_n_objects``, under the grid's ``protocol``. A second grid that names the
+same runs with ``protocol = "paper"`` adds the paper-protocol cells to them (one training, both
+protocols' evaluations; results of the paper's go to ``<Domain>-N<n>-paper/``). An ``evaluate``
+grid has no training: ``methods`` are untrained (``scripted``, ``planner``) or learned methods
+with a ``checkpoint = "path"``, and ``domains x n_objects`` are the evaluated cells directly.
+Methods are the registered ones (:mod:`vltsafe_bench.methods`, entry points included); an
+outside method gets an ``evaluate`` grid of its own, with ``policy`` and ``name`` instead of
+``methods``, as ``vltsafe-bench evaluate --policy --name``::
 
     [[grid]]
     kind = "evaluate"
@@ -57,6 +62,7 @@ from typing import Any
 
 from vltsafe_bench.cells import N_OBJECTS, SEEDS_PER_CELL, Cell
 from vltsafe_bench.domains import DOMAINS
+from vltsafe_bench.eval.protocols import DEFAULT_PROTOCOL, PROTOCOLS
 from vltsafe_bench.eval.seeds import assert_not_training_seed
 from vltsafe_bench.methods import Method, method_named, method_names, outside_method
 
@@ -67,7 +73,7 @@ KINDS = ("train+evaluate", "evaluate")
 DEFAULT_ENV_TEMPLATE = "VLTSafe/{domain}-N{n}"  # + the registered version, see Run.env_id
 _TOP_KEYS = {"name", "results", "checkpoints", "env_id", "grid"}
 _GRID_KEYS = {"kind", "methods", "domains", "n_objects", "seeds", "presets", "eval_domains",
-              "eval_n_objects", "episodes", "checkpoint", "policy", "name"}
+              "eval_n_objects", "episodes", "checkpoint", "policy", "name", "protocol"}
 _NAME = re.compile(r"^[A-Za-z0-9_.+-]+$")
 
 
@@ -90,7 +96,8 @@ class TrainRequest:
 
 @dataclass(frozen=True)
 class Run:
-    """One expanded sweep run: at most one training, then evaluations on ``cells``."""
+    """One expanded sweep run: at most one training, then evaluations on ``cells`` (the
+    benchmark's protocol) and ``paper_cells`` (the paper's)."""
 
     run_id: str
     kind: str
@@ -104,6 +111,14 @@ class Run:
     """An outside method's ``"module:callable"`` (the grid's ``policy``)."""
     label: str | None = None
     """An outside method's label (the grid's ``name``)."""
+    paper_cells: tuple[tuple[str, int], ...] = ()
+    """Cells evaluated under the paper's protocol (grids with ``protocol = "paper"``)."""
+
+    @property
+    def evaluations(self) -> tuple[tuple[str, int, str], ...]:
+        """``(domain, n, protocol)`` of every evaluation of the run, the benchmark's first."""
+        return tuple((d, n, DEFAULT_PROTOCOL) for d, n in self.cells) + \
+            tuple((d, n, "paper") for d, n in self.paper_cells)
 
     def env_id(self, domain: str, n_objects: int) -> str:
         if self.env_template == DEFAULT_ENV_TEMPLATE:
@@ -180,6 +195,8 @@ def expand(spec: Mapping, source: str = "<sweep>") -> SweepFile:
         _check_values(domains, DOMAINS, "domains", where)
         ns = _list(grid, "n_objects", where)
         _check_values(ns, N_OBJECTS, "n_objects", where)
+        protocol = grid.get("protocol", DEFAULT_PROTOCOL)
+        _check_values([protocol], PROTOCOLS, "protocol", where)
         episodes = grid.get("episodes", SEEDS_PER_CELL)
         if isinstance(episodes, bool) or not isinstance(episodes, int) or not 1 <= episodes <= SEEDS_PER_CELL:
             raise SweepError(f"{where}: episodes={episodes!r}; choose an integer in 1..{SEEDS_PER_CELL}")
@@ -187,10 +204,11 @@ def expand(spec: Mapping, source: str = "<sweep>") -> SweepFile:
             for key in ("seeds", "presets", "eval_domains", "eval_n_objects"):
                 if key in grid:
                     raise SweepError(f"{where}: key {key!r} applies to kind 'train+evaluate' only")
-            cells = tuple((d, int(n)) for d in domains for n in ns)
+            placed = _place_cells(tuple((d, int(n)) for d in domains for n in ns), protocol)
             if outside is not None:
-                _merge(runs, Run(run_id=outside.name, kind=kind, method=outside.name, cells=cells, episodes=episodes,
-                                 env_template=template, factory=outside.factory, label=outside.label), where)
+                _merge(runs, Run(run_id=outside.name, kind=kind, method=outside.name, episodes=episodes,
+                                 env_template=template, factory=outside.factory, label=outside.label, **placed),
+                       where)
                 continue
             checkpoint = grid.get("checkpoint")
             learned = [m for m in methods if method_named(m).trainable]
@@ -200,8 +218,8 @@ def expand(spec: Mapping, source: str = "<sweep>") -> SweepFile:
                 raise SweepError(f"{where}: 'checkpoint' needs exactly one learned method, got {methods}")
             for method in methods:
                 run_id = checkpoint_run_id(method, checkpoint)
-                _merge(runs, Run(run_id=run_id, kind=kind, method=method, cells=cells, episodes=episodes,
-                                 env_template=template, checkpoint=checkpoint), where)
+                _merge(runs, Run(run_id=run_id, kind=kind, method=method, episodes=episodes,
+                                 env_template=template, checkpoint=checkpoint, **placed), where)
             continue
         untrained = [m for m in methods if not method_named(m).trainable]
         if untrained:
@@ -234,10 +252,15 @@ def expand(spec: Mapping, source: str = "<sweep>") -> SweepFile:
             run_id = f"{method}-{domain}-N{n}-s{seed}-{recipe_label(method, preset)}"
             request = TrainRequest(method=method, domain=domain, n_objects=int(n), seed=int(seed), preset=preset,
                                    out_dir="")  # filled in by run_sweep, which knows the checkpoints root
-            _merge(runs, Run(run_id=run_id, kind=kind, method=method, cells=cells, episodes=episodes,
-                             env_template=template, train=request), where)
+            _merge(runs, Run(run_id=run_id, kind=kind, method=method, episodes=episodes,
+                             env_template=template, train=request, **_place_cells(cells, protocol)), where)
     return SweepFile(name=name, runs=tuple(runs.values()), results=str(spec.get("results", "results")),
                      checkpoints=str(spec.get("checkpoints", "runs/checkpoints")))
+
+
+def _place_cells(cells: tuple[tuple[str, int], ...], protocol: str) -> dict[str, tuple]:
+    """``Run`` fields for ``cells`` evaluated under ``protocol``."""
+    return {"cells": (), "paper_cells": cells} if protocol == "paper" else {"cells": cells, "paper_cells": ()}
 
 
 def _outside_method(grid: Mapping, kind: str, where: str) -> Method | None:
@@ -292,7 +315,8 @@ def _merge(runs: dict[str, Run], run: Run, where: str) -> None:
             (run.kind, run.train, run.checkpoint, run.factory, run.label, run.episodes, run.env_template):
         raise SweepError(f"{where}: run {run.run_id!r} is defined twice with different settings")
     cells = old.cells + tuple(c for c in run.cells if c not in old.cells)
-    runs[run.run_id] = Run(**{**_fields(old), "cells": cells})
+    paper_cells = old.paper_cells + tuple(c for c in run.paper_cells if c not in old.paper_cells)
+    runs[run.run_id] = Run(**{**_fields(old), "cells": cells, "paper_cells": paper_cells})
 
 
 def _fields(run: Run) -> dict[str, Any]:
