@@ -56,7 +56,7 @@ def test_table1_pools_seeds_and_leaves_missing_cells_empty(results, tmp_path):
     vltsafe = seeds[("vltsafe", "AllFragileConst")]
     assert vltsafe["runs"] == "2" and vltsafe["seeds"] == "0;1"
     assert seeds[("scripted", "RandomConst")]["seeds"] == "—" and ("mlp", "AllFragileConst") not in seeds
-    assert "| VLTsafe | smoke | AllFragileConst | 2 | 0, 1 |" in seeds_md.read_text()
+    assert "| VLTsafe | **smoke** | AllFragileConst | 2 | 0, 1 |" in seeds_md.read_text()  # its one recipe
 
 
 def test_frames_pool_episodes_and_summarise_runs(results):

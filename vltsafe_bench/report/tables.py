@@ -15,6 +15,10 @@ Our rows are the benchmark's protocol (an episode fails on its first margin viol
 evaluated under the paper's protocol (``evaluate --protocol paper``: it fails on a physical
 contact) get their own rows, source "ours, paper protocol", beside ours; the two are never
 pooled, and these rows appear only when such results exist.
+
+Of a method's recipes, the one the figures and the claims report take for a training domain
+(:func:`~vltsafe_bench.report.results.representative_presets`: most training seeds, newest on a
+tie) is marked ``representative`` in the CSVs and set in bold in the Markdown.
 """
 from __future__ import annotations
 
@@ -28,7 +32,7 @@ from vltsafe_bench.eval.records import write_text_atomic
 from vltsafe_bench.methods import method_names, registered_methods
 from vltsafe_bench.report.frames import across_seeds, evaluations_frame, pooled_rates
 from vltsafe_bench.report.paper import paper_numbers
-from vltsafe_bench.report.results import Evaluated, load_evaluations, method_of
+from vltsafe_bench.report.results import Evaluated, load_evaluations, method_of, representative_presets
 
 __all__ = ["TABLE1_DOMAINS", "TABLE1_METRICS", "TABLE1_METHODS", "table1_rows", "render_table1", "write_table1"]
 
@@ -40,7 +44,9 @@ _ARROW = {"SafeSucc": "↑", "StackFail": "↓", "ObjFail": "↓"}
 _SOURCE = {"benchmark": "ours", "paper": "ours, paper protocol"}
 """The Source column of our rows, by the protocol they were evaluated under."""
 CSV_FIELDS = ("method", "label", "source", "preset", "domain", "metric", "percent", "low", "high",
-              "k", "n", "runs")
+              "k", "n", "runs", "representative")
+_BOLD_NOTE = ("**Bold** preset: the recipe the figures and the claims report take for that method and training "
+              "domain (the most training seeds, the newest on a tie).")
 
 
 def _in_table1(entry: Evaluated, n_objects: int) -> bool:
@@ -51,6 +57,13 @@ def _in_table1(entry: Evaluated, n_objects: int) -> bool:
         method = method_of(entry)
         return method is not None and not method.trainable
     return train["domain"] == entry.domain and int(train["n_objects"]) == n_objects
+
+
+def _representative(evaluations: list[Evaluated], n_objects: int) -> set[tuple[str, str, str]]:
+    """``{(method, train domain, preset)}`` of the recipes that represent their method, chosen on
+    the benchmark protocol's results as the figures choose them."""
+    chosen = representative_presets([e for e in evaluations if e.protocol == DEFAULT_PROTOCOL])
+    return {(method, domain, preset) for (method, domain, n), preset in chosen.items() if n == n_objects}
 
 
 def table1_rows(evaluations: list[Evaluated]) -> list[dict]:
@@ -67,6 +80,7 @@ def table1_rows(evaluations: list[Evaluated]) -> list[dict]:
     with_results = set(frame["method"]) - set(TABLE1_METHODS)
     registered = [m for m in method_names() if m in with_results]
     methods = [*TABLE1_METHODS, *registered, *sorted(with_results - set(registered))]
+    representative = _representative(evaluations, n_objects)
     rows: list[dict] = []
     paper = paper_numbers()["table1"]["methods"]
     for method in methods:
@@ -82,14 +96,15 @@ def table1_rows(evaluations: list[Evaluated]) -> list[dict]:
                                  "percent": rate.percent if rate else None,
                                  "low": rate.low if rate else None, "high": rate.high if rate else None,
                                  "k": rate.k if rate else 0, "n": rate.n if rate else 0,
-                                 "runs": rate.runs if rate else 0})
+                                 "runs": rate.runs if rate else 0,
+                                 "representative": (method, domain, preset) in representative})
         if method in paper:
             for domain in TABLE1_DOMAINS:
                 for metric in TABLE1_METRICS:
                     rows.append({"method": method, "label": labels[method], "source": "paper",
                                  "preset": "", "domain": domain, "metric": metric,
                                  "percent": float(paper[method][domain][metric]), "low": None, "high": None,
-                                 "k": None, "n": None, "runs": None})
+                                 "k": None, "n": None, "runs": None, "representative": False})
     return rows
 
 
@@ -116,6 +131,7 @@ def render_table1(rows: list[dict]) -> str:
         *([f"{_SOURCE['paper'].capitalize()}: our results with the paper's evaluation protocol (an episode "
            "fails on a physical contact, not on a margin violation), never pooled with ours."]
           if any(r["source"] == _SOURCE["paper"] for r in rows) else []),
+        *([_BOLD_NOTE] if any(r["representative"] for r in rows) else []),
         "",
         "| " + " | ".join(header) + " |",
         "|" + "|".join(["---"] * 2 + ["---:"] * (len(header) - 2)) + "|",
@@ -129,7 +145,9 @@ def render_table1(rows: list[dict]) -> str:
     for method, source, preset in seen:
         cells = [_cell(index.get((method, source, preset, d, m))) for d in TABLE1_DOMAINS for m in TABLE1_METRICS]
         label = labels[method].replace("|", "\\|")  # a label of an outside method may hold one
-        tag = source if source == "paper" or preset == "—" else source.replace("ours", f"ours ({preset})", 1)
+        shown = f"**{preset}**" if any(index[(method, source, preset, d, "SafeSucc")]["representative"]
+                                       for d in TABLE1_DOMAINS if source != "paper") else preset
+        tag = source if source == "paper" or preset == "—" else source.replace("ours", f"ours ({shown})", 1)
         lines.append(f"| {label} | {tag} | " + " | ".join(cells) + " |")
         if source != "paper":
             for d in TABLE1_DOMAINS:
@@ -146,7 +164,8 @@ def rows_csv(rows: list[dict]) -> str:
     return pd.DataFrame(rows, columns=list(CSV_FIELDS), dtype=object).to_csv(index=False, lineterminator="\n")
 
 
-SEEDS_CSV_FIELDS = ("method", "label", "preset", "domain", "runs", "seeds", "scores", "iqm", "low", "high", "paper")
+SEEDS_CSV_FIELDS = ("method", "label", "preset", "domain", "runs", "seeds", "scores", "iqm", "low", "high", "paper",
+                    "representative")
 SEEDS_BOOTSTRAP_REPS = 2000
 SEEDS_RANDOM_STATE = 0
 
@@ -160,12 +179,14 @@ def seed_rows(evaluations: list[Evaluated]) -> list[dict]:
     summary = across_seeds(frame, ["method", "label", "preset", "domain"], reps=SEEDS_BOOTSTRAP_REPS,
                            random_state=SEEDS_RANDOM_STATE)
     order = {method: i for i, method in enumerate([*TABLE1_METHODS, *method_names()])}
+    representative = _representative(evaluations, n_objects)
     paper = paper_numbers()["table1"]["methods"]
     rows = [{"method": r.method, "label": r.label, "preset": r.preset, "domain": r.domain, "runs": r.runs,
              "seeds": ";".join("—" if s is None else str(s) for s in r.seeds),
              "scores": ";".join(f"{score:.1f}" for score in r.scores),
              "iqm": round(r.iqm, 2), "low": round(r.low, 2), "high": round(r.high, 2),
-             "paper": paper.get(r.method, {}).get(r.domain, {}).get("SafeSucc")}
+             "paper": paper.get(r.method, {}).get(r.domain, {}).get("SafeSucc"),
+             "representative": (r.method, r.domain, r.preset) in representative}
             for r in summary.itertuples(index=False)]
     return sorted(rows, key=lambda r: (order.get(r["method"], len(order)), r["method"], r["preset"],
                                        TABLE1_DOMAINS.index(r["domain"])))
@@ -179,6 +200,7 @@ def render_seed_table(rows: list[dict]) -> str:
              f"with a stratified bootstrap 95 % interval ({SEEDS_BOOTSTRAP_REPS} replicates, "
              f"random_state={SEEDS_RANDOM_STATE}); with one run the interval collapses to it. "
              "Seed \"—\": an untrained method.",
+             *([_BOLD_NOTE] if any(r["representative"] for r in rows) else []),
              "",
              "| Method | Preset | Domain | Runs | Training seeds | SafeSucc per run | IQM [95 % interval] | Paper |",
              "|---|---|---|---:|---|---|---:|---:|"]
@@ -186,7 +208,8 @@ def render_seed_table(rows: list[dict]) -> str:
         lines.append("| — | — | — | 0 | — | — | — | — |")
     for r in rows:
         paper = "—" if r["paper"] is None else f"{r['paper']:g}"
-        lines.append(f"| {r['label'].replace('|', chr(92) + '|')} | {r['preset']} | {r['domain']} | {r['runs']} "
+        preset = f"**{r['preset']}**" if r["representative"] else r["preset"]
+        lines.append(f"| {r['label'].replace('|', chr(92) + '|')} | {preset} | {r['domain']} | {r['runs']} "
                      f"| {r['seeds'].replace(';', ', ')} | {r['scores'].replace(';', ', ')} "
                      f"| {r['iqm']:.1f} [{r['low']:.1f}, {r['high']:.1f}] | {paper} |")
     return "\n".join(lines) + "\n"

@@ -1,4 +1,5 @@
-"""Figs. 3 and 4 draw each learned method by one recipe: the one the claims report takes."""
+"""Figs. 3 and 4 draw each learned method by one recipe, the one the claims report takes, and
+the tables mark it."""
 from dataclasses import replace
 
 import pytest
@@ -6,6 +7,7 @@ import pytest
 from tests.report.test_claims import _entry, _trained
 from vltsafe_bench.report.figures import fig3_series, fig4_series
 from vltsafe_bench.report.results import preferred_preset, representative_presets
+from vltsafe_bench.report.tables import render_seed_table, render_table1, seed_rows, table1_rows
 
 
 def _run(entry, seed):
@@ -58,3 +60,17 @@ def test_fig4_takes_one_recipe_per_training_domain():
                           started="2026-12-01T00:00:00"))
     assert sorted(fig4_series(entries)) == [("FixedConst", "cpu-old"), ("RandomConst", "cpu-new")]
     assert len(fig4_series(entries, all_presets=True)) == 3
+
+
+def test_the_tables_mark_the_representative_recipe_and_keep_the_others():
+    rows = [r for r in table1_rows(_history()) if r["method"] == "vltsafe" and r["source"] == "ours"]
+    marked = {(r["preset"], r["domain"]): r["representative"] for r in rows if r["metric"] == "SafeSucc"}
+    assert marked[("cpu-new", "AllFragileConst")] and not marked[("cpu-old", "AllFragileConst")]
+    assert not marked[("cpu-x@10-of-20", "AllFragileConst")]
+    assert not marked[("cpu-new", "RandomConst")]  # no RandomConst-trained run: nothing to represent
+    text = render_table1(table1_rows(_history()))
+    assert "| VLTsafe | ours (**cpu-new**) |" in text and "| VLTsafe | ours (cpu-old) |" in text
+    seeds = seed_rows(_history())
+    assert [(r["preset"], r["representative"]) for r in seeds if r["method"] == "vltsafe"] == [
+        ("cpu-new", True), ("cpu-old", False), ("cpu-x@10-of-20", False)]
+    assert "| VLTsafe | **cpu-new** | AllFragileConst | 2 | 0, 1 |" in render_seed_table(seeds)
