@@ -75,6 +75,18 @@ class Interrupt(BaseCallback):
         return True
 
 
+class ThreadsAtStart(BaseCallback):
+    """Records torch's thread count where the demonstration pre-training runs."""
+
+    def _on_training_start(self) -> None:
+        import torch
+
+        self.threads = torch.get_num_threads()
+
+    def _on_step(self) -> bool:
+        return True
+
+
 def _state(path):
     return json.loads((path / "checkpoint" / "state.json").read_text())
 
@@ -106,6 +118,19 @@ def test_resume_continues_from_the_last_checkpoint_with_nothing_lost(tmp_path):
     mtime = path.stat().st_mtime_ns
     assert train(TOY, broken, resume=True, progress_bar=False) == path
     assert path.stat().st_mtime_ns == mtime
+
+
+def test_training_uses_the_configured_threads_from_its_start_pre_training_included(tmp_path):
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        recorder = ThreadsAtStart()
+        train(TOY, tmp_path / "run", progress_bar=False, extra_callbacks=[recorder])
+    finally:
+        torch.set_num_threads(before)
+    assert recorder.threads == TOY.n_threads == 1
 
 
 def test_stop_at_ends_a_run_early_records_it_and_resumes_to_the_planned_total(tmp_path):

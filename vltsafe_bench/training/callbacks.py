@@ -278,11 +278,21 @@ class StopAtCallback(BaseCallback):
 
 
 class ThreadsCallback(BaseCallback):
-    """One torch thread while collecting (batch-1 forward passes), ``n_threads`` for updates."""
+    """One torch thread while collecting (batch-1 forward passes), ``n_threads`` for updates.
+
+    Also ``n_threads`` from the start of training: the demonstration pre-training runs in the
+    callbacks' ``on_training_start``, before the first rollout, and with torch's default of one
+    thread per core two runs side by side cloned about 7x slower (measured). It must come first in
+    the callback list."""
 
     def __init__(self, n_threads: int):
         super().__init__()
         self.n_threads = n_threads
+
+    def _on_training_start(self) -> None:
+        import torch
+
+        torch.set_num_threads(self.n_threads)
 
     def _on_rollout_start(self) -> None:
         import torch
