@@ -141,3 +141,12 @@ def test_a_missing_results_folder_is_an_error(missing, tmp_path):
     from vltsafe_bench.runs.commands import main
 
     assert main(["claims", "--results", missing]) == 2
+
+
+def test_a_mean_of_seeds_is_rounded_as_the_tables_round_the_same_value():
+    from vltsafe_bench.report.claims import _shown
+
+    mean_of_two_seeds = 100 * (0.25 + 0.285) / 2  # 26.7499... in floating point
+    assert f"{mean_of_two_seeds:.1f}" == "26.7"  # what the report showed before
+    assert _shown(mean_of_two_seeds, 1) == f"{107 / 400 * 100:.1f}" == "26.8"
+    assert _shown(-0.2449, 2) == "-0.24"

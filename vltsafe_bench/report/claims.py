@@ -207,7 +207,7 @@ def _compare(text: str, paper: str, better: Policy | None, worse: Policy | None,
     low, high = np.percentile(a_reps - b_reps, [2.5, 97.5])
     per_seed = [[statistic(*(run[c].mean() for c in cells)) for run in p.runs if all(c in run for c in cells)]
                 for p in (better, worse)]
-    fmt = (lambda v: f"{scale * v:.1f}") if percent else (lambda v: f"{v:.2f}")
+    fmt = (lambda v: _shown(scale * v, 1)) if percent else (lambda v: _shown(v, 2))
     ours = (f"{fmt(a)} ({better.label}, {better.preset}, {len(per_seed[0])} seed(s)) vs "
             f"{fmt(b)} ({worse.label}, {worse.preset}, {len(per_seed[1])} seed(s))")
     difference = f"{fmt(a - b)}{unit} [{fmt(low)}, {fmt(high)}]"
@@ -216,12 +216,19 @@ def _compare(text: str, paper: str, better: Policy | None, worse: Policy | None,
                  f"{probability_of_improvement(*per_seed):.2f}")
 
 
+def _shown(value: float, decimals: int) -> str:
+    """``value`` with ``decimals`` digits, float noise removed first: a mean of two seeds' 25.0 and
+    28.5 % computes as 26.7499..., which the tables (from the pooled count, exactly 26.75) show as
+    26.8; the claims must agree."""
+    return f"{round(float(value), 9):.{decimals}f}"
+
+
 def _describe(policy: Policy | None, cells: Sequence[Cell], statistic: Callable[..., float], percent: bool) -> str:
     runs = [] if policy is None else [run for run in policy.runs if all(c in run for c in cells)]
     if not runs:
         return "no results"
     value = statistic(*(_mean_rate(runs, c) for c in cells))
-    shown = f"{100 * value:.1f}" if percent else f"{value:.2f}"
+    shown = _shown(100 * value, 1) if percent else _shown(value, 2)
     return f"{shown} ({policy.label}, {policy.preset}, {len(runs)} seed(s))"
 
 
