@@ -282,7 +282,7 @@ class ThreadsCallback(BaseCallback):
 
     Also ``n_threads`` from the start of training: the demonstration pre-training runs in the
     callbacks' ``on_training_start``, before the first rollout, and with torch's default of one
-    thread per core two runs side by side cloned about 7x slower (measured). It must come first in
+    thread per core two runs side by side cloned about 3x slower (measured). It must come first in
     the callback list."""
 
     def __init__(self, n_threads: int):
