@@ -1,6 +1,7 @@
 """Which transformer inputs clone a finished run's data best? Fresh actors on the same data.
 
     python scripts/clone_offline.py RUN --variants plain box_relative --steps 4000
+    python scripts/clone_offline.py RUN --variants box_relative --set readout=stack --steps 5000
 
 For each variant of the ``cpu`` preset's VLTSafe transformer (``plain``: as the paper's;
 ``box_relative``: with :func:`vltsafe_bench.policies.transformer.box_relative_features`), clones a
@@ -11,7 +12,9 @@ demonstrations), the learning rate falls from the pre-training rate to 1e-5 (cos
 ``--check-every`` steps the actor acts (deterministic, argmax candidate) in ``--scenes``
 training-range scenes from seed ``--first`` on (neither the demonstrations', the rounds', the
 periodic checks' nor the published bank's), and the outcomes are printed, after those of the
-run's own ``best.zip`` on the same scenes.
+run's own ``best.zip`` on the same scenes. ``--set FIELD=VALUE`` (repeatable) changes a field of
+the transformer's config (:class:`vltsafe_bench.policies.transformer.TransformerConfig`) for every
+variant, its value a Python literal (``head_hidden=(256,256)``, ``readout='stack'``).
 """
 from __future__ import annotations
 
@@ -31,16 +34,27 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--check-every", type=int, default=2_000, help="cloning steps between checks")
     parser.add_argument("--scenes", type=int, default=200, help="episodes per check")
     parser.add_argument("--first", type=int, default=780_000, help="first check seed (training range)")
+    parser.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                        help="a transformer config field for every variant (repeatable)")
+    parser.add_argument("--skip-best", action="store_true", help="do not check the run's own best.zip")
     args = parser.parse_args(argv)
     unknown = sorted(set(args.variants) - set(VARIANTS))
     if unknown:
         parser.error(f"unknown variant(s) {unknown}; choose from {list(VARIANTS)}")
+    import dataclasses
+
+    from vltsafe_bench.policies.transformer import TransformerConfig
+
+    try:  # a bad field or value is refused before anything is loaded
+        overrides = transformer_overrides(args.set)
+        TransformerConfig(**overrides)
+    except (TypeError, ValueError) as error:
+        parser.error(f"--set: {error}; fields: {[f.name for f in dataclasses.fields(TransformerConfig)]}")
     buffer_file = args.run / "checkpoint" / "replay_buffer.pkl"
     for needed in (buffer_file, args.run / "demonstrations", args.run / "openings", args.run / "best.zip"):
         if not needed.exists():
             parser.error(f"{needed} does not exist: give a finished cpu run trained on this machine")
 
-    import dataclasses
     import json
 
     import gymnasium as gym
@@ -72,10 +86,12 @@ def main(argv: list[str] | None = None) -> int:
         counts = {o: n for o, n in outcome_counts(outcomes).items() if n}
         print(f"{name}: SafeSucc {counts.get('success', 0)}/{len(outcomes)} {counts}", flush=True)
 
-    report("the run's best.zip", ReachAvoidDDPG.load(args.run / "best.zip", device="cpu").policy)
+    if not args.skip_best:
+        report("the run's best.zip", ReachAvoidDDPG.load(args.run / "best.zip", device="cpu").policy)
     for name in args.variants:
-        config = dataclasses.replace(base, transformer=dataclasses.replace(base.transformer,
-                                                                           box_relative=VARIANTS[name]))
+        config = dataclasses.replace(base, transformer=dataclasses.replace(
+            base.transformer, **{"box_relative": VARIANTS[name], **overrides}))
+        print(f"{name}: {config.transformer}", flush=True)
         env = make_env(config)
         model = make_model(config, env)
         model.set_random_seed(0)
@@ -97,6 +113,24 @@ def main(argv: list[str] | None = None) -> int:
     for env in envs:
         env.close()
     return 0
+
+
+def transformer_overrides(settings: list[str]) -> dict:
+    """``["readout='stack'", "n_layer=3"]`` -> ``{"readout": "stack", "n_layer": 3}``; a bare word
+    is taken as a string (``readout=stack``)."""
+    import ast
+
+    overrides = {}
+    for setting in settings:
+        field, sep, text = setting.partition("=")
+        if not sep or not field.strip():
+            raise ValueError(f"{setting!r} is not FIELD=VALUE")
+        try:
+            value = ast.literal_eval(text)
+        except (ValueError, SyntaxError):
+            value = text
+        overrides[field.strip()] = list(value) if isinstance(value, list) else value
+    return {k: tuple(v) if isinstance(v, list) else v for k, v in overrides.items()}
 
 
 if __name__ == "__main__":

@@ -288,3 +288,27 @@ def test_box_relative_inputs_keep_slot_and_padding_invariance(cls):
         torch.testing.assert_close(q1, q2, rtol=0, atol=1e-6)
     plain = TransformerConfig()
     assert policy.actor.features_extractor.transformer.object_tokenizer[0].in_features == plain.n_features + 6
+
+
+def test_stack_readout_hands_the_heads_the_mean_and_the_three_stack_tokens():
+    torch.manual_seed(0)
+    config = TransformerConfig(box_relative=True, readout="stack", actor_modes=4)
+    policy = VLTSafePolicy(OBS_SPACE, ACT_SPACE, lambda _: 1e-4, n_critics=1, transformer=config)
+    assert config.pooled_width == 4 * config.n_embd
+    assert policy.actor.features_extractor.features_dim == 4 * config.n_embd
+    assert policy.critic.q_networks[0].head[0].in_features == 4 * config.n_embd + ACT_SPACE.shape[0]
+    tokens, token_mask = _random_scene(3, 5)  # one scene
+    pooled = policy.actor.features_extractor.transformer(tokens, token_mask)
+    assert pooled.shape == (1, 4 * config.n_embd)
+    action, q = _actor_and_q(policy, tokens, token_mask, torch.zeros(1, 3))
+    assert action.shape == (1, 3) and q.shape == (1, 1)
+    # the stack rows are read as themselves: moving the top box changes its own slice of the readout
+    moved = tokens.clone()
+    moved[:, TOP_ROW, 0] += 0.2
+    other = policy.actor.features_extractor.transformer(moved, token_mask)
+    assert not torch.allclose(pooled[:, 3 * config.n_embd :], other[:, 3 * config.n_embd :])
+
+
+def test_an_unknown_readout_is_refused_naming_the_choices():
+    with pytest.raises(ValueError, match=r"readout must be one of \('mean', 'stack'\), got 'cls'"):
+        TransformerConfig(readout="cls")

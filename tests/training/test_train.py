@@ -226,14 +226,18 @@ def test_a_recipe_fingerprint_changes_with_the_recipe_not_with_the_seed_or_cell(
 
 
 
-def test_a_new_option_at_its_neutral_value_keeps_the_fingerprint_of_a_config_written_before_it():
+@pytest.mark.parametrize("option, switched_on_value", [("box_relative", True), ("readout", "stack")])
+def test_a_new_option_at_its_neutral_value_keeps_the_fingerprint_of_a_config_written_before_it(
+        option, switched_on_value):
     from vltsafe_bench.eval.policies import recipe_fingerprint
     from vltsafe_bench.policies.transformer import TransformerConfig
 
     now = dataclasses.asdict(TOY)
-    before = {**now, "transformer": {k: v for k, v in now["transformer"].items() if k != "box_relative"}}
-    switched_on = dataclasses.asdict(dataclasses.replace(TOY, transformer=TransformerConfig(box_relative=True)))
+    before = {**now, "transformer": {k: v for k, v in now["transformer"].items() if k != option}}
+    switched_on = dataclasses.asdict(dataclasses.replace(
+        TOY, transformer=TransformerConfig(**{option: switched_on_value})))
     assert recipe_fingerprint(now) == recipe_fingerprint(before) != recipe_fingerprint(switched_on)
+
 
 def test_an_unknown_domain_is_refused_before_the_run_folder_is_written(tmp_path, capsys):
     out = tmp_path / "run"

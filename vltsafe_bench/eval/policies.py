@@ -208,7 +208,8 @@ RECIPE_FIELDS_IGNORED = ("seed", "domain", "n_objects", "env_id", "device", "n_t
 which files; everything else (steps, sizes, rates, the demonstration recipe) does."""
 
 
-NEUTRAL_OPTIONS: dict[tuple[str, str], Any] = {("transformer", "box_relative"): False}
+NEUTRAL_OPTIONS: dict[tuple[str, str], Any] = {("transformer", "box_relative"): False,
+                                               ("transformer", "readout"): "mean"}
 """Options added after recipes were published, at the value that changes nothing: a config that
 has them at that value names the same recipe as one written before they existed."""
 

@@ -80,6 +80,15 @@ class TransformerConfig:
     box_relative: bool = False
     """Append to every token its offset from the bottom box and its per-axis gap to the box
     (:func:`box_relative_features`) before the tokenizers; not in the reference."""
+    readout: str = "mean"
+    """What the heads read: ``"mean"`` (the reference: the mean of the real tokens' outputs) or
+    ``"stack"`` (that mean, then the end-effector's, the bottom box's and the top box's own
+    outputs, so the heads need not find the stack in an average over clutter); not in the reference."""
+
+    @property
+    def pooled_width(self) -> int:
+        """Width of what the transformer hands to the heads."""
+        return self.n_embd * (1 + N_STACK_TOKENS if self.readout == "stack" else 1)
 
     @property
     def token_width(self) -> int:
@@ -95,8 +104,11 @@ class TransformerConfig:
             raise ValueError(f"k_nearest must be >= 0, got {self.k_nearest}")
         if self.actor_modes < 1:
             raise ValueError(f"actor_modes must be >= 1, got {self.actor_modes}")
+        if self.readout not in READOUTS:
+            raise ValueError(f"readout must be one of {READOUTS}, got {self.readout!r}")
 
 
+READOUTS = ("mean", "stack")
 N_BOX_RELATIVE = 6
 BOX_RELATIVE_SCALE = 10.0
 """The relative features are in decimetres: clearances of a few millimetres then differ by
@@ -245,7 +257,7 @@ class Block(nn.Module):
 
 
 class ObjectTransformer(nn.Module):
-    """Tokens (+ optional action) -> pooled embedding (B, n_embd)."""
+    """Tokens (+ optional action) -> pooled embedding (B, ``config.pooled_width``)."""
 
     def __init__(self, config: TransformerConfig, action_dim: int = 0):
         super().__init__()
@@ -288,7 +300,10 @@ class ObjectTransformer(nn.Module):
             x = block(x, mask)
         x = self.ln_f(x)
         weight = (weight > 0.5).to(x.dtype)[:, :, None]  # (B, T', 1)
-        return (x * weight).sum(dim=1) / weight.sum(dim=1).clamp(min=1.0)  # (B, n_embd)
+        pooled = (x * weight).sum(dim=1) / weight.sum(dim=1).clamp(min=1.0)  # (B, n_embd)
+        if self.config.readout == "stack":  # rows 0..2 are always real: end-effector, both boxes
+            return torch.cat([pooled, x[:, :N_STACK_TOKENS].flatten(1)], dim=1)  # (B, 4 n_embd)
+        return pooled
 
 
 class ObjectTransformerQ(nn.Module):
@@ -297,7 +312,7 @@ class ObjectTransformerQ(nn.Module):
     def __init__(self, config: TransformerConfig, action_dim: int):
         super().__init__()
         self.transformer = ObjectTransformer(config, action_dim=action_dim)
-        self.head = mlp([config.n_embd + action_dim, *config.head_hidden, 1], nn.SiLU, None)
+        self.head = mlp([config.pooled_width + action_dim, *config.head_hidden, 1], nn.SiLU, None)
 
     def forward(self, tokens: torch.Tensor, token_mask: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         pooled = self.transformer(tokens, token_mask, action)  # (B, n_embd)
@@ -327,7 +342,7 @@ def _check_observation_space(observation_space: spaces.Space, config: Transforme
 class ObjectTransformerExtractor(BaseFeaturesExtractor):
     def __init__(self, observation_space: spaces.Dict, config: TransformerConfig = TransformerConfig()):
         _check_observation_space(observation_space, config)
-        super().__init__(observation_space, features_dim=config.n_embd)
+        super().__init__(observation_space, features_dim=config.pooled_width)
         self.transformer = ObjectTransformer(config)
 
     def forward(self, observations: dict[str, torch.Tensor]) -> torch.Tensor:
