@@ -83,7 +83,12 @@ class TransformerConfig:
     readout: str = "mean"
     """What the heads read: ``"mean"`` (the reference: the mean of the real tokens' outputs) or
     ``"stack"`` (that mean, then the end-effector's, the bottom box's and the top box's own
-    outputs, so the heads need not find the stack in an average over clutter); not in the reference."""
+    outputs, so the heads need not find the stack in an average over clutter); not in the reference.
+    Fresh 4-candidate actors cloned on a ``cpu`` run's data (``scripts/clone_offline.py --set
+    readout=stack``) reached a 3.5-9 % lower cloning loss than with ``"mean"`` at equal steps, and
+    solved more training-range scenes early (131 against 116 of 200 after 5 k steps, 159 against
+    145 at 10 k of 20 k; FixedConst-N6 data) but not at the end (159 against 158 after 20 k;
+    RandomConst-N6 data, 5 k steps: 139 against 137), so no preset uses it."""
 
     @property
     def pooled_width(self) -> int:

@@ -305,7 +305,9 @@ DEMO_SEEDED: dict[str, Any] = dict(
   scenes (seeds 780 000 + i), the 12-round ones 152 and 154; the four extra rounds took 21-22
   minutes in those runs (3-3.6 minutes a round in the 12-round runs). Nor did 4 000 more
   cloning steps at a learning rate falling from 1e-4 to 1e-5 on the 12-round actors' own data:
-  159 of 200 and 148 after them.
+  159 of 200 and 148 after them. Nor did a fresh actor cloned for 20 k steps on all that a
+  12-round run gathered (DAgger's own final step; ``scripts/clone_offline.py`` on the
+  FixedConst-N6 seed-1 run): 158 of 200 training-range scenes against the run's own 154.
 - Then 3 k critic steps under that actor, on batches mixed as in the RL phase: it values the
   actor's own labelled rollouts, failures included, as well as the demonstrations. The first env
   step is taken by an actor that already imitates the planner on its own states.

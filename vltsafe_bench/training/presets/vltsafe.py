@@ -55,6 +55,9 @@ Presets (``TrainConfig`` defaults are the paper's recipe, so each preset states 
   loss 0.156 against 0.184 at 4 000), and more than that run's own relabelled actor (109). With
   them the two seed-0 runs of this preset scored 81.5 % (AllFragileConst-N6) and 70.0 %
   (RandomConst-N6) on the published seeds, from 58.5 % and 60.5 % (README, Status).
+  Where that RandomConst-N6 actor still fails (``scripts/diagnose_failures.py``, 100
+  training-range scenes from seed 700 000): it solves 78 of them, its demonstrator 94; of its 19
+  object failures 14 come with the box lifted, most of them late, near or over the goal.
 
   Measured run times are in the README's Status section.
 - ``smoke``: a few hundred steps, for tests and for checking an installation.
