@@ -129,8 +129,8 @@ def transformer_overrides(settings: list[str]) -> dict:
             value = ast.literal_eval(text)
         except (ValueError, SyntaxError):
             value = text
-        overrides[field.strip()] = list(value) if isinstance(value, list) else value
-    return {k: tuple(v) if isinstance(v, list) else v for k, v in overrides.items()}
+        overrides[field.strip()] = tuple(value) if isinstance(value, list) else value  # config fields hold tuples
+    return overrides
 
 
 if __name__ == "__main__":

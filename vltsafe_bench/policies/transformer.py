@@ -320,7 +320,7 @@ class ObjectTransformerQ(nn.Module):
         self.head = mlp([config.pooled_width + action_dim, *config.head_hidden, 1], nn.SiLU, None)
 
     def forward(self, tokens: torch.Tensor, token_mask: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
-        pooled = self.transformer(tokens, token_mask, action)  # (B, n_embd)
+        pooled = self.transformer(tokens, token_mask, action)  # (B, pooled_width)
         return self.head(torch.cat([pooled, action], dim=1))  # (B, 1)
 
 

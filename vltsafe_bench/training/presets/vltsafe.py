@@ -57,7 +57,7 @@ Presets (``TrainConfig`` defaults are the paper's recipe, so each preset states 
   (RandomConst-N6) on the published seeds, from 58.5 % and 60.5 % (README, Status).
   Where that RandomConst-N6 actor still fails (``scripts/diagnose_failures.py``, 100
   training-range scenes from seed 700 000): it solves 78 of them, its demonstrator 94; of its 19
-  object failures 14 come with the box lifted, most of them late, near or over the goal.
+  object failures 14 come with the box lifted, 11 of those after step 90.
 
   Measured run times are in the README's Status section.
 - ``smoke``: a few hundred steps, for tests and for checking an installation.
