@@ -17,7 +17,14 @@ from tests.training.test_demonstrations import (
 )
 from vltsafe_bench.training import dagger as dagger_module
 from vltsafe_bench.training import train
-from vltsafe_bench.training.dagger import DAGGER_SEED_RANGE, dagger_round, dagger_seeds, label_rollouts
+from vltsafe_bench.training.dagger import (
+    DAGGER_SEED_RANGE,
+    dagger_round,
+    dagger_seeds,
+    failed_fresh_seeds,
+    label_rollouts,
+    round_seeds,
+)
 
 
 class Constant:
@@ -106,6 +113,32 @@ def test_a_round_clones_the_labels_of_the_states_the_actor_visits():
     assert (model.actor(obs).detach() + 0.6).abs().max() < 0.1
 
 
+def test_a_round_re_rolls_the_previous_rounds_failed_scenes_first_up_to_its_share():
+    fresh = np.array([10, 11, 12, 13, 14, 15, 16, 17])
+    seeds, retried = round_seeds(fresh, [3, 5, 7], retry_share=0.5)
+    assert retried == 3 and seeds.tolist() == [3, 5, 7, 10, 11, 12, 13, 14]
+    seeds, retried = round_seeds(fresh, [1, 2, 3, 4, 5, 6], retry_share=0.25)  # capped at 2 of 8
+    assert retried == 2 and seeds.tolist() == [1, 2, 10, 11, 12, 13, 14, 15]
+    seeds, retried = round_seeds(fresh, [1, 2], retry_share=0.0)
+    assert retried == 0 and seeds.tolist() == fresh.tolist()
+
+
+def test_only_the_failed_fresh_scenes_are_retried_and_each_only_once():
+    seeds = [3, 5, 10, 11, 12]
+    outcomes = ["object_fail", "success", "success", "timeout", "object_fail"]
+    assert failed_fresh_seeds(seeds, outcomes, retried=2) == (11, 12)  # 3 failed again: not retried twice
+    assert failed_fresh_seeds(seeds, outcomes, retried=0) == (3, 11, 12)
+
+
+def test_a_round_records_its_retries_and_the_fresh_scenes_it_failed():
+    model, env = _toy_model(demo_share=0.25, demo_episodes=1)
+    model.set_demonstrations(_toy_buffer(env, 64, -0.6))
+    result = dagger_round(model, env, Constant(0.6), 0, seeds=[7, 1, 2], cloning_steps=2, batch_size=8,
+                          demo_share=0.5, noise=0.0, rng=np.random.default_rng(0), retried=1)
+    assert result.retried == 1 and result.episodes == 3
+    assert set(result.failed_fresh) <= {1, 2}  # the retried scene 7 is never listed for another retry
+
+
 def test_the_relabelling_settings_are_checked():
     with pytest.raises(ValueError, match="dagger_demo_share must lie in \\[0, 1\\], got 1.5"):
         dataclasses.replace(TOY, demo_share=0.25, demo_episodes=3, dagger_rounds=1, dagger_demo_share=1.5)
@@ -113,6 +146,8 @@ def test_the_relabelling_settings_are_checked():
         dataclasses.replace(TOY, dagger_rounds=2)
     with pytest.raises(ValueError, match="dagger_episodes must be >= 1"):
         dataclasses.replace(TOY, demo_episodes=3, dagger_rounds=1, dagger_episodes=0)
+    with pytest.raises(ValueError, match="dagger_retry_share must lie in \\[0, 1\\], got -0.5"):
+        dataclasses.replace(TOY, demo_episodes=3, dagger_rounds=1, dagger_retry_share=-0.5)
     with pytest.raises(ValueError, match="dagger_noise must be >= 0"):
         dataclasses.replace(TOY, demo_episodes=3, dagger_rounds=1, dagger_noise=-0.1)
 

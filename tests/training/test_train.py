@@ -239,6 +239,16 @@ def test_a_new_option_at_its_neutral_value_keeps_the_fingerprint_of_a_config_wri
     assert recipe_fingerprint(now) == recipe_fingerprint(before) != recipe_fingerprint(switched_on)
 
 
+def test_a_new_top_level_option_at_its_neutral_value_keeps_the_fingerprint_and_the_config_intact():
+    from vltsafe_bench.eval.policies import recipe_fingerprint
+
+    now = dataclasses.asdict(TOY)
+    before = {k: v for k, v in now.items() if k != "dagger_retry_share"}
+    switched_on = dataclasses.asdict(dataclasses.replace(TOY, dagger_retry_share=0.5))
+    assert recipe_fingerprint(now) == recipe_fingerprint(before) != recipe_fingerprint(switched_on)
+    assert "dagger_retry_share" in now and "box_relative" in now["transformer"]  # read, never edited
+
+
 def test_an_unknown_domain_is_refused_before_the_run_folder_is_written(tmp_path, capsys):
     out = tmp_path / "run"
     assert main(["--method", "mlp", "--preset", "smoke", "--domain", "Foo", "--out", str(out)]) == 2

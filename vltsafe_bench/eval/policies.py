@@ -208,10 +208,12 @@ RECIPE_FIELDS_IGNORED = ("seed", "domain", "n_objects", "env_id", "device", "n_t
 which files; everything else (steps, sizes, rates, the demonstration recipe) does."""
 
 
-NEUTRAL_OPTIONS: dict[tuple[str, str], Any] = {("transformer", "box_relative"): False,
-                                               ("transformer", "readout"): "mean"}
-"""Options added after recipes were published, at the value that changes nothing: a config that
-has them at that value names the same recipe as one written before they existed."""
+NEUTRAL_OPTIONS: dict[tuple[str, ...], Any] = {("transformer", "box_relative"): False,
+                                               ("transformer", "readout"): "mean",
+                                               ("dagger_retry_share",): 0.0}
+"""Options added after recipes were published (a config field, or a field of a config section),
+at the value that changes nothing: a config that has them at that value names the same recipe
+as one written before they existed."""
 
 
 def recipe_fingerprint(config: dict[str, Any]) -> str:
@@ -219,13 +221,18 @@ def recipe_fingerprint(config: dict[str, Any]) -> str:
     :data:`RECIPE_FIELDS_IGNORED` (and without :data:`NEUTRAL_OPTIONS` at their neutral values).
     Two runs of one preset name but different recipes (a preset changed between them) get
     different fingerprints, so they are never pooled into one row."""
+    import copy
     import hashlib
     import json
 
-    kept = {k: v for k, v in config.items() if k not in RECIPE_FIELDS_IGNORED}
-    for (section, option), neutral in NEUTRAL_OPTIONS.items():
-        if isinstance(kept.get(section), dict) and kept[section].get(option, neutral) == neutral:
-            kept[section] = {k: v for k, v in kept[section].items() if k != option}
+    kept = copy.deepcopy({k: v for k, v in config.items() if k not in RECIPE_FIELDS_IGNORED})
+    for path, neutral in NEUTRAL_OPTIONS.items():
+        *sections, option = path
+        parent: Any = kept
+        for section in sections:
+            parent = parent.get(section) if isinstance(parent, dict) else None
+        if isinstance(parent, dict) and option in parent and parent[option] == neutral:
+            del parent[option]
     return hashlib.sha256(json.dumps(kept, sort_keys=True, default=str).encode()).hexdigest()[:6]
 
 

@@ -206,7 +206,7 @@ class DemonstrationCallback(BaseCallback):
         import numpy as np
 
         from vltsafe_bench.demonstrations import make_demonstrator
-        from vltsafe_bench.training.dagger import ROLLOUT_ENVS, dagger_round, dagger_seeds
+        from vltsafe_bench.training.dagger import ROLLOUT_ENVS, dagger_round, dagger_seeds, round_seeds
 
         config = self.config
         record_path = self.checkpoint_dir.parent / RELABELLING_FILE
@@ -218,11 +218,14 @@ class DemonstrationCallback(BaseCallback):
         try:
             for index in range(done, config.dagger_rounds):
                 start = time.perf_counter()
-                result = dagger_round(model, envs, expert, index, seeds[index], config.dagger_cloning_steps, batch_size,
-                                      config.dagger_demo_share, config.dagger_noise,
-                                      np.random.default_rng([config.seed, index]))
+                retries = list(history[-1].get("failed_fresh", ())) if history else []
+                round_seed_list, retried = round_seeds(seeds[index], retries, config.dagger_retry_share)
+                result = dagger_round(model, envs, expert, index, round_seed_list, config.dagger_cloning_steps,
+                                      batch_size, config.dagger_demo_share, config.dagger_noise,
+                                      np.random.default_rng([config.seed, index]), retried)
                 print(f"relabelling round {index + 1}/{config.dagger_rounds}: SafeSucc "
-                      f"{100 * result.success_rate:.1f}% of {result.episodes} rollouts, {result.states} labelled "
+                      f"{100 * result.success_rate:.1f}% of {result.episodes} rollouts ({result.retried} retried), "
+                      f"{result.states} labelled "
                       f"states, cloning loss {result.cloning_loss:.4g}, {time.perf_counter() - start:.0f} s",
                       file=sys.stderr, flush=True)
                 model.logger.record("pretrain/dagger_success", result.success_rate)

@@ -133,6 +133,11 @@ class TrainConfig:
     """Fraction of each of those batches drawn from the demonstrations (the rest: the labelled rollouts)."""
     dagger_noise: float = 0.05
     """Std of the Gaussian noise on the actor's actions in the relabelling rollouts."""
+    dagger_retry_share: float = 0.0
+    """Up to this share of a round's episodes re-roll the scenes that the previous round's fresh
+    rollouts failed (each failed scene once; the rest are fresh scenes); 0: every round fresh.
+    No preset uses it: measured on VLTSafe, no better than fresh rounds
+    (:mod:`vltsafe_bench.training.presets.vltsafe`)."""
     pretrain_learning_rate: float | None = None
     """Learning rate of the pre-training steps (None: ``learning_rate``)."""
     pretrain_batch_size: int | None = None
@@ -181,7 +186,7 @@ class TrainConfig:
         for name in ("total_steps", "batch_size", "update_every", "buffer_size", "eval_workers"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
-        for name in ("demo_share", "dagger_demo_share"):
+        for name in ("demo_share", "dagger_demo_share", "dagger_retry_share"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"{name} must lie in [0, 1], got {getattr(self, name)!r}")
         if not 0 <= self.opening_states <= MAX_OPENINGS:

@@ -8,18 +8,22 @@ labelled transitions (with their margins) in the run's replay buffer, and then c
 on batches drawn partly from the demonstrations and partly from those rollouts. The stored
 transitions stay in the buffer, so the critic's pre-training and the first RL updates see the
 learner's own successes and failures as well as the demonstrator's.
+
+With ``dagger_retry_share`` a round also re-rolls the scenes that the previous round's fresh
+rollouts failed (each once, with the actor one round further on): more of the data comes from the
+scenes the actor has not yet learned.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
 
 from vltsafe_bench.eval.periodic import step_in_lockstep
 
-__all__ = ["DAGGER_SEED_RANGE", "ROLLOUT_ENVS", "RoundResult", "dagger_seeds", "store_transition", "label_rollouts",
-           "dagger_round"]
+__all__ = ["DAGGER_SEED_RANGE", "ROLLOUT_ENVS", "RoundResult", "dagger_seeds", "round_seeds", "failed_fresh_seeds",
+           "store_transition", "label_rollouts", "dagger_round"]
 
 DAGGER_SEED_RANGE = (200_000, 900_000)
 """Reset seeds of the relabelling rollouts: training range, above the demonstrations' seeds
@@ -37,6 +41,10 @@ class RoundResult:
     states: int
     cloning_loss: float
     """Mean cloning loss of the round's last 100 steps."""
+    retried: int = 0
+    """Episodes that re-rolled a scene the previous round failed (the first ones of the round)."""
+    failed_fresh: tuple[int, ...] = ()
+    """Reset seeds of the round's fresh scenes whose rollout was no success: the next round's retries."""
 
 
 def dagger_seeds(run_seed: int, rounds: int, episodes: int) -> np.ndarray:
@@ -47,6 +55,20 @@ def dagger_seeds(run_seed: int, rounds: int, episodes: int) -> np.ndarray:
         raise ValueError(f"{rounds} rounds of {episodes} episodes need more seeds than {DAGGER_SEED_RANGE} holds")
     rng = np.random.default_rng([run_seed, 0xDA66E2])
     return (low + rng.choice(high - low, size=rounds * episodes, replace=False)).reshape(rounds, episodes)
+
+
+def round_seeds(fresh: np.ndarray, retries: Sequence[int], retry_share: float) -> tuple[np.ndarray, int]:
+    """A round's reset seeds: up to ``retry_share`` of ``len(fresh)`` scenes from ``retries`` first,
+    then fresh ones up to the round's size. Returns the seeds and how many are retries."""
+    retried = min(len(retries), int(retry_share * len(fresh)))
+    seeds = np.concatenate([np.asarray(retries[:retried], dtype=fresh.dtype), fresh[: len(fresh) - retried]])
+    return seeds, retried
+
+
+def failed_fresh_seeds(seeds: Sequence[int], outcomes: Sequence[str], retried: int) -> tuple[int, ...]:
+    """The seeds after the first ``retried`` (the fresh scenes) whose outcome is no success; a
+    retried scene is not retried again (it may be one the demonstrator cannot solve either)."""
+    return tuple(int(seed) for seed, outcome in zip(seeds[retried:], outcomes[retried:]) if outcome != "success")
 
 
 def store_transition(buffer, obs: dict, next_obs: dict, action: np.ndarray, reward: float, terminated: bool,
@@ -92,11 +114,13 @@ def label_rollouts(envs, policy, expert, seeds, noise: float, rng: np.random.Gen
 
 
 def dagger_round(model, envs, expert, index: int, seeds, cloning_steps: int, batch_size: int, demo_share: float,
-                 noise: float, rng: np.random.Generator) -> RoundResult:
+                 noise: float, rng: np.random.Generator, retried: int = 0) -> RoundResult:
     """One round: relabelled rollouts (on ``envs``, one env or a list) into ``model.replay_buffer``,
-    then ``cloning_steps`` of :meth:`~vltsafe_bench.algos.ReachAvoidDDPG.clone_step`."""
+    then ``cloning_steps`` of :meth:`~vltsafe_bench.algos.ReachAvoidDDPG.clone_step`. The first
+    ``retried`` of ``seeds`` are retries (:func:`round_seeds`)."""
     model.policy.set_training_mode(False)
     outcomes, stored = label_rollouts(envs, model.policy, expert, seeds, noise, rng, model.replay_buffer)
     losses = [model.clone_step(batch_size, demo_share) for _ in range(cloning_steps)]
     return RoundResult(round=index, episodes=len(outcomes), success_rate=outcomes.count("success") / len(outcomes),
-                       states=stored, cloning_loss=float(np.mean(losses[-100:])) if losses else float("nan"))
+                       states=stored, cloning_loss=float(np.mean(losses[-100:])) if losses else float("nan"),
+                       retried=retried, failed_fresh=failed_fresh_seeds(seeds, outcomes, retried))

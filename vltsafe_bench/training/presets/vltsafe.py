@@ -58,6 +58,17 @@ Presets (``TrainConfig`` defaults are the paper's recipe, so each preset states 
   Where that RandomConst-N6 actor still fails (``scripts/diagnose_failures.py``, 100
   training-range scenes from seed 700 000): it solves 78 of them, its demonstrator 94; of its 19
   object failures 14 come with the box lifted, 11 of those after step 90.
+  Re-rolling the scenes a round failed did not close that gap (``dagger_retry_share=0.5``:
+  up to half of each round re-rolls the previous round's failed fresh scenes; recipe
+  ``cpu-0a09b6``, not adopted). Its seed-0 runs (both domains side by side, 2026-12-21) cloned
+  the same actor as this recipe's (their first rounds were identical), and after pre-training
+  their actors solved 156 (AllFragileConst-N6) and 148 (RandomConst-N6) of 200 training-range
+  scenes (seeds 780 000 + i) against this recipe's 152 and 154; their checks were 75 % and 77 %
+  after pre-training, against 72 % and 80 %. A retried scene succeeded in 30-52 % of its second
+  rollouts (the actor one round further on), so many failures are not fixed to a scene; the
+  fresh rollouts' success rose no faster than without retries (80 % and 75 % in the last
+  round). Those runs took 126.5 and 137.8 min with the cached datasets' recorded collection
+  counted: 35 min of cloning against 27 and 4.1 min a round against 3.3 on a busier VM.
 
   Measured run times are in the README's Status section.
 - ``smoke``: a few hundred steps, for tests and for checking an installation.
