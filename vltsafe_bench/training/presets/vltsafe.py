@@ -69,6 +69,9 @@ Presets (``TrainConfig`` defaults are the paper's recipe, so each preset states 
   fresh rollouts' success rose no faster than without retries (80 % and 75 % in the last
   round). Those runs took 126.5 and 137.8 min with the cached datasets' recorded collection
   counted: 35 min of cloning against 27 and 4.1 min a round against 3.3 on a busier VM.
+  How close to the edge such an actor runs: with Gaussian noise of std 0.05 on its actions
+  (the rounds' noise), this recipe's seed-0 RandomConst-N6 actor solved 147 and 152 of those
+  200 scenes (two noise seeds) against 155 without, and 20 and 25 of the scenes changed outcome.
 
   Measured run times are in the README's Status section.
 - ``smoke``: a few hundred steps, for tests and for checking an installation.
