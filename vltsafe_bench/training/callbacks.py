@@ -225,8 +225,8 @@ class DemonstrationCallback(BaseCallback):
                                       np.random.default_rng([config.seed, index]), retried)
                 print(f"relabelling round {index + 1}/{config.dagger_rounds}: SafeSucc "
                       f"{100 * result.success_rate:.1f}% of {result.episodes} rollouts ({result.retried} retried), "
-                      f"{result.states} labelled "
-                      f"states, cloning loss {result.cloning_loss:.4g}, {time.perf_counter() - start:.0f} s",
+                      f"{result.states} labelled states, cloning loss {result.cloning_loss:.4g}, "
+                      f"{time.perf_counter() - start:.0f} s",
                       file=sys.stderr, flush=True)
                 model.logger.record("pretrain/dagger_success", result.success_rate)
                 model.logger.record("pretrain/dagger_cloning_loss", result.cloning_loss)
