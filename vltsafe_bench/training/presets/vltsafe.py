@@ -58,23 +58,25 @@ Presets (``TrainConfig`` defaults are the paper's recipe, so each preset states 
   Where that RandomConst-N6 actor still fails (``scripts/diagnose_failures.py``, 100
   training-range scenes from seed 700 000): it solves 78 of them, its demonstrator 94; of its 19
   object failures 14 come with the box lifted, 11 of those after step 90.
-  Re-rolling the scenes a round failed did not close that gap (``dagger_retry_share=0.5``:
-  up to half of each round re-rolls the previous round's failed fresh scenes; recipe
-  ``cpu-0a09b6``, not adopted). Its seed-0 runs (both domains side by side, 2026-12-21) began
-  as this recipe's did (the same outcome rate and labelled states in their first round), and
-  after pre-training their actors solved 156 (AllFragileConst-N6) and 148 (RandomConst-N6) of
-  200 training-range scenes (seeds 780 000 + i) against this recipe's 151 and 155, measured
-  the same way right after them (152 and 154 in an earlier measurement that day, of the same
-  checkpoints on the same scenes). Their checks were 75 % and 77 % after
-  pre-training, against 72 % and 80 %. A retried scene succeeded in 40 % and 37 % of its second
-  rollouts (18-52 % a round; the actor one round further on), so many failures are not fixed
-  to a scene; the fresh rollouts' success rose no faster than without retries (80 % and 77 %
-  in the last round, against 77.5 % and 76 %). Those runs took 126.5 and 137.8 min with the
-  cached datasets' recorded collection counted: 35 min of cloning against 27, and 4.1 min a
-  round against 3-3.6, on a busier VM.
-  How close to the edge such an actor runs: with Gaussian noise of std 0.05 on its actions
-  (the rounds' noise), this recipe's seed-0 RandomConst-N6 actor solved 147 and 152 of those
-  200 scenes (two noise seeds) against 155 without, and 20 and 25 of the scenes changed outcome.
+  Re-rolling the scenes a round failed did not close that gap (``dagger_retry_share=0.5``: up to
+  half of each round re-rolls the previous round's failed fresh scenes; recipe ``cpu-0a09b6``, not
+  adopted; records in ``results/experiments/``). Its seed-0 runs (both domains side by side,
+  2026-12-21) began as this recipe's did (the same outcome rate and labelled states in their first
+  round), and after pre-training their actors solved 156 (AllFragileConst-N6) and 148
+  (RandomConst-N6) of 200 training-range scenes (seeds 780 000 + i) against this recipe's 151 and
+  155, measured the same way right after them (152 and 154 in an earlier measurement that day, of
+  the same checkpoints on the same scenes). Their checks were 75 % and 77 % after pre-training,
+  against 72 % and 80 %. A retried scene succeeded in 40 % and 37 % of its second rollouts
+  (18-52 % a round; the actor one round further on), so many failures are not fixed to a scene; the fresh
+  rollouts' success rose no faster than without retries (80 % and 77 % in the last round, against
+  77.5 % and 76 %). Those runs took 126.5 and 137.8 min with the cached datasets' recorded
+  collection counted: 35 min of cloning against 27, and 4.1 min a round against 3-3.6, on a busier
+  VM. How close to the edge such an actor runs: with Gaussian noise of std 0.05 on its actions
+  (the rounds' noise), this recipe's seed-0 RandomConst-N6 actor solved 147 and 152 of those 200
+  scenes (two noise seeds) against 155 without, and 20 and 25 of the scenes turned between success
+  and failure (``python scripts/check_scenes.py --env VLTSafe/RandomConst-N6-v0 <its best.zip>
+  --noise 0.05``; the same script gave the other counts of 200 scenes above, 152 and 154
+  excepted).
 
   Measured run times are in the README's Status section.
 - ``smoke``: a few hundred steps, for tests and for checking an installation.
