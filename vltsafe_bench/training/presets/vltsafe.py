@@ -77,6 +77,20 @@ Presets (``TrainConfig`` defaults are the paper's recipe, so each preset states 
   and failure (``python scripts/check_scenes.py --env VLTSafe/RandomConst-N6-v0 <its best.zip>
   --noise 0.05``; the same script gave the other counts of 200 scenes above, 152 and 154
   excepted).
+  Twice that noise in the rounds' rollouts did not make the actor hold up better
+  (``dagger_noise=0.1``, recipe ``cpu-86dfa1``, not adopted; records in ``results/experiments/``).
+  Its seed-0 runs (both domains side by side, 2026-12-21/22) rolled out about as well under the
+  larger noise (first round 55 % AllFragileConst-N6 and 47 % RandomConst-N6, the last 75.5 % and
+  75 %), but after pre-training their actors solved 140 and 140 of the 200 training-range scenes
+  against this recipe's 151 and 155 (measured in the same calls; AllFragileConst-N6 46 timeouts
+  against 29; their checks 72 % and 75 % after pre-training, against 72 % and 80 %). This
+  recipe's (``cpu-763ffd``) seed-1 and seed-2 RandomConst-N6 actors solved 155 and 149 of those
+  scenes, so recipes a few scenes apart are within one recipe's spread over seeds. Where the
+  seed-0 RandomConst-N6 actor fails on 100 of them (``scripts/diagnose_failures.py --first
+  780000``): 79 solved, 16 object failures, 11 of them with the box lifted, 7 of those on the tall
+  red mug (top 0.139 m). In the two of those followed step by step the box passed beside the mug
+  within 5 mm of its side, its lowest point sinking to within 5 mm of the mug's top: the box tilts
+  in the gripper (its observed vertical half-extent 0.04-0.064 m, 0.03 m flat).
 
   Measured run times are in the README's Status section.
 - ``smoke``: a few hundred steps, for tests and for checking an installation.
