@@ -6,13 +6,16 @@ The policy runs whole episodes on training-range scenes (reset seeds ``--first``
 the published bank). Each object failure is put in a phase by the state before its last step:
 ``pull-out`` while the bottom box is still under the top box, else ``lifted`` with the box's
 centre above ``LIFTED_Z``, else ``table``. Printed: the outcomes, then per phase the failures
-and the objects they hit, then one line per failed episode (seed, outcome, step, box height).
+and the objects they hit, then one line per failed episode (seed, outcome, step, box height; for
+an object failure also the object and the box's gaps to it, beside and above, in the state before).
 """
 from __future__ import annotations
 
 import argparse
 import sys
 from collections import Counter
+
+import numpy as np
 
 LIFTED_Z = 0.045
 """Box-centre height (m) above which the box counts as lifted (it rests on the table at 0.03)."""
@@ -24,6 +27,13 @@ def phase_of(under_top_box: bool, box_z: float) -> str:
     if under_top_box:
         return "pull-out"
     return "lifted" if box_z > LIFTED_Z else "table"
+
+
+def gaps_to_object(box, box_half, obj, obj_half) -> tuple[float, float]:
+    """How far (m) the box's footprint is from the object's (0 where they overlap), and how high the
+    box's lowest point is above the object's top (negative: below it). Boxes are axis-aligned."""
+    apart = np.maximum(np.abs(np.asarray(box[:2]) - obj[:2]) - box_half[:2] - obj_half[:2], 0.0)
+    return float(np.hypot(*apart)), float((box[2] - box_half[2]) - (obj[2] + obj_half[2]))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -68,7 +78,13 @@ def main(argv: list[str] | None = None) -> int:
         phase = phase_of(under_top_box(scene, DEFAULT_CONFIG.pull_clearance), float(scene.box[2]))
         if outcome == "object_fail":
             hits[phase][str(info.get("violated", ""))] += 1
-        lines.append(f"seed {seed}: {outcome:12s} step {steps:3d}  box at {scene.box[2]:.3f} m  ({phase})")
+        line = f"seed {seed}: {outcome:12s} step {steps:3d}  box at {scene.box[2]:.3f} m  ({phase})"
+        names = list(info["object_names"])
+        if outcome == "object_fail" and info.get("violated") in names:
+            i = names.index(info["violated"])  # the scene's clutter rows are in the names' slot order
+            beside, above = gaps_to_object(scene.box, scene.box_half, scene.objects[i], scene.object_half[i])
+            line += f"  {info['violated']}: {beside:.3f} m beside, {above:+.3f} m above its top"
+        lines.append(line)
     env.close()
     print(f"{args.env}, {args.scenes} scenes from seed {args.first}: " +
           ", ".join(f"{name} {count}" for name, count in sorted(outcomes.items())))

@@ -2,6 +2,9 @@
 import importlib.util
 from pathlib import Path
 
+import numpy as np
+import pytest
+
 _spec = importlib.util.spec_from_file_location(
     "diagnose_failures", Path(__file__).parents[2] / "scripts" / "diagnose_failures.py")
 diagnose_failures = importlib.util.module_from_spec(_spec)
@@ -12,6 +15,25 @@ def test_a_state_is_in_the_pull_out_while_under_the_top_box_then_on_the_table_or
     assert diagnose_failures.phase_of(True, 0.2) == "pull-out"
     assert diagnose_failures.phase_of(False, 0.03) == "table"
     assert diagnose_failures.phase_of(False, diagnose_failures.LIFTED_Z + 0.01) == "lifted"
+
+
+def test_the_gaps_to_an_object_are_beside_its_footprint_and_above_its_top():
+    half = np.array([0.1, 0.05, 0.03])
+    mug = np.array([0.0, 0.0, 0.07]), np.array([0.05, 0.05, 0.07])  # top at 0.14 m
+    beside, above = diagnose_failures.gaps_to_object(np.array([0.18, 0.0, 0.2]), half, *mug)
+    assert beside == pytest.approx(0.03) and above == pytest.approx(0.03)
+    beside, _ = diagnose_failures.gaps_to_object(np.array([-0.18, 0.13, 0.2]), half, *mug)
+    assert beside == pytest.approx(np.hypot(0.03, 0.03))  # off a corner: both axes count
+    beside, above = diagnose_failures.gaps_to_object(np.array([0.1, 0.0, 0.16]), half, *mug)
+    assert beside == 0.0 and above == pytest.approx(-0.01)  # over the mug and sunk into it
+
+
+def test_an_object_failure_names_the_object_and_the_gaps_to_it(capsys):
+    assert diagnose_failures.main(["--method", "scripted", "--scenes", "1"]) == 0
+    line = capsys.readouterr().out.splitlines()[-1]
+    # the scripted pull of training-range seed 700 000 hits the blue mug on the table
+    assert line.startswith("seed 700000: object_fail") and "blue_mug: " in line
+    assert " m beside, " in line and line.endswith(" m above its top")
 
 
 def test_the_report_counts_every_scene_and_each_phase(capsys):
