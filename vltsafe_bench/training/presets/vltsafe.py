@@ -88,9 +88,11 @@ Presets (``TrainConfig`` defaults are the paper's recipe, so each preset states 
   scenes, so recipes a few scenes apart are within one recipe's spread over seeds. Where the
   seed-0 RandomConst-N6 actor fails on 100 of them (``scripts/diagnose_failures.py --first
   780000``): 79 solved, 16 object failures, 11 of them with the box lifted, 7 of those on the tall
-  red mug (top 0.139 m). In the two of those followed step by step the box passed beside the mug
-  within 5 mm of its side, its lowest point sinking to within 5 mm of the mug's top: the box tilts
-  in the gripper (its observed vertical half-extent 0.04-0.064 m, 0.03 m flat).
+  red mug (top 0.139 m). In 5 of those 7 the box's lowest point was 6-9 mm above the mug's top
+  and its footprint 0-13 mm from the mug's in the step before (the lines of that script), where
+  the demonstrator passes 3 cm over the objects it lifts the box over; the box also tilts in the
+  gripper (in the scene of seed 780 000 its observed vertical half-extent grew to 0.064 m, 0.03 m
+  flat).
 
   Measured run times are in the README's Status section.
 - ``smoke``: a few hundred steps, for tests and for checking an installation.
