@@ -40,7 +40,7 @@ def main(argv: list[str] | None = None) -> int:
     from vltsafe_bench.eval.metrics import outcome_counts
     from vltsafe_bench.eval.periodic import roll_batch
     from vltsafe_bench.eval.seeds import assert_not_training_seed
-    from vltsafe_bench.training.dagger import ROLLOUT_ENVS
+    from vltsafe_bench.training.dagger import ROLLOUT_ENVS, noisy_actions
 
     assert_not_training_seed(args.first + args.scenes - 1)
     torch.set_num_threads(1)
@@ -50,14 +50,14 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{args.env}: {args.scenes} scenes from seed {args.first}")
 
     class Noisy:
-        """The policy's deterministic actions plus clipped Gaussian noise."""
+        """The policy's deterministic actions plus the rounds' clipped Gaussian noise."""
 
         def __init__(self, policy, rng: np.random.Generator):
             self.policy, self.rng = policy, rng
 
         def predict(self, batch, deterministic: bool = True):
             actions = np.asarray(self.policy.predict(batch, deterministic=True)[0])
-            return np.clip(actions + args.noise * self.rng.standard_normal(actions.shape), low, high), None
+            return noisy_actions(actions, args.noise, self.rng, low, high), None
 
     for path in args.checkpoints:
         policy = ReachAvoidDDPG.load(path, device="cpu").policy

@@ -23,7 +23,7 @@ import numpy as np
 from vltsafe_bench.eval.periodic import step_in_lockstep
 
 __all__ = ["DAGGER_SEED_RANGE", "ROLLOUT_ENVS", "RoundResult", "dagger_seeds", "round_seeds", "failed_fresh_seeds",
-           "store_transition", "label_rollouts", "dagger_round"]
+           "noisy_actions", "store_transition", "label_rollouts", "dagger_round"]
 
 DAGGER_SEED_RANGE = (200_000, 900_000)
 """Reset seeds of the relabelling rollouts: training range, above the demonstrations' seeds
@@ -71,6 +71,12 @@ def failed_fresh_seeds(seeds: Sequence[int], outcomes: Sequence[str], retried: i
     return tuple(int(seed) for seed, outcome in zip(seeds[retried:], outcomes[retried:]) if outcome != "success")
 
 
+def noisy_actions(actions: np.ndarray, noise: float, rng: np.random.Generator, low, high) -> np.ndarray:
+    """``actions`` plus Gaussian noise of std ``noise``, clipped to the action bounds: the rounds'
+    exploration around the deterministic actor."""
+    return np.clip(actions + noise * rng.standard_normal(actions.shape), low, high)
+
+
 def store_transition(buffer, obs: dict, next_obs: dict, action: np.ndarray, reward: float, terminated: bool,
                      truncated: bool, info: dict[str, Any], label: np.ndarray) -> None:
     """Add one transition of a single (unvectorised) env to a one-env replay buffer, its state
@@ -103,7 +109,7 @@ def label_rollouts(envs, policy, expert, seeds, noise: float, rng: np.random.Gen
 
     def act(batch, n: int) -> np.ndarray:
         actions = np.asarray(policy.predict(batch, deterministic=True)[0]).reshape(n, -1)
-        return np.clip(actions + noise * rng.standard_normal(actions.shape), low, high)
+        return noisy_actions(actions, noise, rng, low, high)
 
     def store(episode, obs, action, next_obs, reward, terminated, truncated, info) -> None:
         label, _ = expert.predict(obs, deterministic=True)
