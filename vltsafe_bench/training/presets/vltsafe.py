@@ -93,6 +93,17 @@ Presets (``TrainConfig`` defaults are the paper's recipe, so each preset states 
   the demonstrator passes 3 cm over the objects it lifts the box over; the box also tilts in the
   gripper (in the scene of seed 780 000 its observed vertical half-extent grew to 0.064 m, 0.03 m
   flat).
+  A demonstrator that passes 5 cm over them did not close that gap (``cruise_margin`` 0.05 in
+  ``demo_options``, recipe ``cpu-500d59``, not adopted; records in ``results/experiments/``). Its
+  demonstrations lost nothing (1 250 and 1 319 successes of the 1 500 episodes, against 1 244 and
+  1 321), but its seed-0 actors after pre-training (both domains side by side, 2026-12-22) solved
+  141 (AllFragileConst-N6) and 155 (RandomConst-N6) of the 200 training-range scenes against this
+  recipe's 152 and 154 in the same calls (checks 73 % and 77 % after pre-training, against 72 %
+  and 80 %; the first rounds' rollouts 49 % and 53.5 %, against 56.5 % and 60.5 %). Its
+  RandomConst-N6 actor still failed with the box lifted in 11 of the first 100 of those scenes,
+  now mostly on other objects (the blue mug 4, the red mug 2), and again with the box's lowest
+  point 5-9 mm above the object's top in the step before: the learner's box skims the objects
+  whatever height the demonstrator keeps over them.
 
   Measured run times are in the README's Status section.
 - ``smoke``: a few hundred steps, for tests and for checking an installation.
