@@ -1,4 +1,6 @@
 """The multi-mode actor head: selection, its place in the SB3 policy, and its cloning loss."""
+import math
+
 import numpy as np
 import pytest
 import torch
@@ -56,6 +58,16 @@ def test_mode_loss_pulls_only_the_nearest_candidate_and_teaches_its_score():
     # a row the Q-filter drops contributes nothing
     zero = mode_cloning_loss(candidates, scores, torch.tensor([[1.0, 0.0]]), torch.zeros(1, 1))
     assert zero.item() == 0.0
+
+
+def test_the_choice_weight_scales_only_the_scores_term():
+    candidates = torch.tensor([[[0.9, 0.0], [-0.9, 0.0]]])
+    scores, label, keep = torch.zeros(1, 2), torch.tensor([[1.0, 0.0]]), torch.ones(1, 1)
+    loss = {w: mode_cloning_loss(candidates, scores, label, keep, choice_weight=w, spread_weight=0.0).item()
+            for w in (0.0, 0.1, 1.0)}
+    # nearest error 0.01; the cross-entropy of two equal scores is log 2
+    assert loss[0.0] == pytest.approx(0.01)
+    assert loss[1.0] - loss[0.0] == pytest.approx(10 * (loss[0.1] - loss[0.0])) == pytest.approx(math.log(2))
 
 
 def _fit(modes: int, steps: int = 300) -> torch.Tensor:

@@ -239,14 +239,27 @@ def test_a_new_option_at_its_neutral_value_keeps_the_fingerprint_of_a_config_wri
     assert recipe_fingerprint(now) == recipe_fingerprint(before) != recipe_fingerprint(switched_on)
 
 
-def test_a_new_top_level_option_at_its_neutral_value_keeps_the_fingerprint_and_the_config_intact():
+@pytest.mark.parametrize("option, switched_on_value", [("dagger_retry_share", 0.5), ("mode_choice_weight", 1.0)])
+def test_a_new_top_level_option_at_its_neutral_value_keeps_the_fingerprint_and_the_config_intact(
+        option, switched_on_value):
     from vltsafe_bench.eval.policies import recipe_fingerprint
 
     now = dataclasses.asdict(TOY)
-    before = {k: v for k, v in now.items() if k != "dagger_retry_share"}
-    switched_on = dataclasses.asdict(dataclasses.replace(TOY, dagger_retry_share=0.5))
+    before = {k: v for k, v in now.items() if k != option}
+    switched_on = dataclasses.asdict(dataclasses.replace(TOY, **{option: switched_on_value}))
     assert recipe_fingerprint(now) == recipe_fingerprint(before) != recipe_fingerprint(switched_on)
-    assert "dagger_retry_share" in now and "box_relative" in now["transformer"]  # read, never edited
+    assert option in now and "box_relative" in now["transformer"]  # read, never edited
+
+
+def test_the_mode_choice_weight_defaults_to_the_loss_constant_and_reaches_the_model():
+    from tests.toy_reach_avoid import PointReachAvoidEnv
+    from vltsafe_bench.algos.demo_losses import MODE_CHOICE_WEIGHT
+    from vltsafe_bench.eval.policies import NEUTRAL_OPTIONS
+
+    assert TrainConfig().mode_choice_weight == MODE_CHOICE_WEIGHT == NEUTRAL_OPTIONS[("mode_choice_weight",)]
+    assert make_model(dataclasses.replace(TOY, mode_choice_weight=1.0), PointReachAvoidEnv()).mode_choice_weight == 1.0
+    with pytest.raises(ValueError, match="mode_choice_weight must be >= 0, got -1.0"):
+        dataclasses.replace(TOY, mode_choice_weight=-1.0)
 
 
 def test_an_unknown_domain_is_refused_before_the_run_folder_is_written(tmp_path, capsys):

@@ -36,6 +36,7 @@ from vltsafe_bench import policies
 from vltsafe_bench.algos.backup import reach_avoid_target
 from vltsafe_bench.algos.buffer import ReachAvoidReplayBuffer, ReachAvoidReplayBufferSamples
 from vltsafe_bench.algos.demo_losses import (
+    MODE_CHOICE_WEIGHT,
     behaviour_cloning_loss,
     mode_cloning_loss,
     preactivation_penalty,
@@ -75,6 +76,8 @@ class ReachAvoidDDPG(DDPG):
     :param use_q_filter: clone an expert action only where the critic values it above the actor's
         own (the Q-filter); ``False`` clones every labelled row (as TD3+BC does).
     :param preactivation_penalty: weight of ``mean(u²)`` on the actor's pre-tanh outputs ``u``.
+    :param mode_choice_weight: weight of the scores' cross-entropy in a multi-mode actor's
+        cloning loss (:func:`~vltsafe_bench.algos.demo_losses.mode_cloning_loss`).
     """
 
     # The transformer methods' policies by name. The MLP baseline is passed as the class
@@ -99,6 +102,7 @@ class ReachAvoidDDPG(DDPG):
         bc_weight: float = 0.0,
         use_q_filter: bool = True,
         preactivation_penalty: float = 0.0,
+        mode_choice_weight: float = MODE_CHOICE_WEIGHT,
         replay_buffer_class: type[ReachAvoidReplayBuffer] = ReachAvoidReplayBuffer,
         _init_setup_model: bool = True,
         **kwargs: Any,
@@ -115,7 +119,8 @@ class ReachAvoidDDPG(DDPG):
             raise ValueError(f"max_grad_norm must be > 0 or None, got {max_grad_norm!r}")
         if not 0.0 <= demo_share <= 1.0:
             raise ValueError(f"demo_share must lie in [0, 1], got {demo_share!r}")
-        for name, value in (("bc_weight", bc_weight), ("preactivation_penalty", preactivation_penalty)):
+        for name, value in (("bc_weight", bc_weight), ("preactivation_penalty", preactivation_penalty),
+                            ("mode_choice_weight", mode_choice_weight)):
             if not value >= 0:
                 raise ValueError(f"{name} must be >= 0, got {value!r}")
         super().__init__(policy, env, *args, replay_buffer_class=replay_buffer_class, _init_setup_model=False, **kwargs)
@@ -127,6 +132,7 @@ class ReachAvoidDDPG(DDPG):
         self.bc_weight = float(bc_weight)
         self.use_q_filter = bool(use_q_filter)
         self.preactivation_penalty = float(preactivation_penalty)
+        self.mode_choice_weight = float(mode_choice_weight)
         self.demo_buffer: ReachAvoidReplayBuffer | None = None
         self.expert = None
         if _init_setup_model:
@@ -262,7 +268,8 @@ class ReachAvoidDDPG(DDPG):
             if scores is None:
                 bc = behaviour_cloning_loss(actions[labelled], expert, keep)
             else:
-                bc = mode_cloning_loss(th.tanh(candidates[labelled]), scores[labelled], expert, keep)
+                bc = mode_cloning_loss(th.tanh(candidates[labelled]), scores[labelled], expert, keep,
+                                       choice_weight=self.mode_choice_weight)
             loss = loss + weight * bc
             stats.update(bc_loss=bc.item(), q_filter_kept=keep.mean().item())
         self.actor.optimizer.zero_grad()

@@ -210,7 +210,8 @@ which files; everything else (steps, sizes, rates, the demonstration recipe) doe
 
 NEUTRAL_OPTIONS: dict[tuple[str, ...], Any] = {("transformer", "box_relative"): False,
                                                ("transformer", "readout"): "mean",
-                                               ("dagger_retry_share",): 0.0}
+                                               ("dagger_retry_share",): 0.0,
+                                               ("mode_choice_weight",): 0.1}
 """Options added after recipes were published (a config field, or a field of a config section),
 at the value that changes nothing: a config that has them at that value names the same recipe
 as one written before they existed."""

@@ -144,6 +144,10 @@ class TrainConfig:
     """Batch size of the pre-training steps (None: ``batch_size``)."""
     preactivation_penalty: float = 0.0
     """Weight of ``mean(u²)`` on the actor's pre-tanh outputs ``u``: keeps it off the tanh plateau."""
+    mode_choice_weight: float = 0.1
+    """A multi-mode actor's cloning loss: weight of its scores' cross-entropy (which candidate is
+    nearest the label) against that candidate's squared error
+    (:func:`vltsafe_bench.algos.demo_losses.mode_cloning_loss`). No preset changes it yet."""
     labels_abstain: bool = False
     """The planner's hold-still fallback where it has no plan (no pull-out frees the box, no path
     leads to the goal) is no demonstration: such states get no label in the relabelling rounds and
@@ -192,7 +196,8 @@ class TrainConfig:
         if not 0 <= self.opening_states <= MAX_OPENINGS:
             raise ValueError(f"opening_states must lie in 0..{MAX_OPENINGS}, got {self.opening_states!r}")
         for name in ("demo_episodes", "bc_pretrain_steps", "critic_pretrain_steps", "bc_weight",
-                     "preactivation_penalty", "dagger_rounds", "dagger_cloning_steps", "dagger_noise"):
+                     "preactivation_penalty", "mode_choice_weight", "dagger_rounds", "dagger_cloning_steps",
+                     "dagger_noise"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)!r}")
         if self.uses_demonstrations and self.demonstrations is None and self.demo_episodes == 0:

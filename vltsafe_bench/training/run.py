@@ -115,6 +115,7 @@ def make_model(config: TrainConfig, env: gym.Env, tensorboard_log: str | None = 
         bc_weight=config.bc_weight,
         use_q_filter=config.q_filter,
         preactivation_penalty=config.preactivation_penalty,
+        mode_choice_weight=config.mode_choice_weight,
         max_grad_norm=config.max_grad_norm,
         policy_kwargs=policy_kwargs,
         tensorboard_log=tensorboard_log,
