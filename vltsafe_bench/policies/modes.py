@@ -18,6 +18,17 @@ scenes (seeds 780 000 + i) that way, 134 when the critic chose only among candid
 within ``log(1/0.3)`` of the best, and 154 by its scores (2026-12-21). Holding on to the
 previous step's candidate unless another scores clearly higher did not help either.
 
+The scores are where that actor is weakest (``python scripts/mode_choices.py
+results/checkpoints/vltsafe-RandomConst-N6-s0-cpu-763ffd/best.zip --env VLTSafe/RandomConst-N6-v0``,
+2026-12-22): on its own rollouts of 40 training-range scenes the chosen candidate was the one
+nearest the relabelling expert's label in 39.3 % of 4 887 labelled states (chance: 25 %), and in
+8.5 % it was far from the label (squared distance > 0.5) while another candidate was within 0.1.
+Its failed episodes had 20.4 such states each, its successes 8.3. In the last steps before two
+lifted failures of the ``cpu-500d59`` seed-0 RandomConst-N6 actor (records in
+``results/experiments/``) the label climbed, a candidate climbed with it, and the scores (shares
+of 0.2-0.45 each) chose one that descended onto the object; with the planner taking over 5 to 40
+steps before the failure, both episodes succeeded.
+
 The head stays deterministic (DDPG's actor is a function): ``forward`` returns the selected
 candidate, so the critic's gradient flows into that candidate only, and the scores learn from the
 cloning term alone (:func:`vltsafe_bench.algos.demo_losses.mode_cloning_loss`).
