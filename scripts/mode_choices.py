@@ -29,9 +29,13 @@ def choice_quality(candidates: np.ndarray, chosen: int, label: np.ndarray, far: 
 
 
 def labeller_options(config: dict) -> tuple[tuple[str, object], ...]:
-    """The relabelling expert's planner options as a run's ``config.json`` records them."""
-    options = tuple((str(name), value) for name, value in config.get("demo_options", ()))
-    return (*options, ("abstain", True)) if config.get("labels_abstain") else options
+    """The relabelling expert's planner options as a run's ``config.json`` records them
+    (:meth:`TrainConfig.labeller_options` of the recorded demonstrator fields)."""
+    from vltsafe_bench.training.config import TrainConfig
+
+    return TrainConfig(demo_method=config.get("demo_method", "planner"),
+                       demo_options=tuple(tuple(option) for option in config.get("demo_options", ())),
+                       labels_abstain=bool(config.get("labels_abstain"))).labeller_options()
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -58,12 +62,12 @@ def main(argv: list[str] | None = None) -> int:
     from vltsafe_bench.algos import ReachAvoidDDPG
     from vltsafe_bench.demonstrations import make_demonstrator
     from vltsafe_bench.eval.seeds import assert_not_training_seed
+    from vltsafe_bench.policies.modes import ModeHead
 
     assert_not_training_seed(args.first + args.scenes - 1)
     torch.set_num_threads(1)
     model = ReachAvoidDDPG.load(args.checkpoint, device="cpu")
-    actor = model.actor
-    if not hasattr(actor.mu, "candidates"):
+    if not isinstance(model.actor.mu, ModeHead):
         parser.error(f"{args.checkpoint} has a single-action actor head: nothing to choose among")
     options = labeller_options(config)
     env = gym.make(args.env)
@@ -76,7 +80,7 @@ def main(argv: list[str] | None = None) -> int:
         while True:
             with torch.no_grad():
                 batch, _ = model.policy.obs_to_tensor(obs)
-                pre_tanh, scores = actor.mu.candidates(actor.extract_features(batch, actor.features_extractor))
+                pre_tanh, scores = model.actor_candidates(batch)
             candidates, chosen = torch.tanh(pre_tanh)[0].numpy(), int(scores[0].argmax())
             label, _ = expert.predict(obs, deterministic=True)
             if np.all(np.isfinite(label)):  # the expert abstains (NaN) where it has no plan

@@ -11,6 +11,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
+from vltsafe_bench.algos.demo_losses import MODE_CHOICE_WEIGHT
 from vltsafe_bench.methods import attention_of, builtin_method, method_names
 from vltsafe_bench.policies.transformer import TransformerConfig
 
@@ -144,7 +145,7 @@ class TrainConfig:
     """Batch size of the pre-training steps (None: ``batch_size``)."""
     preactivation_penalty: float = 0.0
     """Weight of ``mean(u²)`` on the actor's pre-tanh outputs ``u``: keeps it off the tanh plateau."""
-    mode_choice_weight: float = 0.1
+    mode_choice_weight: float = MODE_CHOICE_WEIGHT
     """A multi-mode actor's cloning loss: weight of its scores' cross-entropy (which candidate is
     nearest the label) against that candidate's squared error
     (:func:`vltsafe_bench.algos.demo_losses.mode_cloning_loss`). No preset changes it yet."""
