@@ -32,18 +32,18 @@ steps before the failure, both episodes succeeded.
 Yet training the choice harder toward that label made worse actors (2026-12-23). Refitting only the
 scores (``scripts/refit_choice.py``, the candidates unchanged: the score rows of the head's last
 layer fitted to the nearest candidate on two rounds of 200 relabelled training-range rollouts from
-seed 790 000, the second by the refitted actor) raised their agreement with the label on held-out
-states of those rollouts, weighted by how much the choice mattered, from 41.5 % to 48.5 %
-(``cpu-763ffd`` seed-0 AllFragileConst-N6 actor) and from 36.9 % to 49.1 % (RandomConst-N6) in the
-first round; the second kept the one fit and refitted the other. But the refitted actors solved 142
-and 131 of the 200 training-range scenes from seed 780 000 against 152 and 154 unchanged
-(``scripts/check_scenes.py``, in the same calls), the RandomConst-N6 one with 36 timeouts against
-14; on its own rollouts of the first 40 of them it chose the candidate nearest the label in 36.2 %
-of the states (unchanged: 39.3 %) and a far one while another was near in 14.9 % (8.5 %). A choice
-fitted on one actor's states does not hold on the states the refitted actor then reaches, where it
-wavers between the planner's ways round. A recipe that trains the scores' cross-entropy at weight 1
-instead of 0.1 from the start (``cpu-912033``, in the VLTSafe presets' notes) rolled out worse from
-its first relabelling round on.
+seed 790 000, the second by the refitted actor; records in ``results/experiments/``) raised their
+agreement with the label on held-out states of those rollouts, weighted by how much the choice
+mattered, from 41.5 % to 48.5 % (``cpu-763ffd`` seed-0 AllFragileConst-N6 actor) and from 36.9 % to
+49.1 % (RandomConst-N6) in the first round; the second kept the one fit and refitted the other. But
+the refitted actors solved 142 and 131 of the 200 training-range scenes from seed 780 000 against
+152 and 154 unchanged (``scripts/check_scenes.py``, in the same calls), the RandomConst-N6 one with
+36 timeouts against 14; on its own rollouts of the first 40 of them it chose the candidate nearest
+the label in 36.2 % of the states (unchanged: 39.3 %) and a far one while another was near in 14.9 %
+(8.5 %). A choice fitted on one actor's states does not hold on the states the refitted actor then
+reaches, where it wavers between the planner's ways round. A recipe that trains the scores'
+cross-entropy at weight 1 instead of 0.1 from the start (``cpu-912033``, in the VLTSafe presets'
+notes) rolled out worse from its first relabelling round on.
 
 The head stays deterministic (DDPG's actor is a function): ``forward`` returns the selected
 candidate, so the critic's gradient flows into that candidate only, and the scores learn from the

@@ -104,6 +104,17 @@ Presets (``TrainConfig`` defaults are the paper's recipe, so each preset states 
   now mostly on other objects (the blue mug 4, the red mug 2), and again with the box's lowest
   point 5-9 mm above the object's top in the step before: the learner's box skims the objects
   whatever height the demonstrator keeps over them.
+  Training the candidates' scores harder did not help either (``mode_choice_weight=1.0``, ten
+  times the scores' cross-entropy in the cloning loss, recipe ``cpu-912033``, not adopted; records
+  in ``results/experiments/``). Its seed-0 runs (both domains side by side from scratch,
+  2026-12-23, on a slower VM: openings 11 min and the 20 k cloning steps 42 min, against 6.5 and
+  27) rolled out worse from the first relabelling round on: 40.5, 39 and 49 % in the first three
+  rounds in AllFragileConst-N6 (this recipe: 56.5, 60.5 and 63.5 %; that run was stopped there),
+  32.5 % then 50-73.5 % in RandomConst-N6 (60.5 %, then 59-77.5 %). After pre-training (at 138 min)
+  its RandomConst-N6 actor solved 147 of the 200 training-range scenes against this recipe's 154
+  (41 object failures against 32; its check 72 % against 80 %; its RL phase was not run). Refitting
+  only the scores of this recipe's actors to the label was worse still (the modes' notes in
+  :mod:`vltsafe_bench.policies.modes`).
 
   Measured run times are in the README's Status section.
 - ``smoke``: a few hundred steps, for tests and for checking an installation.
