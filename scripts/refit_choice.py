@@ -85,7 +85,7 @@ def main(argv: list[str] | None = None) -> int:
 
     from vltsafe_bench.algos import ReachAvoidDDPG
     from vltsafe_bench.demonstrations import make_demonstrator
-    from vltsafe_bench.eval.periodic import step_in_lockstep
+    from vltsafe_bench.eval.periodic import stack_observations, step_in_lockstep
     from vltsafe_bench.eval.seeds import assert_not_training_seed
     from vltsafe_bench.policies.modes import ModeHead
     from vltsafe_bench.training.dagger import ROLLOUT_ENVS
@@ -105,18 +105,23 @@ def main(argv: list[str] | None = None) -> int:
     last = head.net[-1]
     envs = [gym.make(args.env) for _ in range(ROLLOUT_ENVS)]
 
-    def hidden_and_candidates(obs_batch):
-        with torch.no_grad():
-            features = model.actor.extract_features(obs_batch, model.actor.features_extractor)
-            hidden = head.net[:-1](features)
-            pre_tanh, scores = head.candidates(features)
-        return hidden.numpy(), torch.tanh(pre_tanh).numpy(), scores.numpy()
+    def hidden_and_candidates(observations: list) -> tuple[np.ndarray, np.ndarray]:
+        """The head's last hidden features and its candidate actions for a list of observations, in
+        batches; neither changes when only the score rows do, so each state is passed once."""
+        hidden, candidates = [], []
+        for start in range(0, len(observations), 1024):
+            batch, _ = model.policy.obs_to_tensor(stack_observations(observations[start:start + 1024]))
+            with torch.no_grad():
+                features = model.actor.extract_features(batch, model.actor.features_extractor)
+                hidden.append(head.net[:-1](features).numpy())
+                candidates.append(torch.tanh(head.candidates(features)[0]).numpy())
+        return np.concatenate(hidden), np.concatenate(candidates)
 
-    pools: dict[str, list] = {"fit": [], "held": []}
+    pools: dict[str, list[tuple]] = {"fit": [], "held": []}  # per round: hidden, candidates, labels
     for index in range(args.rounds):
         seeds = list(range(args.first + index * args.scenes, args.first + (index + 1) * args.scenes))
         experts: dict[int, object] = {}
-        outcomes: list[str] = []
+        labelled: dict[str, tuple[list, list]] = {"fit": ([], []), "held": ([], [])}  # observations, labels
 
         def act(batch, n: int) -> np.ndarray:
             return np.asarray(model.policy.predict(batch, deterministic=True)[0]).reshape(n, -1)
@@ -124,19 +129,19 @@ def main(argv: list[str] | None = None) -> int:
         def label(episode, obs, action, next_obs, reward, terminated, truncated, info) -> None:
             expert = experts.setdefault(episode, make_demonstrator("planner", options))  # one a scene
             target, _ = expert.predict(obs, deterministic=True)
-            if np.all(np.isfinite(target)):
-                batch, _ = model.policy.obs_to_tensor(obs)
-                hidden, candidates, _ = hidden_and_candidates(batch)
-                pool = "held" if episode % 5 == 4 else "fit"
-                pools[pool].append((hidden[0], candidates[0], np.asarray(target, dtype=np.float32)))
-            if terminated or truncated:
-                outcomes.append(str(info.get("outcome")))
+            if np.all(np.isfinite(target)):  # the expert abstains (NaN) where it has no plan
+                observations, labels = labelled["held" if episode % 5 == 4 else "fit"]
+                observations.append(obs)
+                labels.append(np.asarray(target, dtype=np.float32))
 
         model.policy.set_training_mode(False)
-        step_in_lockstep(envs, seeds, act, label)
-        hidden, candidates, labels = (np.stack(column) for column in zip(*pools["fit"]))
+        last_infos, _ = step_in_lockstep(envs, seeds, act, label)
+        successes = sum(info.get("outcome") == "success" for info in last_infos)
+        for name, (observations, labels) in labelled.items():
+            pools[name].append((*hidden_and_candidates(observations), np.stack(labels)))
+        hidden, candidates, labels = (np.concatenate(column) for column in zip(*pools["fit"]))
         targets, weights = choice_targets(candidates, labels)
-        held_h, held_c, held_l = (np.stack(column) for column in zip(*pools["held"]))
+        held_h, held_c, held_l = (np.concatenate(column) for column in zip(*pools["held"]))
         held_targets, held_weights = choice_targets(held_c, held_l)
 
         def accuracy(weight, bias) -> tuple[float, float]:
@@ -149,13 +154,13 @@ def main(argv: list[str] | None = None) -> int:
         before = accuracy(weight, bias)
         fits = [fit_scores(hidden, targets, weights, weight, bias, pull=pull) for pull in args.pulls]
         scored = [(accuracy(*fit)[1], pull, fit) for pull, fit in zip(args.pulls, fits)]
-        best, pull, fit = max(scored, key=lambda entry: entry[0])
+        best, _, fit = max(scored, key=lambda entry: entry[0])
         if best > before[1]:  # keep the rows as they were unless a fit chooses better on held-out states
             weight, bias = fit
         after = accuracy(weight, bias)
         with torch.no_grad():
             last.weight[rows], last.bias[rows] = weight, bias
-        print(f"round {index + 1}: rollouts SafeSucc {outcomes.count('success')}/{len(seeds)}; "
+        print(f"round {index + 1}: rollouts SafeSucc {successes}/{len(seeds)}; "
               f"{len(targets)} states fitted, {len(held_targets)} held out; held-out choice nearest the label "
               f"{before[0]:.1%} -> {after[0]:.1%} (weighted by how much it matters {before[1]:.1%} -> {after[1]:.1%}; "
               f"pulls {', '.join(f'{p:g}: {a:.1%}' for a, p, _ in scored)})",
