@@ -115,6 +115,19 @@ Presets (``TrainConfig`` defaults are the paper's recipe, so each preset states 
   (41 object failures against 32; its check 72 % against 80 %; its RL phase was not run). Refitting
   only the scores of this recipe's actors to the label was worse still (the modes' notes in
   :mod:`vltsafe_bench.policies.modes`).
+  Nor did rollouts without noise (``dagger_noise=0``, recipe ``cpu-eb18bd``, not adopted;
+  records in ``results/experiments/``). Its seed-0 runs (both domains side by side, 2026-12-23,
+  on a VM as slow as for ``cpu-912033``: cloning 43 min, rounds 5-6.7 min) cloned as this recipe
+  does (the same seed, data and steps). Without noise the cloned actor stalled more in the first
+  round: 43.5 % of the RandomConst-N6 rollouts succeeded, with 34 527 labelled states (this
+  recipe, with noise 0.05: 60.5 % and 22 681), 49 % in AllFragileConst-N6 (56.5 %). The later
+  rounds rolled out about as well (61.5-78.5 % and 62-78 %, the last 78 % and 77 %), but
+  after the 12 rounds its actors solved 149 (AllFragileConst-N6) and 150 (RandomConst-N6) of the
+  200 training-range scenes against this recipe's 152 and 154 (the last round's checkpoint, the
+  actor of ``best.zip`` after pre-training, beside this recipe's ``best.zip`` in one call of
+  ``scripts/check_scenes.py`` a domain; their checks after pre-training 73 % and 82 %, against
+  72 % and 80 %; the RL phase was not run). Of the rounds' noise levels tried, 0.05 is the best:
+  0 gave 149 and 150, 0.1 gave 140 and 140.
 
   Measured run times are in the README's Status section.
 - ``smoke``: a few hundred steps, for tests and for checking an installation.
