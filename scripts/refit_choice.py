@@ -104,6 +104,7 @@ def main(argv: list[str] | None = None) -> int:
     rows = score_rows(head.modes, head.action_dim)
     last = head.net[-1]
     envs = [gym.make(args.env) for _ in range(ROLLOUT_ENVS)]
+    expert = make_demonstrator("planner", options)  # stateless: one serves every env
 
     def hidden_and_candidates(observations: list) -> tuple[np.ndarray, np.ndarray]:
         """The head's last hidden features and its candidate actions for a list of observations, in
@@ -120,14 +121,12 @@ def main(argv: list[str] | None = None) -> int:
     pools: dict[str, list[tuple]] = {"fit": [], "held": []}  # per round: hidden, candidates, labels
     for index in range(args.rounds):
         seeds = list(range(args.first + index * args.scenes, args.first + (index + 1) * args.scenes))
-        experts: dict[int, object] = {}
         labelled: dict[str, tuple[list, list]] = {"fit": ([], []), "held": ([], [])}  # observations, labels
 
         def act(batch, n: int) -> np.ndarray:
             return np.asarray(model.policy.predict(batch, deterministic=True)[0]).reshape(n, -1)
 
         def label(episode, obs, action, next_obs, reward, terminated, truncated, info) -> None:
-            expert = experts.setdefault(episode, make_demonstrator("planner", options))  # one a scene
             target, _ = expert.predict(obs, deterministic=True)
             if np.all(np.isfinite(target)):  # the expert abstains (NaN) where it has no plan
                 observations, labels = labelled["held" if episode % 5 == 4 else "fit"]
