@@ -97,7 +97,8 @@ def main(argv: list[str] | None = None) -> int:
         model.set_random_seed(0)
         model.set_logger(configure(None, []))
         model.set_demonstrations(demonstration_buffer(run_demonstrations(config, args.run), env, model.device,
-                                                      run_openings(config, args.run), drop_unplanned=True))
+                                                      run_openings(config, args.run), drop_unplanned=True,
+                                                      horizon=config.transformer.actor_horizon))
         model.load_replay_buffer(buffer_file)
         for group in model.actor.optimizer.param_groups:
             group["lr"] = config.pretrain_learning_rate

@@ -31,11 +31,6 @@ def choice_targets(candidates: np.ndarray, labels: np.ndarray) -> tuple[np.ndarr
     return distance.argmin(axis=1), distance.max(axis=1) - distance.min(axis=1)
 
 
-def score_rows(modes: int, action_dim: int) -> list[int]:
-    """Rows of the mode head's last layer that give the scores (its output is K blocks of A + 1)."""
-    return [k * (action_dim + 1) + action_dim for k in range(modes)]
-
-
 def fit_scores(hidden, targets, weights, weight, bias, steps: int = 300, pull: float = 1e-3):
     """Weighted cross-entropy of ``hidden @ weight.T + bias`` against ``targets``, by L-BFGS from the
     given rows, plus ``pull`` times their squared distance from where they started."""
@@ -101,7 +96,7 @@ def main(argv: list[str] | None = None) -> int:
     if not isinstance(head, ModeHead):
         parser.error(f"{args.checkpoint} has a single-action actor head: nothing to choose among")
     options = mode_choices.labeller_options(json.loads(config_path.read_text()))
-    rows = score_rows(head.modes, head.action_dim)
+    rows = head.score_rows()
     last = head.net[-1]
     envs = [gym.make(args.env) for _ in range(ROLLOUT_ENVS)]
     expert = make_demonstrator("planner", options)  # stateless: one serves every env

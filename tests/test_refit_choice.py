@@ -22,19 +22,20 @@ def test_the_target_is_the_nearest_candidate_and_agreeing_candidates_weigh_nothi
     assert weights[1] == 0.0
 
 
-def test_the_score_rows_are_the_last_of_each_candidates_block():
+@pytest.mark.parametrize("horizon, expected", [(1, [3, 7]), (2, [6, 13])])
+def test_the_score_rows_are_the_last_of_each_candidates_block(horizon, expected):
     from vltsafe_bench.policies.modes import ModeHead
 
-    head = ModeHead(features_dim=5, action_dim=3, hidden=[4], modes=2, activation=torch.nn.ReLU)
-    rows = refit_choice.score_rows(head.modes, head.action_dim)
-    assert rows == [3, 7]
+    head = ModeHead(features_dim=5, action_dim=3, hidden=[4], modes=2, activation=torch.nn.ReLU, horizon=horizon)
+    rows = head.score_rows()
+    assert rows == expected
     features = torch.randn(6, 5)
     with torch.no_grad():
         head.net[-1].bias[rows] += 10.0  # moving only those rows moves only the scores
-        pre_tanh, scores = head.candidates(features)
+        chunks, scores = head.chunks(features)
         head.net[-1].bias[rows] -= 10.0
-        pre_tanh_back, scores_back = head.candidates(features)
-    assert torch.equal(pre_tanh, pre_tanh_back)
+        chunks_back, scores_back = head.chunks(features)
+    assert torch.equal(chunks, chunks_back)
     assert torch.allclose(scores - scores_back, torch.full_like(scores, 10.0))
 
 

@@ -102,7 +102,7 @@ def test_single_head_averages_two_demonstrated_choices_and_the_mode_head_commits
     assert abs(float(_fit(modes=4)[0])) > 0.9  # one of the two choices
 
 
-def _model(modes: int):
+def _model(modes: int, horizon: int = 1):
     import gymnasium as gym
     from stable_baselines3.common.logger import configure
 
@@ -111,7 +111,7 @@ def _model(modes: int):
     class Spaces(gym.Env):  # only the spaces: the model learns from a buffer, never steps
         observation_space, action_space = OBS_SPACE, ACT_SPACE
 
-    small = TransformerConfig(n_embd=16, ff_hidden=32, actor_modes=modes)
+    small = TransformerConfig(n_embd=16, ff_hidden=32, actor_modes=modes, actor_horizon=horizon)
     model = ReachAvoidDDPG(VLTSafePolicy, Spaces(), buffer_size=10, learning_rate=3e-3, device="cpu", seed=0,
                            policy_kwargs=dict(transformer=small))
     model.set_logger(configure(None, []))

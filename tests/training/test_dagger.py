@@ -84,6 +84,31 @@ def test_rollouts_on_several_envs_store_the_same_episodes_as_on_one():
     np.testing.assert_allclose(one[2], several[2], atol=1e-6)  # the same transitions, interleaved
 
 
+class StateX:
+    """An expert whose label is the state's x: the labels tell the states apart."""
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        return np.asarray(observation["state"], np.float32)[..., :1], state
+
+
+def test_rollouts_for_a_chunk_actor_store_each_states_later_labels_from_its_own_episode():
+    from vltsafe_bench.algos import ReachAvoidReplayBuffer
+
+    env = PointReachAvoidEnv()
+    buffer = ReachAvoidReplayBuffer(500, env.observation_space, env.action_space, device="cpu", label_horizon=3)
+    _, stored = label_rollouts([PointReachAvoidEnv() for _ in range(3)], Constant(-0.2), StateX(), range(10, 17),
+                               noise=0.0, rng=np.random.default_rng(0), buffer=buffer)
+    states, following = buffer.observations["state"][:stored, 0], buffer.next_observations["state"][:stored, 0]
+    done = buffer.dones[:stored, 0].astype(bool)
+    later = buffer.expert_future[:stored, 0, :, 0]  # (rows, 2)
+    assert np.isnan(later[done]).all()
+    np.testing.assert_array_equal(later[~done, 0], following[~done, 0])  # one step on: the next state's x
+    for row in np.flatnonzero(~done):  # two steps on: the x of the state after the next, in that episode
+        (step,) = np.flatnonzero((states == following[row]).all(axis=1))
+        expected = np.nan if done[step] else following[step, 0]
+        np.testing.assert_array_equal(later[row, 1], expected)
+
+
 def test_a_time_limit_end_is_stored_as_a_timeout_not_a_termination():
     model, _ = _toy_model(demo_share=0.25, demo_episodes=1)
     env = gym.wrappers.TimeLimit(PointReachAvoidEnv(), max_episode_steps=1)

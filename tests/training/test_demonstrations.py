@@ -157,6 +157,27 @@ def test_openings_join_the_successful_episodes_in_the_demonstration_buffer(datas
     assert demonstration_buffer(demos, env).size() == successes
 
 
+def test_a_chunk_actors_demonstrations_carry_the_next_actions_of_their_episode(dataset, tmp_path):
+    from vltsafe_bench.scripted import ScriptedPullController
+    from vltsafe_bench.training.run import demonstration_buffer
+
+    path, episodes = dataset
+    env = gym.make(ENV_ID)
+    cut = [record_episode(env, ScriptedPullController(), 170_000, max_steps=1)]
+    save_demonstrations(_assemble(cut, ENV_ID, "scripted", max_steps=1), tmp_path / "openings")
+    openings = load_demonstrations(tmp_path / "openings", ENV_ID)
+    buffer = demonstration_buffer(load_demonstrations(path, ENV_ID), env, openings=openings, horizon=3)
+    assert buffer.label_horizon == 3
+    row = 0
+    for episode in (e for e in episodes if e["outcome"] == "success"):
+        actions = np.asarray(episode["actions"], np.float32)
+        for k in (1, 2):  # the action k steps on, NaN in the last k rows
+            np.testing.assert_array_equal(buffer.expert_future[row : row + len(actions) - k, 0, k - 1], actions[k:])
+            assert np.isnan(buffer.expert_future[row + len(actions) - k : row + len(actions), 0, k - 1]).all()
+        row += len(actions)
+    assert row == buffer.size() - 1 and np.isnan(buffer.expert_future[row]).all()  # the opening: none
+
+
 def test_openings_where_the_planner_stays_put_are_left_out_when_labels_abstain(dataset, tmp_path):
     from vltsafe_bench.planner import NO_PULL_ACTION
     from vltsafe_bench.scripted import ScriptedPullController

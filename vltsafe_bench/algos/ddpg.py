@@ -123,6 +123,9 @@ class ReachAvoidDDPG(DDPG):
                             ("mode_choice_weight", mode_choice_weight)):
             if not value >= 0:
                 raise ValueError(f"{name} must be >= 0, got {value!r}")
+        # an actor with action chunks needs each transition's later labels: size the buffer for them
+        horizon = getattr((kwargs.get("policy_kwargs") or {}).get("transformer"), "actor_horizon", 1)
+        kwargs["replay_buffer_kwargs"] = {"label_horizon": horizon, **(kwargs.get("replay_buffer_kwargs") or {})}
         super().__init__(policy, env, *args, replay_buffer_class=replay_buffer_class, _init_setup_model=False, **kwargs)
         self.margin_scale = float(margin_scale)
         self.q_loss_scale = float(q_loss_scale)
@@ -156,6 +159,10 @@ class ReachAvoidDDPG(DDPG):
         batch, the behaviour-cloning term and :meth:`pretrain`. ``None`` removes them."""
         if buffer is not None and buffer.size() == 0:
             raise ValueError("the demonstration buffer is empty")
+        if buffer is not None and buffer.label_horizon != self.replay_buffer.label_horizon:
+            raise ValueError(f"the demonstrations carry labels for chunks of {buffer.label_horizon} steps, the "
+                             f"replay buffer for {self.replay_buffer.label_horizon}: build both for the actor's "
+                             f"horizon ({self._actor_horizon()})")
         self.demo_buffer = buffer
 
     def set_expert(self, expert) -> None:
@@ -190,14 +197,23 @@ class ReachAvoidDDPG(DDPG):
         own = self.replay_buffer.sample(batch_size - n_demo, env=self._vec_normalize_env)
         return concatenate_samples(own, demo), n_demo
 
-    def actor_candidates(self, observations) -> tuple[th.Tensor, th.Tensor | None]:
-        """Pre-tanh values of the actor's candidate actions (B, K, A) and their scores (B, K),
-        for a batch; a single-head actor has K = 1 and no scores (``None``)."""
+    def actor_chunks(self, observations) -> tuple[th.Tensor, th.Tensor | None]:
+        """Pre-tanh values of the actor's candidate action chunks (B, K, H, A) and their scores
+        (B, K), for a batch; a single-head actor has K = H = 1 and no scores (``None``)."""
         actor = self.actor
         features = actor.extract_features(observations, actor.features_extractor)
         if isinstance(actor.mu, ModeHead):
-            return actor.mu.candidates(features)
-        return actor.mu[:-1](features)[:, None], None
+            return actor.mu.chunks(features)
+        return actor.mu[:-1](features)[:, None, None], None
+
+    def actor_candidates(self, observations) -> tuple[th.Tensor, th.Tensor | None]:
+        """Pre-tanh values of the actor's candidate actions (B, K, A) (each chunk's first step)
+        and their scores (B, K), for a batch, as :meth:`actor_chunks`."""
+        chunks, scores = self.actor_chunks(observations)
+        return chunks[:, :, 0], scores
+
+    def _actor_horizon(self) -> int:
+        return self.actor.mu.horizon if isinstance(self.actor.mu, ModeHead) else 1
 
     def actor_outputs(self, observations) -> tuple[th.Tensor, th.Tensor]:
         """The actor's actions and their pre-tanh values ``u`` (``a = tanh(u)``) for a batch."""
@@ -237,10 +253,11 @@ class ReachAvoidDDPG(DDPG):
         expert action (demonstration rows, and own rows labelled by ``expert``) + the pre-activation
         penalty. ``q_weight=0`` is pure behaviour cloning of those rows."""
         self.critic.requires_grad_(False)  # the actor step needs d/da only
-        candidates, scores = self.actor_candidates(data.observations)
+        chunks, scores = self.actor_chunks(data.observations)
+        candidates = chunks[:, :, 0]
         pre_tanh = self._chosen(candidates, scores)
         actions = th.tanh(pre_tanh)
-        loss = self.preactivation_penalty * preactivation_penalty(candidates)
+        loss = self.preactivation_penalty * preactivation_penalty(chunks)
         stats: dict[str, float] = {}
         labelled = ~th.isnan(data.expert_actions).any(dim=1)  # demonstration rows, and expert-labelled own rows
         cloning = bool(labelled.any()) and (self.bc_weight > 0 or not q_weight)
@@ -268,8 +285,12 @@ class ReachAvoidDDPG(DDPG):
             if scores is None:
                 bc = behaviour_cloning_loss(actions[labelled], expert, keep)
             else:
+                later = data.expert_future[labelled]  # (n, F, A); F = 0 without chunks
+                steps = min(later.shape[1], chunks.shape[2] - 1)
                 bc = mode_cloning_loss(th.tanh(candidates[labelled]), scores[labelled], expert, keep,
-                                       choice_weight=self.mode_choice_weight)
+                                       choice_weight=self.mode_choice_weight,
+                                       later_steps=th.tanh(chunks[labelled, :, 1 : 1 + steps]),
+                                       later_labels=later[:, :steps])
             loss = loss + weight * bc
             stats.update(bc_loss=bc.item(), q_filter_kept=keep.mean().item())
         self.actor.optimizer.zero_grad()

@@ -12,7 +12,8 @@ with Demonstrations" (Nair et al., 2018) do, on the reach-avoid critic:
   gradient vanishes and it can no longer learn (the saturated actor outputs ±1 on every step).
 - an actor with several candidate actions (``vltsafe_bench.policies.modes``) clones
   winner-take-all: a demonstrated action trains only the candidate nearest to it, and the
-  candidates' scores learn which one that was.
+  candidates' scores learn which one that was; with action chunks the candidate nearest the
+  labels of the next steps as well.
 
 Every function here takes plain tensors and returns tensors; :class:`ReachAvoidDDPG` wires them.
 """
@@ -20,8 +21,9 @@ from __future__ import annotations
 
 import torch
 
-__all__ = ["q_filter", "behaviour_cloning_loss", "mode_cloning_loss", "preactivation_penalty",
-           "saturation_stats", "SATURATION_BOUND", "MODE_CHOICE_WEIGHT", "MODE_SPREAD_WEIGHT"]
+__all__ = ["q_filter", "behaviour_cloning_loss", "mode_cloning_loss", "chunk_error", "preactivation_penalty",
+           "saturation_stats", "SATURATION_BOUND", "MODE_CHOICE_WEIGHT", "MODE_SPREAD_WEIGHT",
+           "MODE_FUTURE_WEIGHT"]
 
 SATURATION_BOUND = 0.99
 """An action entry with ``|a| > SATURATION_BOUND`` counts as at the bound of [-1, 1]."""
@@ -61,9 +63,29 @@ MODE_SPREAD_WEIGHT = 0.01
 action is nearest to from drifting off where no state would ever select it."""
 
 
+MODE_FUTURE_WEIGHT = 0.5
+"""Weight of a candidate's error on the later steps of its chunk (the mean over the labelled ones)
+against its first step's, in :func:`mode_cloning_loss`: the first step is the one acted on."""
+
+
+def chunk_error(chunks: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
+    """``(B, K)``: each candidate's squared error on a row's labelled later steps, averaged over
+    those steps (0 for a row with none).
+
+    :param chunks: the candidates' later steps, (B, K, F, A).
+    :param labels: the labels of those steps, (B, F, A); NaN where a step has none (after the
+        episode's end, or where the labelling expert had no plan).
+    """
+    labelled = (~torch.isnan(labels).any(dim=2)).to(chunks.dtype)  # (B, F)
+    squared = ((chunks - torch.nan_to_num(labels)[:, None]) ** 2).sum(dim=3)  # (B, K, F)
+    return (squared * labelled[:, None]).sum(dim=2) / labelled.sum(dim=1, keepdim=True).clamp(min=1.0)
+
+
 def mode_cloning_loss(candidates: torch.Tensor, scores: torch.Tensor, demo_actions: torch.Tensor,
                       keep: torch.Tensor, choice_weight: float = MODE_CHOICE_WEIGHT,
-                      spread_weight: float = MODE_SPREAD_WEIGHT) -> torch.Tensor:
+                      spread_weight: float = MODE_SPREAD_WEIGHT, later_steps: torch.Tensor | None = None,
+                      later_labels: torch.Tensor | None = None,
+                      future_weight: float = MODE_FUTURE_WEIGHT) -> torch.Tensor:
     """Winner-take-all cloning of a multi-mode actor (``vltsafe_bench.policies.modes``).
 
     Per row: the squared error of the candidate nearest the demonstrated action, plus
@@ -71,14 +93,23 @@ def mode_cloning_loss(candidates: torch.Tensor, scores: torch.Tensor, demo_actio
     ``spread_weight`` times the mean squared error of all candidates; weighted by ``keep`` and
     averaged over all rows as in :func:`behaviour_cloning_loss` (0 for an empty batch).
 
+    With action chunks (``later_steps`` and ``later_labels``) a candidate's error is its first
+    step's plus ``future_weight`` times :func:`chunk_error` of its later steps: the nearest
+    candidate is the one nearest the labelled chunk, so which candidate a state's label picks
+    depends on where the demonstrator goes next, not only on its next action.
+
     :param candidates: candidate actions, (B, K, A).
     :param scores: their scores, (B, K).
     :param demo_actions: the demonstrated actions, (B, A).
     :param keep: (B, 1) weights in [0, 1].
+    :param later_steps: the candidates' later steps, (B, K, F, A).
+    :param later_labels: the labels of those steps, (B, F, A), NaN where there is none.
     """
     if candidates.shape[0] == 0:
         return candidates.sum() * 0.0
     squared = ((candidates - demo_actions[:, None]) ** 2).sum(dim=2)  # (B, K)
+    if later_steps is not None and later_labels is not None and later_labels.shape[1]:
+        squared = squared + future_weight * chunk_error(later_steps, later_labels)
     nearest_error, nearest = squared.min(dim=1)
     choice = torch.nn.functional.cross_entropy(scores, nearest, reduction="none")
     per_row = nearest_error + choice_weight * choice + spread_weight * squared.mean(dim=1)

@@ -210,6 +210,7 @@ which files; everything else (steps, sizes, rates, the demonstration recipe) doe
 
 NEUTRAL_OPTIONS: dict[tuple[str, ...], Any] = {("transformer", "box_relative"): False,
                                                ("transformer", "readout"): "mean",
+                                               ("transformer", "actor_horizon"): 1,
                                                ("dagger_retry_share",): 0.0,
                                                ("mode_choice_weight",): 0.1}
 """Options added after recipes were published (a config field, or a field of a config section),

@@ -45,6 +45,19 @@ reaches, where it wavers between the planner's ways round. A recipe that trains 
 cross-entropy at weight 1 instead of 0.1 from the start (``cpu-912033``, in the VLTSafe presets'
 notes) rolled out worse from its first relabelling round on.
 
+Action chunks (``TransformerConfig(actor_horizon=H)``, no preset uses them yet): each candidate
+also gives its actions for the next ``H - 1`` steps, and the winner-take-all assignment counts
+their error against the labels of those steps (the demonstrator's next actions in its episode,
+the relabelling expert's labels of the next states of the learner's own rollout;
+:func:`vltsafe_bench.algos.demo_losses.mode_cloning_loss`). Why: near an obstacle two of the
+planner's ways round often begin with nearly the same action, so the one-step label picks a
+candidate all but at random and the scores learn no preference there (on the lifted failures of
+the ``cpu-763ffd`` RandomConst-N6 actor the four scores sat at shares of 0.2-0.4 and the chosen
+candidate changed from step to step); over a few steps the ways round differ, and the label
+picks the candidate of the way the demonstrator goes. Only the first step is acted on, so the
+policy stays a function of the observation. Transitions of the RL phase carry no later labels
+(their cloning term is the one-step one).
+
 The head stays deterministic (DDPG's actor is a function): ``forward`` returns the selected
 candidate, so the critic's gradient flows into that candidate only, and the scores learn from the
 cloning term alone (:func:`vltsafe_bench.algos.demo_losses.mode_cloning_loss`).
@@ -66,26 +79,40 @@ def selected(values: torch.Tensor, scores: torch.Tensor) -> torch.Tensor:
 class ModeHead(nn.Module):
     """Drop-in for SB3's actor ``mu`` (features -> action in [-1, 1]) with ``modes`` candidates.
 
-    One MLP ``features -> hidden -> modes * (action_dim + 1)``: per candidate its pre-tanh action
-    and its score.
+    One MLP ``features -> hidden -> modes * (horizon * action_dim + 1)``: per candidate its
+    pre-tanh actions for this step and the ``horizon - 1`` steps after it, then its score. Only the
+    first step is ever acted on; the later ones are cloned so that a candidate stands for one
+    manoeuvre over the next steps, not for one step (see the module's notes on chunks).
     """
 
     def __init__(self, features_dim: int, action_dim: int, hidden: list[int], modes: int,
-                 activation: type[nn.Module]):
+                 activation: type[nn.Module], horizon: int = 1):
         super().__init__()
         if modes < 2:
             raise ValueError(f"a mode head needs modes >= 2, got {modes}")
-        self.modes, self.action_dim = modes, action_dim
-        sizes = [features_dim, *hidden, modes * (action_dim + 1)]
+        if horizon < 1:
+            raise ValueError(f"a mode head needs horizon >= 1, got {horizon}")
+        self.modes, self.action_dim, self.horizon = modes, action_dim, horizon
+        sizes = [features_dim, *hidden, modes * (horizon * action_dim + 1)]
         layers: list[nn.Module] = []
         for n_in, n_out in zip(sizes[:-1], sizes[1:]):
             layers += [nn.Linear(n_in, n_out), activation()]
         self.net = nn.Sequential(*layers[:-1])  # no activation after the last layer
 
+    def score_rows(self) -> list[int]:
+        """Rows of the last layer's weight that give the candidates' scores."""
+        width = self.horizon * self.action_dim + 1
+        return [k * width + width - 1 for k in range(self.modes)]
+
+    def chunks(self, features: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Pre-tanh candidate action chunks (B, K, horizon, A) and their scores (B, K)."""
+        out = self.net(features).view(-1, self.modes, self.horizon * self.action_dim + 1)  # (B, K, H A + 1)
+        return out[..., :-1].view(-1, self.modes, self.horizon, self.action_dim), out[..., -1]
+
     def candidates(self, features: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Pre-tanh candidate actions (B, K, A) and their scores (B, K)."""
-        out = self.net(features).view(-1, self.modes, self.action_dim + 1)  # (B, K, A + 1)
-        return out[..., : self.action_dim], out[..., self.action_dim]
+        """Pre-tanh candidate actions (B, K, A) (each chunk's first step) and their scores (B, K)."""
+        chunks, scores = self.chunks(features)
+        return chunks[:, :, 0], scores
 
     def forward(self, features: torch.Tensor) -> torch.Tensor:
         pre_tanh, scores = self.candidates(features)

@@ -77,6 +77,10 @@ class TransformerConfig:
     actor_modes: int = 1
     """Candidate actions of the actor's head (1: the reference's single tanh head; more: a
     :class:`~vltsafe_bench.policies.modes.ModeHead`, for cloning a demonstrator with discrete choices)."""
+    actor_horizon: int = 1
+    """Steps of each candidate's action chunk (``actor_modes > 1`` only): the candidate's action
+    now and at the ``actor_horizon - 1`` steps after it, cloned on the labels of those steps; only
+    the first is acted on. 1: one step, as before chunks existed; not in the reference."""
     box_relative: bool = False
     """Append to every token its offset from the bottom box and its per-axis gap to the box
     (:func:`box_relative_features`) before the tokenizers; not in the reference."""
@@ -109,6 +113,11 @@ class TransformerConfig:
             raise ValueError(f"k_nearest must be >= 0, got {self.k_nearest}")
         if self.actor_modes < 1:
             raise ValueError(f"actor_modes must be >= 1, got {self.actor_modes}")
+        if self.actor_horizon < 1:
+            raise ValueError(f"actor_horizon must be >= 1, got {self.actor_horizon}")
+        if self.actor_horizon > 1 and self.actor_modes < 2:
+            raise ValueError(f"actor_horizon {self.actor_horizon} needs a mode head (actor_modes >= 2), "
+                             f"got actor_modes={self.actor_modes}")
         if self.readout not in READOUTS:
             raise ValueError(f"readout must be one of {READOUTS}, got {self.readout!r}")
 
@@ -395,7 +404,8 @@ class ObjectTransformerPolicy(TD3Policy):
         actor = super().make_actor(features_extractor)
         if self.transformer.actor_modes > 1:  # replaces SB3's tanh head before the optimiser is built
             actor.mu = ModeHead(actor.features_dim, int(self.action_space.shape[0]), list(actor.net_arch),
-                                self.transformer.actor_modes, actor.activation_fn).to(self.device)
+                                self.transformer.actor_modes, actor.activation_fn,
+                                horizon=self.transformer.actor_horizon).to(self.device)
         return actor
 
     def make_critic(self, features_extractor=None) -> ObjectTransformerCritic:

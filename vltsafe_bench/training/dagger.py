@@ -9,12 +9,16 @@ on batches drawn partly from the demonstrations and partly from those rollouts. 
 transitions stay in the buffer, so the critic's pre-training and the first RL updates see the
 learner's own successes and failures as well as the demonstrator's.
 
+For an actor whose candidates are action chunks (the buffer's ``label_horizon`` > 1), each
+stored transition also gets the labels of the next states of its episode, as they come.
+
 With ``dagger_retry_share`` a round also re-rolls the scenes that the previous round's fresh
 rollouts failed (each once, with the actor one round further on): more of the data comes from the
 scenes the actor has not yet learned.
 """
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass
 from typing import Any, Sequence
 
@@ -103,9 +107,12 @@ def label_rollouts(envs, policy, expert, seeds, noise: float, rng: np.random.Gen
 
     ``envs`` is one env or a list of them, stepped in lockstep (:func:`step_in_lockstep`: the policy
     acts on all running ones in one batch). Returns the episodes' ``info["outcome"]`` (in the order
-    of ``seeds``) and the number of transitions stored."""
+    of ``seeds``) and the number of transitions stored. A buffer with ``label_horizon`` > 1 also
+    gets each state's label as the later label of the episode's previous transitions."""
     envs = list(envs) if isinstance(envs, (list, tuple)) else [envs]
     low, high = envs[0].action_space.low, envs[0].action_space.high
+    horizon = getattr(buffer, "label_horizon", 1)
+    recent_rows: dict[int, deque[int]] = {}  # episode -> its last rows in the buffer, most recent last
 
     def act(batch, n: int) -> np.ndarray:
         actions = np.asarray(policy.predict(batch, deterministic=True)[0]).reshape(n, -1)
@@ -114,6 +121,12 @@ def label_rollouts(envs, policy, expert, seeds, noise: float, rng: np.random.Gen
     def store(episode, obs, action, next_obs, reward, terminated, truncated, info) -> None:
         label, _ = expert.predict(obs, deterministic=True)
         store_transition(buffer, obs, next_obs, action, float(reward), terminated, truncated, info, label)
+        if horizon > 1:
+            rows = recent_rows.setdefault(episode, deque(maxlen=horizon - 1))
+            buffer.label_earlier_rows(rows, label)  # this state's label is a later one of theirs
+            rows.append(buffer.last_row)
+            if terminated or truncated:
+                del recent_rows[episode]
 
     last_infos, lengths = step_in_lockstep(envs, seeds, act, store)
     return [str(info.get("outcome")) for info in last_infos], sum(lengths)

@@ -177,7 +177,8 @@ def train(config: TrainConfig, out_dir: str | os.PathLike, resume: bool = False,
         demos = run_demonstrations(config, out, dataset_cache)
         openings = run_openings(config, out, dataset_cache)
         model.set_demonstrations(demonstration_buffer(demos, env, model.device, openings,
-                                                      drop_unplanned=config.labels_abstain))
+                                                      drop_unplanned=config.labels_abstain,
+                                                      horizon=config.transformer.actor_horizon))
         demo_record = {"path": str(demos_path(config, out)), "episodes": len(demos.lengths),
                        "success_rate": success_rate(demos), "sha256": demos.meta["episodes_sha256"],
                        COPIED_FROM: demos.meta.get(COPIED_FROM),
@@ -324,18 +325,27 @@ def run_openings(config: TrainConfig, out: Path, cache: str | os.PathLike | None
     return openings
 
 
-def demonstration_buffer(demos, env: gym.Env, device="cpu", openings=None, drop_unplanned: bool = False):
+def demonstration_buffer(demos, env: gym.Env, device="cpu", openings=None, drop_unplanned: bool = False,
+                         horizon: int = 1):
     """A replay buffer of the successful demonstration episodes' transitions, and of the
     openings' first steps that did not end their episode; ``drop_unplanned`` leaves out the
-    openings where the planner found no pull-out and stayed put."""
-    from vltsafe_bench.algos.buffer import ReachAvoidReplayBuffer
+    openings where the planner found no pull-out and stayed put. With ``horizon`` > 1 (an actor
+    with action chunks) each row also carries the demonstrator's actions of the next
+    ``horizon - 1`` steps of its episode (none for an opening: its episode was cut after it)."""
+    from vltsafe_bench.algos.buffer import ReachAvoidReplayBuffer, later_labels
     from vltsafe_bench.demonstrations import CUT
 
     rows = demos.transitions(("success",))
+    if horizon > 1:
+        lengths = [length for length, outcome in zip(demos.lengths, demos.outcomes) if outcome == "success"]
+        rows["later_actions"] = later_labels(rows["actions"], lengths, horizon - 1)
     if openings is not None:
         opening_rows = openings.transitions((CUT,))
         if drop_unplanned:
             opening_rows = select_rows(opening_rows, ~stayed_put(opening_rows["actions"]))
+        if horizon > 1:
+            opening_rows["later_actions"] = later_labels(opening_rows["actions"], [1] * len(opening_rows["actions"]),
+                                                         horizon - 1)
         rows = join_rows(rows, opening_rows)
     return ReachAvoidReplayBuffer.from_transitions(env.observation_space, env.action_space, device=device, **rows)
 
