@@ -1,6 +1,7 @@
 """Episode records round-trip through CSV; writes are atomic."""
 import dataclasses
 import os
+import platform
 
 import pytest
 
@@ -56,6 +57,12 @@ def test_written_files_get_ordinary_permissions(tmp_path):
     mask = os.umask(0)
     os.umask(mask)
     assert path.stat().st_mode & 0o777 == 0o666 & ~mask
+
+
+def test_cpu_model_reads_the_model_name_of_cpuinfo():
+    cpuinfo = "processor\t: 0\nvendor_id\t: AuthenticAMD\nmodel name\t: AMD EPYC 7B13\nflags\t: fpu\n"
+    assert rec.cpu_model(cpuinfo) == "AMD EPYC 7B13"
+    assert rec.cpu_model("processor\t: 0\n") == (platform.processor() or "unknown")  # no model name there
 
 
 def test_software_versions_names_the_libraries():

@@ -140,6 +140,9 @@ def test_stop_at_ends_a_run_early_records_it_and_resumes_to_the_planned_total(tm
     path = train(TOY, run, progress_bar=False, stop_at=200, method="mlp", preset_name="toy")
     record = json.loads((run / "train.json").read_text())
     assert (record["num_timesteps"], record["planned_steps"], record["stopped_at"]) == (200, 400, 200)
+    from vltsafe_bench.eval.records import cpu_model
+
+    assert record["cpu"] == cpu_model()  # runs are comparable number for number on one CPU model only
     from vltsafe_bench.eval.policies import recipe_fingerprint
 
     label = f"toy-{recipe_fingerprint(record['config'])}@200-of-400"

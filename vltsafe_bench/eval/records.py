@@ -53,6 +53,7 @@ __all__ = [
     "EPISODE_FIELDS",
     "EpisodeRecord",
     "software_versions",
+    "cpu_model",
     "write_atomic",
     "write_file_atomic",
     "write_bytes_atomic",
@@ -189,6 +190,27 @@ def software_versions() -> dict[str, str]:
         "stable_baselines3": version_of("stable-baselines3"),
         "python": platform.python_version(),
     }
+
+
+def cpu_model(cpuinfo: str | None = None) -> str:
+    """The CPU's model name, from ``cpuinfo`` (the text of ``/proc/cpuinfo``; read when not
+    given) or else ``platform.processor()``; ``"unknown"`` if neither names one.
+
+    Why a training record keeps it: the maths libraries take other code paths on other CPU
+    models, so one recipe and seed can round differently there and, over thousands of gradient
+    steps, end in another network. Two runs are comparable number for number only on one model.
+    """
+    if cpuinfo is None:
+        try:
+            with open("/proc/cpuinfo") as file:
+                cpuinfo = file.read()
+        except OSError:
+            cpuinfo = ""
+    for line in cpuinfo.splitlines():
+        key, _, value = line.partition(":")
+        if key.strip() == "model name" and value.strip():
+            return value.strip()
+    return platform.processor() or "unknown"
 
 
 def episodes_csv_text(records: Iterable[EpisodeRecord]) -> str:

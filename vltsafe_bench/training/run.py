@@ -13,7 +13,7 @@ A run writes into its output folder:
 - ``demonstrations/``: the collected demonstrations, for configs that learn from them;
 - ``relabelling.json``: the relabelling rounds' results, for configs that have them;
 - ``best.zip`` (highest SafeSucc so far), ``model.zip`` (final) and ``train.json`` (resolved
-  config, versions, timings) at the end. Every file is written atomically
+  config, versions, CPU model, timings) at the end. Every file is written atomically
   (:mod:`vltsafe_bench.files`), the checkpoint folder as one unit.
 """
 from __future__ import annotations
@@ -30,7 +30,7 @@ import numpy as np
 
 from vltsafe_bench.demonstrations import check_metadata, read_metadata, success_rate
 from vltsafe_bench.eval.periodic import PeriodicChecker
-from vltsafe_bench.eval.records import software_versions
+from vltsafe_bench.eval.records import cpu_model, software_versions
 from vltsafe_bench.files import write_json_atomic
 from vltsafe_bench.training.callbacks import (
     CheckpointCallback,
@@ -223,7 +223,7 @@ def train(config: TrainConfig, out_dir: str | os.PathLike, resume: bool = False,
         "torch_threads": n_threads, "seconds_this_session": seconds, "wall_seconds": clock.seconds(),
         "steps_per_second_this_session": (model.num_timesteps - steps_before) / max(seconds, 1e-9),
         "demonstrations": demo_record,
-        "versions": software_versions(), "checkpoint": str(final),
+        "versions": software_versions(), "cpu": cpu_model(), "checkpoint": str(final),
     }
     write_json_atomic(out / TRAIN_FILE, record)
     env.close()
