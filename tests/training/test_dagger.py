@@ -294,3 +294,39 @@ def test_states_an_abstaining_expert_leaves_unlabelled_are_not_cloned():
     assert np.isnan(model.replay_buffer.expert_actions[:result.states]).all()
     # only the demonstrations were cloned: the actor follows them, and the loss is a number
     assert np.isfinite(result.cloning_loss) and (model.actor(obs).detach() + 0.6).abs().max() < 0.1
+
+
+def test_a_run_with_action_chunks_keeps_the_later_labels_through_an_interruption(dataset, tmp_path, monkeypatch):  # noqa: F811
+    import pickle
+
+    from vltsafe_bench.policies import TransformerConfig
+
+    path, _ = dataset  # scripted episodes of RandomConst-N2
+    chunks = TransformerConfig(n_embd=16, ff_hidden=32, actor_modes=2, actor_horizon=3)
+    config = dataclasses.replace(
+        TOY, policy="VLTSafePolicy", transformer=chunks,
+        env_id=ENV_ID, demonstrations=str(path), demo_method="scripted", demo_share=0.25, bc_pretrain_steps=5,
+        critic_pretrain_steps=3, pretrain_batch_size=16, dagger_rounds=2, dagger_episodes=1, dagger_cloning_steps=4,
+        total_steps=100, eval_every=0, checkpoint_every=0)
+    out = tmp_path / "run"
+    real_round = dagger_module.dagger_round
+
+    def interrupted_round(model, env, expert, index, *args, **kwargs):
+        if index == 1:
+            raise KeyboardInterrupt
+        return real_round(model, env, expert, index, *args, **kwargs)
+
+    monkeypatch.setattr(dagger_module, "dagger_round", interrupted_round)
+    with pytest.raises(KeyboardInterrupt):
+        train(config, out, progress_bar=False)
+    buffer = pickle.loads((out / "checkpoint" / "replay_buffer.pkl").read_bytes())
+    stored = buffer.size()
+    assert buffer.label_horizon == 3 and stored > 2
+    # every rollout row but the last two of its episode has both later labels, the episode's next ones
+    later = buffer.expert_future[:stored, 0]
+    np.testing.assert_array_equal(later[: stored - 2, 0], buffer.expert_actions[1 : stored - 1, 0])
+    np.testing.assert_array_equal(later[: stored - 2, 1], buffer.expert_actions[2:stored, 0])
+    assert np.isnan(later[stored - 1]).all()
+    monkeypatch.setattr(dagger_module, "dagger_round", real_round)
+    train(config, out, resume=True, progress_bar=False)
+    assert json.loads((out / "train.json").read_text())["num_timesteps"] == 100
