@@ -24,8 +24,9 @@ Presets (``TrainConfig`` defaults are the paper's recipe, so each preset states 
      reset states (the openings, ``<out>/openings/``), where the pull-out direction is decided;
   2. behaviour cloning of the successful episodes and the openings (20 k steps at batch 256, lr 3e-4), then 12
      relabelling rounds (the actor rolls 200 training-range scenes, the planner labels every
-     state where it has a plan, 1 500 cloning steps on half demonstrations, half labelled
-     rollouts), then the critic pre-trained with the reach-avoid backup under that actor
+     state where it has a plan, 1 500 cloning steps on a quarter demonstrations, three quarters
+     labelled rollouts: ``dagger_demo_share=0.25``, the other methods' ``cpu`` presets keep
+     half and half), then the critic pre-trained with the reach-avoid backup under that actor
      (3 k steps); the replay buffer (250 k) keeps the labelled rollouts for the RL phase;
   3. DDPG with a quarter of every batch from the demonstrations, every visited state labelled
      with the demonstrator's action and the cloning error of all labelled rows in the actor's
@@ -34,6 +35,9 @@ Presets (``TrainConfig`` defaults are the paper's recipe, so each preset states 
      explores, with the usual 0.1 noise), and the paper's learning rate 1e-4 decaying to 1e-5;
   4. a check of 100 training-range episodes right after pre-training and every 15 k steps;
      ``best.zip`` is the best check.
+
+  In the notes below "this recipe" is ``cpu-763ffd``, the preset's recipe until 2026-12-24 (the
+  last note gives the one since).
 
   The RL phase is 15 k env steps (it was 60 k, then 30 k): in the six seed-0 runs of the three
   recipes before its checks never rose more than a few points above the one after pre-training
@@ -118,9 +122,12 @@ Presets (``TrainConfig`` defaults are the paper's recipe, so each preset states 
   Nor did rollouts without noise (``dagger_noise=0``, recipe ``cpu-eb18bd``, not adopted;
   records in ``results/experiments/``). Its seed-0 runs (both domains side by side, 2026-12-23,
   on a VM as slow as for ``cpu-912033``: cloning 43 min, rounds 5-6.7 min) cloned as this recipe
-  does (the same seed, data and steps). Without noise the cloned actor stalled more in the first
-  round: 43.5 % of the RandomConst-N6 rollouts succeeded, with 34 527 labelled states (this
-  recipe, with noise 0.05: 60.5 % and 22 681), 49 % in AllFragileConst-N6 (56.5 %). The later
+  does (the same seed, data and steps). Its first round's rollouts did worse: 43.5 % of the
+  RandomConst-N6 rollouts succeeded, with 34 527 labelled states (``cpu-763ffd``, with noise
+  0.05: 60.5 % and 22 681), 49 % in AllFragileConst-N6 (56.5 %); but that was the machine, not the
+  noise: on the same kind of machine (an AMD EPYC) the cloning's losses repeat to four digits and
+  the same cloned actor with noise 0.05 rolled 45.5 % and 48 % (the ``cpu-ad6cd9`` runs below),
+  while ``cpu-763ffd`` had cloned another actor on the machine of its runs. The later
   rounds rolled out about as well (61.5-78.5 % and 62-78 %, the last 78 % and 77 %), but
   after the 12 rounds its actors solved 149 (AllFragileConst-N6) and 150 (RandomConst-N6) of the
   200 training-range scenes against this recipe's 152 and 154 (the last round's checkpoint, the
@@ -128,6 +135,19 @@ Presets (``TrainConfig`` defaults are the paper's recipe, so each preset states 
   ``scripts/check_scenes.py`` a domain; their checks after pre-training 73 % and 82 %, against
   72 % and 80 %; the RL phase was not run). Of the rounds' noise levels tried, 0.05 is the best:
   0 gave 149 and 150, 0.1 gave 140 and 140.
+
+  A quarter demonstrations in the rounds' cloning, three quarters the relabelled rollouts
+  (``dagger_demo_share=0.25``, from 0.5; recipe ``cpu-ad6cd9``, adopted 2026-12-24, the recipe of
+  this preset since) made better actors: after the 12 rounds its seed-0 actors solved 158
+  (AllFragileConst-N6) and 160 (RandomConst-N6) of the 200 training-range scenes from seed
+  780 000 against ``cpu-763ffd``'s 152 and 154 (``scripts/check_scenes.py``, each beside the
+  ``cpu-763ffd`` ``best.zip`` in one call; the most of any recipe tried). Why it can help: the
+  actor fails in the states it reaches itself, and the rounds' rollouts (about 27 000 labelled
+  states a round, 250 000 kept) are where those are; half of every cloning batch from the
+  demonstrations kept pulling the actor toward the demonstrator's own states. Both runs side by
+  side on an AMD EPYC VM: datasets 23-24 min, cloning 38 min, rounds 3.6-5.3 min. The first
+  round rolled the same cloned actor as ``cpu-eb18bd`` (45.5 % and 48 %), the last 75 % and
+  76.5 %.
 
   Measured run times are in the README's Status section.
 - ``smoke``: a few hundred steps, for tests and for checking an installation.
@@ -146,7 +166,7 @@ PRESETS: dict[str, TrainConfig] = {
     "cpu": TrainConfig(
         policy=POLICY,
         transformer=TransformerConfig(actor_modes=4, box_relative=True),
-        **DEMO_SEEDED,
+        **(DEMO_SEEDED | {"dagger_demo_share": 0.25}),
         **CPU_SCHEDULE,
         total_steps=15_000,
         batch_size=64,
