@@ -42,7 +42,7 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
-SHIPPED_POLICY = ("vltsafe", "results/checkpoints/vltsafe-RandomConst-N6-s0-cpu-763ffd/best.zip")
+SHIPPED_POLICY = ("vltsafe", "results/checkpoints/vltsafe-RandomConst-N6-s0-cpu-ad6cd9/best.zip")
 """The learned policy the demo compares: method and checkpoint, relative to the repository root."""
 
 
