@@ -45,7 +45,7 @@ reaches, where it wavers between the planner's ways round. A recipe that trains 
 cross-entropy at weight 1 instead of 0.1 from the start (``cpu-912033``, in the VLTSafe presets'
 notes) rolled out worse from its first relabelling round on.
 
-Action chunks (``TransformerConfig(actor_horizon=H)``, no preset uses them yet): each candidate
+Action chunks (``TransformerConfig(actor_horizon=H)``): each candidate
 also gives its actions for the next ``H - 1`` steps, and the winner-take-all assignment counts
 their error against the labels of those steps (the demonstrator's next actions in its episode,
 the relabelling expert's labels of the next states of the learner's own rollout;
@@ -56,7 +56,9 @@ the ``cpu-763ffd`` RandomConst-N6 actor the four scores sat at shares of 0.2-0.4
 candidate changed from step to step); over a few steps the ways round differ, and the label
 picks the candidate of the way the demonstrator goes. Only the first step is acted on, so the
 policy stays a function of the observation. Transitions of the RL phase carry no later labels
-(their cloning term is the one-step one).
+(their cloning term is the one-step one). No preset uses them: with ``H = 8`` on top of the
+VLTSafe ``cpu`` recipe the actors after the relabelling rounds solved fewer training-range scenes
+(``cpu-30367f``, in the VLTSafe presets' notes).
 
 The head stays deterministic (DDPG's actor is a function): ``forward`` returns the selected
 candidate, so the critic's gradient flows into that candidate only, and the scores learn from the

@@ -148,6 +148,14 @@ Presets (``TrainConfig`` defaults are the paper's recipe, so each preset states 
   side on an AMD EPYC VM: datasets 23-24 min, cloning 38 min, rounds 3.6-5.3 min. The first
   round rolled the same cloned actor as ``cpu-eb18bd`` (45.5 % and 48 %), the last 75 % and
   76.5 %.
+  Action chunks on top of it did not help (``TransformerConfig(actor_horizon=8)``: each candidate
+  also predicts the next 7 actions, cloned on their labels; recipe ``cpu-30367f``, not adopted;
+  records in ``results/experiments/``). Its seed-0 runs (both domains side by side on the same
+  kind of VM, 2026-12-24; datasets 27 min, cloning 40.5-42 min, rounds about 4.3 min) rolled out
+  as well in the rounds (48.5 % and 52.5 % in the first, the last 75.5 % and 72 %), but after the
+  12 rounds its actors solved 147 (AllFragileConst-N6) and 150 (RandomConst-N6) of the 200
+  training-range scenes against this recipe's 158 and 160 in the same calls (more object
+  failures: 27 and 30 against 21 and 22). The runs were stopped there.
 
   Measured run times are in the README's Status section.
 - ``smoke``: a few hundred steps, for tests and for checking an installation.
