@@ -154,7 +154,7 @@ Presets (``TrainConfig`` defaults are the paper's recipe, so each preset states 
   kind of VM, 2026-12-24; datasets 27 min, cloning 40.5-42 min, rounds about 4.3 min) rolled out
   as well in the rounds (48.5 % and 52.5 % in the first, the last 75.5 % and 72 %), but after the
   12 rounds its actors solved 147 (AllFragileConst-N6) and 150 (RandomConst-N6) of the 200
-  training-range scenes against this recipe's 158 and 160 in the same calls (more object
+  training-range scenes against ``cpu-ad6cd9``'s 158 and 160 in the same calls (more object
   failures: 27 and 30 against 21 and 22). The runs were stopped there.
 
   Measured run times are in the README's Status section.
