@@ -330,3 +330,63 @@ def test_a_run_with_action_chunks_keeps_the_later_labels_through_an_interruption
     monkeypatch.setattr(dagger_module, "dagger_round", real_round)
     train(config, out, resume=True, progress_bar=False)
     assert json.loads((out / "train.json").read_text())["num_timesteps"] == 100
+
+
+def test_the_mean_of_state_dicts_averages_each_parameter_and_keeps_counters():
+    from vltsafe_bench.training.dagger import mean_parameters
+
+    first = {"w": torch.tensor([1.0, 2.0]), "steps": torch.tensor(3)}
+    second = {"w": torch.tensor([3.0, 6.0]), "steps": torch.tensor(9)}
+    mean = mean_parameters([first, second])
+    torch.testing.assert_close(mean["w"], torch.tensor([2.0, 4.0]))
+    assert mean["steps"].item() == 3
+    with pytest.raises(ValueError, match="different entries: \\['b'\\]"):
+        mean_parameters([first, {**second, "b": torch.zeros(1)}])
+    with pytest.raises(ValueError, match="at least one"):
+        mean_parameters([])
+
+
+def test_the_number_of_averaged_rounds_is_checked():
+    with pytest.raises(ValueError, match="dagger_average_rounds must lie in 0..dagger_rounds \\(2\\), got 3"):
+        dataclasses.replace(TOY, demo_episodes=3, dagger_rounds=2, dagger_average_rounds=3)
+
+
+def test_the_actor_leaving_the_rounds_is_the_mean_of_the_last_rounds_actors_also_after_a_resume(
+        dataset, tmp_path, monkeypatch):  # noqa: F811
+    from stable_baselines3.common.save_util import load_from_zip_file
+
+    from vltsafe_bench.algos import ReachAvoidDDPG
+    from vltsafe_bench.training.callbacks import round_model_path
+
+    path, _ = dataset
+    config = dataclasses.replace(
+        TOY, env_id=ENV_ID, demonstrations=str(path), demo_method="scripted", demo_share=0.25,
+        bc_pretrain_steps=5, critic_pretrain_steps=3, pretrain_batch_size=16, dagger_rounds=3, dagger_episodes=1,
+        dagger_cloning_steps=20, dagger_average_rounds=2, total_steps=100, eval_every=0, checkpoint_every=0,
+        learning_rate=3e-3, min_learning_rate=None)
+    out = tmp_path / "run"
+    seen = []
+    real_pretrain = ReachAvoidDDPG.pretrain_critic
+
+    def interrupted_pretrain(self, *args, **kwargs):
+        seen.append({k: v.clone() for k, v in self.actor.state_dict().items()})
+        if len(seen) == 1:
+            raise KeyboardInterrupt  # after the rounds, before the critic's pre-training is recorded
+        return real_pretrain(self, *args, **kwargs)
+
+    monkeypatch.setattr(ReachAvoidDDPG, "pretrain_critic", interrupted_pretrain)
+    with pytest.raises(KeyboardInterrupt):
+        train(config, out, progress_bar=False)
+    train(config, out, resume=True, progress_bar=False)
+
+    def actor_of(number):
+        _, params, _ = load_from_zip_file(round_model_path(out, number), device="cpu")
+        return {k[len("actor."):]: v for k, v in params["policy"].items() if k.startswith("actor.")}
+
+    rounds = [actor_of(number) for number in (1, 2, 3)]
+    assert len(seen) == 2
+    for key in seen[0]:
+        if seen[0][key].is_floating_point():
+            torch.testing.assert_close(seen[0][key], (rounds[1][key] + rounds[2][key]) / 2)
+            torch.testing.assert_close(seen[1][key], seen[0][key])  # the resume averages the same files
+    assert any(not torch.equal(rounds[1][k], rounds[2][k]) for k in rounds[1])  # the rounds moved the actor

@@ -254,6 +254,16 @@ def test_a_new_top_level_option_at_its_neutral_value_keeps_the_fingerprint_and_t
     assert option in now and "box_relative" in now["transformer"]  # read, never edited
 
 
+def test_averaging_no_rounds_keeps_the_fingerprint_of_recipes_written_before_the_option():
+    from vltsafe_bench.eval.policies import recipe_fingerprint
+
+    rounds = dataclasses.replace(TOY, demo_episodes=3, dagger_rounds=3)
+    now = dataclasses.asdict(rounds)
+    before = {k: v for k, v in now.items() if k != "dagger_average_rounds"}
+    averaged = dataclasses.asdict(dataclasses.replace(rounds, dagger_average_rounds=2))
+    assert recipe_fingerprint(now) == recipe_fingerprint(before) != recipe_fingerprint(averaged)
+
+
 def test_the_mode_choice_weight_defaults_to_the_loss_constant_and_reaches_the_model():
     from tests.toy_reach_avoid import PointReachAvoidEnv
     from vltsafe_bench.algos.demo_losses import MODE_CHOICE_WEIGHT

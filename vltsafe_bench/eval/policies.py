@@ -212,6 +212,7 @@ NEUTRAL_OPTIONS: dict[tuple[str, ...], Any] = {("transformer", "box_relative"): 
                                                ("transformer", "readout"): "mean",
                                                ("transformer", "actor_horizon"): 1,
                                                ("dagger_retry_share",): 0.0,
+                                               ("dagger_average_rounds",): 0,
                                                ("mode_choice_weight",): 0.1}
 """Options added after recipes were published (a config field, or a field of a config section),
 at the value that changes nothing: a config that has them at that value names the same recipe

@@ -30,6 +30,15 @@ METRIC_NAMES = {"success": "safe_succ", "stack_fail": "stack_fail", "object_fail
 
 
 RELABELLING_FILE = "relabelling.json"
+ROUNDS_DIR = "rounds"
+"""Folder of a run (beside ``checkpoint/``) that keeps the model after each relabelling round,
+``round-01.zip`` on: what ``dagger_average_rounds`` averages, and what
+``scripts/check_scenes.py`` can compare round by round."""
+
+
+def round_model_path(out_dir: Path, round_number: int) -> Path:
+    """Where the model after relabelling round ``round_number`` (from 1) is kept."""
+    return out_dir / ROUNDS_DIR / f"round-{round_number:02d}.zip"
 """The relabelling rounds of a run, one entry per round (``training.dagger.RoundResult`` and the
 run's wall time at its end)."""
 
@@ -176,6 +185,8 @@ class DemonstrationCallback(BaseCallback):
                 self._save(model)
         if self.progress.get("dagger_rounds", 0) < config.dagger_rounds:
             self._relabel(model, batch)
+        if config.dagger_average_rounds:
+            self._average_rounds(model)
         start = time.perf_counter()
         losses = model.pretrain_critic(config.critic_pretrain_steps, batch)
         print(f"pre-trained the critic: {config.critic_pretrain_steps} steps in {time.perf_counter() - start:.0f} s "
@@ -233,11 +244,39 @@ class DemonstrationCallback(BaseCallback):
                 model.logger.dump(index + 1)
                 history.append({**dataclasses.asdict(result), "wall_seconds": self.clock.seconds()})
                 write_json_atomic(record_path, history)
+                # kept before the checkpoint that counts the round done, so a resume finds it
+                (self.checkpoint_dir.parent / ROUNDS_DIR).mkdir(exist_ok=True)
+                save_model(model, round_model_path(self.checkpoint_dir.parent, index + 1))
                 self.progress["dagger_rounds"] = index + 1
                 self._save(model)
         finally:
             for env in envs:
                 env.close()
+
+    def _average_rounds(self, model) -> None:
+        """Replace the actor (and its target) by the mean of the kept actors of the last
+        ``dagger_average_rounds`` rounds. It reads only the rounds' files, so a resume that
+        repeats it gets the same actor."""
+        from stable_baselines3.common.save_util import load_from_zip_file
+
+        from vltsafe_bench.training.dagger import mean_parameters
+
+        last, count = self.config.dagger_rounds, self.config.dagger_average_rounds
+        paths = [round_model_path(self.checkpoint_dir.parent, number) for number in range(last - count + 1, last + 1)]
+        missing = [str(path) for path in paths if not path.is_file()]
+        if missing:
+            raise FileNotFoundError(f"dagger_average_rounds={count} needs the models of rounds {last - count + 1}-"
+                                    f"{last}, but {', '.join(missing)} are missing")
+        actors = []
+        for path in paths:
+            _, params, _ = load_from_zip_file(path, device=model.device)
+            actors.append({key[len("actor."):]: value for key, value in params["policy"].items()
+                           if key.startswith("actor.")})
+        mean = mean_parameters(actors)
+        model.actor.load_state_dict(mean)
+        model.actor_target.load_state_dict(mean)
+        print(f"the actor leaving the rounds: the mean of rounds {last - count + 1}-{last}", file=sys.stderr,
+              flush=True)
 
     def _on_step(self) -> bool:
         return True

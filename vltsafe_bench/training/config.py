@@ -134,6 +134,10 @@ class TrainConfig:
     """Fraction of each of those batches drawn from the demonstrations (the rest: the labelled rollouts)."""
     dagger_noise: float = 0.05
     """Std of the Gaussian noise on the actor's actions in the relabelling rollouts."""
+    dagger_average_rounds: int = 0
+    """The actor that leaves the rounds (for the critic's pre-training, the first check and the RL
+    phase) is the parameter-wise mean of the actors after the last this many rounds
+    (:func:`~vltsafe_bench.training.dagger.mean_parameters`); 0: the last round's actor."""
     dagger_retry_share: float = 0.0
     """Up to this share of a round's episodes re-roll the scenes that the previous round's fresh
     rollouts failed (each failed scene once; the rest are fresh scenes); 0: every round fresh.
@@ -205,6 +209,9 @@ class TrainConfig:
             raise ValueError("demo_share, bc_weight, dagger_rounds or pre-training steps need demonstrations: set "
                              "demo_episodes > 0 or give a demonstrations folder")
         check_demonstrator(self.demo_method, self.demo_options)
+        if not 0 <= self.dagger_average_rounds <= self.dagger_rounds:
+            raise ValueError(f"dagger_average_rounds must lie in 0..dagger_rounds ({self.dagger_rounds}), "
+                             f"got {self.dagger_average_rounds!r}")
         if self.dagger_rounds and self.dagger_episodes < 1:
             raise ValueError(f"dagger_episodes must be >= 1 when dagger_rounds > 0, got {self.dagger_episodes!r}")
         if self.labels_abstain and self.demo_method != "planner":

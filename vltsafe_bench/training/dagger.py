@@ -12,6 +12,11 @@ learner's own successes and failures as well as the demonstrator's.
 For an actor whose candidates are action chunks (the buffer's ``label_horizon`` > 1), each
 stored transition also gets the labels of the next states of its episode, as they come.
 
+With ``dagger_average_rounds`` the actor that leaves the rounds is the mean of the last rounds'
+actors (:func:`mean_parameters`): each round moves the actor by a few cloning steps on a new
+batch of its own states, and its SafeSucc moves with it by several points from one round to the
+next; the mean of such nearby actors along one path is a policy too, and a steadier one.
+
 With ``dagger_retry_share`` a round also re-rolls the scenes that the previous round's fresh
 rollouts failed (each once, with the actor one round further on): more of the data comes from the
 scenes the actor has not yet learned.
@@ -27,7 +32,7 @@ import numpy as np
 from vltsafe_bench.eval.periodic import step_in_lockstep
 
 __all__ = ["DAGGER_SEED_RANGE", "ROLLOUT_ENVS", "RoundResult", "dagger_seeds", "round_seeds", "failed_fresh_seeds",
-           "noisy_actions", "store_transition", "label_rollouts", "dagger_round"]
+           "noisy_actions", "store_transition", "label_rollouts", "dagger_round", "mean_parameters"]
 
 DAGGER_SEED_RANGE = (200_000, 900_000)
 """Reset seeds of the relabelling rollouts: training range, above the demonstrations' seeds
@@ -143,3 +148,19 @@ def dagger_round(model, envs, expert, index: int, seeds, cloning_steps: int, bat
     return RoundResult(round=index, episodes=len(outcomes), success_rate=outcomes.count("success") / len(outcomes),
                        states=stored, cloning_loss=float(np.mean(losses[-100:])) if losses else float("nan"),
                        retried=retried, failed_fresh=failed_fresh_seeds(seeds, outcomes, retried))
+
+
+def mean_parameters(states: Sequence[dict]) -> dict:
+    """The parameter-wise mean of state dicts of one network (tensors under the same keys);
+    entries that are not floating-point tensors (counters) are the first state's."""
+    import torch
+
+    if not states:
+        raise ValueError("mean_parameters needs at least one state dict")
+    keys = set(states[0])
+    for state in states[1:]:
+        if set(state) != keys:
+            raise ValueError(f"the state dicts hold different entries: {sorted(keys ^ set(state))}")
+    return {key: torch.stack([state[key] for state in states]).mean(dim=0)
+            if torch.is_tensor(value) and value.is_floating_point() else value
+            for key, value in states[0].items()}
