@@ -166,6 +166,20 @@ def test_resume_refuses_a_changed_config(tmp_path):
         train(changed, tmp_path, resume=True, progress_bar=False)
 
 
+def test_a_run_recorded_before_an_option_existed_resumes_unless_the_option_is_switched_on(tmp_path):
+    from vltsafe_bench.training.checkpoints import CONFIG_FILE
+
+    with pytest.raises(KeyboardInterrupt):
+        train(TOY, tmp_path, progress_bar=False, extra_callbacks=[Interrupt(at=150)])
+    recorded = json.loads((tmp_path / CONFIG_FILE).read_text())
+    del recorded["mode_choice_weight"], recorded["transformer"]["box_relative"]  # as written before they existed
+    (tmp_path / CONFIG_FILE).write_text(json.dumps(recorded))
+    with pytest.raises(ValueError, match="another config \\(mode_choice_weight: run 0.1, now 1.0\\)"):
+        train(dataclasses.replace(TOY, mode_choice_weight=1.0), tmp_path, resume=True, progress_bar=False)
+    train(TOY, tmp_path, resume=True, progress_bar=False)
+    assert json.loads((tmp_path / "train.json").read_text())["num_timesteps"] == TOY.total_steps
+
+
 def test_periodic_check_rolls_the_same_episodes_as_the_evaluation_loop(tmp_path):
     from tests.toy_reach_avoid import PointReachAvoidEnv
     from vltsafe_bench.eval.periodic import PeriodicChecker

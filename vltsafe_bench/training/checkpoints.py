@@ -22,7 +22,7 @@ if TYPE_CHECKING:
     from vltsafe_bench.training.config import TrainConfig
 
 __all__ = ["CHECKPOINT_DIR", "TRAIN_FILE", "CONFIG_FILE", "save_model", "save_checkpoint", "complete_checkpoint",
-           "load_checkpoint", "check_same_config", "steps_recorded"]
+           "load_checkpoint", "check_same_config", "with_neutral_options", "steps_recorded"]
 
 CHECKPOINT_DIR = "checkpoint"
 TRAIN_FILE = "train.json"
@@ -91,7 +91,7 @@ def check_same_config(out: Path, config: TrainConfig) -> None:
     wanted = json.loads(json.dumps(dataclasses.asdict(config)))
     path = out / CONFIG_FILE
     if path.is_file():
-        recorded = json.loads(path.read_text())
+        recorded = with_neutral_options(json.loads(path.read_text()))
         changed = sorted(k for k in set(recorded) | set(wanted) if recorded.get(k) != wanted.get(k))
         if changed:
             details = "; ".join(f"{k}: run {recorded.get(k)!r}, now {wanted.get(k)!r}" for k in changed)
@@ -100,6 +100,25 @@ def check_same_config(out: Path, config: TrainConfig) -> None:
         return
     out.mkdir(parents=True, exist_ok=True)
     write_json_atomic(path, wanted)
+
+
+def with_neutral_options(recorded: dict) -> dict:
+    """``recorded`` with the options added since it was written
+    (:data:`~vltsafe_bench.eval.policies.NEUTRAL_OPTIONS`) at their neutral values: a run started
+    before an option existed resumes under the code that has it, and keeps its recipe."""
+    import copy
+
+    from vltsafe_bench.eval.policies import NEUTRAL_OPTIONS
+
+    filled = copy.deepcopy(recorded)
+    for path, neutral in NEUTRAL_OPTIONS.items():
+        *sections, option = path
+        parent = filled
+        for section in sections:
+            parent = parent.get(section) if isinstance(parent, dict) else None
+        if isinstance(parent, dict) and option not in parent:
+            parent[option] = neutral
+    return filled
 
 
 def steps_recorded(out: Path) -> int:
