@@ -270,8 +270,8 @@ class DemonstrationCallback(BaseCallback):
         actors = []
         for path in paths:
             _, params, _ = load_from_zip_file(path, device=model.device)
-            actors.append({key[len("actor."):]: value for key, value in params["policy"].items()
-                           if key.startswith("actor.")})
+            policy = cast("dict[str, Any]", params["policy"])  # the policy's state dict
+            actors.append({key[len("actor."):]: value for key, value in policy.items() if key.startswith("actor.")})
         mean = mean_parameters(actors)
         model.actor.load_state_dict(mean)
         model.actor_target.load_state_dict(mean)

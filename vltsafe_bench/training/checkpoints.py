@@ -12,7 +12,7 @@ import dataclasses
 import json
 import pickle
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from vltsafe_bench.files import SWAP_SUFFIXES, replace_folder, write_atomic, write_json_atomic
 
@@ -113,7 +113,7 @@ def with_neutral_options(recorded: dict) -> dict:
     filled = copy.deepcopy(recorded)
     for path, neutral in NEUTRAL_OPTIONS.items():
         *sections, option = path
-        parent = filled
+        parent: Any = filled
         for section in sections:
             parent = parent.get(section) if isinstance(parent, dict) else None
         if isinstance(parent, dict) and option not in parent:
