@@ -156,6 +156,15 @@ Presets (``TrainConfig`` defaults are the paper's recipe, so each preset states 
   12 rounds its actors solved 147 (AllFragileConst-N6) and 150 (RandomConst-N6) of the 200
   training-range scenes against ``cpu-ad6cd9``'s 158 and 160 in the same calls (more object
   failures: 27 and 30 against 21 and 22). The runs were stopped there.
+  Nor did the mean of the last rounds' actors (``dagger_average_rounds=6``: the actor leaving the
+  rounds is the parameter-wise mean of the actors after rounds 7-12; recipe ``cpu-75b57b``, not
+  adopted; records in ``results/experiments/``). Where it came from: from round to round the
+  rollouts' SafeSucc moves by several points (seed 1 in AllFragileConst-N6: 76.5, 76, 64.5,
+  77.5 and 69.5 % in rounds 8-12), and on that run the actors after rounds 7-12 solved 140, 152,
+  149, 151, 146 and 149 of the 200 training-range scenes, their mean 157. But its seed-0 runs
+  (both domains side by side, 2026-12-24; their rounds repeated ``cpu-ad6cd9``'s to four digits)
+  gave means that solved 152 (AllFragileConst-N6) and 154 (RandomConst-N6) against 158 and 160
+  for ``cpu-ad6cd9``'s ``best.zip``, their last round's actor. The runs were stopped there.
 
   Measured run times are in the README's Status section.
 - ``smoke``: a few hundred steps, for tests and for checking an installation.
