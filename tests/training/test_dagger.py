@@ -40,6 +40,12 @@ class Constant:
         return np.full(shape, self.value, dtype=np.float32), state
 
 
+def _scripted_run(path, **changes):
+    """A short RandomConst-N2 run on the scripted demonstrations at ``path``, without checks or periodic checkpoints."""
+    return dataclasses.replace(TOY, env_id=ENV_ID, demonstrations=str(path), demo_method="scripted", demo_share=0.25,
+                               pretrain_batch_size=16, total_steps=100, eval_every=0, checkpoint_every=0, **changes)
+
+
 def test_rollout_seeds_are_distinct_training_range_seeds_drawn_by_the_run_seed():
     seeds = dagger_seeds(0, rounds=4, episodes=50)
     assert seeds.shape == (4, 50) and len(np.unique(seeds)) == 200
@@ -262,10 +268,7 @@ def test_interrupted_cloning_resumes_after_its_last_finished_chunk(dataset, tmp_
 def test_a_run_interrupted_before_its_first_checkpoint_keeps_its_collection_time(
         dataset, tmp_path, monkeypatch):  # noqa: F811
     path, _ = dataset
-    config = dataclasses.replace(
-        TOY, env_id=ENV_ID, demonstrations=str(path), demo_method="scripted", demo_share=0.25,
-        bc_pretrain_steps=5, pretrain_batch_size=16, total_steps=100, eval_every=0, checkpoint_every=0,
-        opening_states=3)
+    config = _scripted_run(path, bc_pretrain_steps=5, opening_states=3)
     out = tmp_path / "run"
     from vltsafe_bench.algos import ReachAvoidDDPG
 
@@ -359,11 +362,9 @@ def test_the_actor_leaving_the_rounds_is_the_mean_of_the_last_rounds_actors_also
     from vltsafe_bench.training.callbacks import round_model_path
 
     path, _ = dataset
-    config = dataclasses.replace(
-        TOY, env_id=ENV_ID, demonstrations=str(path), demo_method="scripted", demo_share=0.25,
-        bc_pretrain_steps=5, critic_pretrain_steps=3, pretrain_batch_size=16, dagger_rounds=3, dagger_episodes=1,
-        dagger_cloning_steps=20, dagger_average_rounds=2, total_steps=100, eval_every=0, checkpoint_every=0,
-        learning_rate=3e-3, min_learning_rate=None)
+    config = _scripted_run(path, bc_pretrain_steps=5, critic_pretrain_steps=3, dagger_rounds=3, dagger_episodes=1,
+                           dagger_cloning_steps=20, dagger_average_rounds=2, learning_rate=3e-3,
+                           min_learning_rate=None)
     out = tmp_path / "run"
     seen = []
     real_pretrain = ReachAvoidDDPG.pretrain_critic
