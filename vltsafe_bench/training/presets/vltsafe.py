@@ -165,6 +165,10 @@ Presets (``TrainConfig`` defaults are the paper's recipe, so each preset states 
   (both domains side by side, 2026-12-24; their rounds repeated ``cpu-ad6cd9``'s to four digits)
   gave means that solved 152 (AllFragileConst-N6) and 154 (RandomConst-N6) against 158 and 160
   for ``cpu-ad6cd9``'s ``best.zip``, their last round's actor. The runs were stopped there.
+  There the actors after rounds 1-12 solved 118, 106, 120, 120, 135, 145, 148, 138, 140, 149,
+  152 and 158 (AllFragileConst-N6) and 110, 132, 144, 136, 140, 142, 143, 146, 147, 148, 156 and
+  160 (RandomConst-N6) of those scenes: the last round's actor was the best and still rising, so
+  the earlier rounds only pulled the mean down.
 
   Measured run times are in the README's Status section.
 - ``smoke``: a few hundred steps, for tests and for checking an installation.
