@@ -3,8 +3,8 @@
     python scripts/average_actors.py OUT.zip RUN/rounds/round-10.zip RUN/rounds/round-11.zip RUN/rounds/round-12.zip
 
 The rounds' actors lie close together in weight space (each round fine-tunes the previous one
-for a few cloning steps), so their mean is a policy too, and usually a steadier one than any of
-them (weight averaging along one training path): what ``dagger_average_rounds`` does at the end
+for a few cloning steps), so their mean is a policy too (weight averaging along one training path; whether it beats
+them is for ``scripts/check_scenes.py`` to say): what ``dagger_average_rounds`` does at the end
 of a run's rounds, here for any checkpoints (a run keeps its rounds' models in ``<run>/rounds/``).
 Everything else, critic included, is the first checkpoint's.
 """

@@ -219,6 +219,19 @@ at the value that changes nothing: a config that has them at that value names th
 as one written before they existed."""
 
 
+def neutral_option_slots(config: dict[str, Any]):
+    """``(section, option, neutral value)`` for each of :data:`NEUTRAL_OPTIONS` whose section
+    (the config itself, or a config section such as ``transformer``) ``config`` has: the dict to
+    read or edit the option in."""
+    for path, neutral in NEUTRAL_OPTIONS.items():
+        *sections, option = path
+        parent: Any = config
+        for section in sections:
+            parent = parent.get(section) if isinstance(parent, dict) else None
+        if isinstance(parent, dict):
+            yield parent, option, neutral
+
+
 def recipe_fingerprint(config: dict[str, Any]) -> str:
     """Six hex digits that name a training recipe: the sha256 of the config without
     :data:`RECIPE_FIELDS_IGNORED` (and without :data:`NEUTRAL_OPTIONS` at their neutral values).
@@ -229,12 +242,8 @@ def recipe_fingerprint(config: dict[str, Any]) -> str:
     import json
 
     kept = copy.deepcopy({k: v for k, v in config.items() if k not in RECIPE_FIELDS_IGNORED})
-    for path, neutral in NEUTRAL_OPTIONS.items():
-        *sections, option = path
-        parent: Any = kept
-        for section in sections:
-            parent = parent.get(section) if isinstance(parent, dict) else None
-        if isinstance(parent, dict) and option in parent and parent[option] == neutral:
+    for parent, option, neutral in neutral_option_slots(kept):
+        if option in parent and parent[option] == neutral:
             del parent[option]
     return hashlib.sha256(json.dumps(kept, sort_keys=True, default=str).encode()).hexdigest()[:6]
 

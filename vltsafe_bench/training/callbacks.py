@@ -30,6 +30,8 @@ METRIC_NAMES = {"success": "safe_succ", "stack_fail": "stack_fail", "object_fail
 
 
 RELABELLING_FILE = "relabelling.json"
+"""The relabelling rounds of a run, one entry per round (``training.dagger.RoundResult`` and the
+run's wall time at its end)."""
 ROUNDS_DIR = "rounds"
 """Folder of a run (beside ``checkpoint/``) that keeps the model after each relabelling round,
 ``round-01.zip`` on: what ``dagger_average_rounds`` averages, and what
@@ -39,8 +41,7 @@ ROUNDS_DIR = "rounds"
 def round_model_path(out_dir: Path, round_number: int) -> Path:
     """Where the model after relabelling round ``round_number`` (from 1) is kept."""
     return out_dir / ROUNDS_DIR / f"round-{round_number:02d}.zip"
-"""The relabelling rounds of a run, one entry per round (``training.dagger.RoundResult`` and the
-run's wall time at its end)."""
+
 
 CLONING_CHUNK = 2_500
 """Cloning steps between the pre-training's progress lines and checkpoints (20 k steps of the

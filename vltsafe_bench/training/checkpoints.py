@@ -12,7 +12,7 @@ import dataclasses
 import json
 import pickle
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 from vltsafe_bench.files import SWAP_SUFFIXES, replace_folder, write_atomic, write_json_atomic
 
@@ -108,16 +108,11 @@ def with_neutral_options(recorded: dict) -> dict:
     before an option existed resumes under the code that has it, and keeps its recipe."""
     import copy
 
-    from vltsafe_bench.eval.policies import NEUTRAL_OPTIONS
+    from vltsafe_bench.eval.policies import neutral_option_slots
 
     filled = copy.deepcopy(recorded)
-    for path, neutral in NEUTRAL_OPTIONS.items():
-        *sections, option = path
-        parent: Any = filled
-        for section in sections:
-            parent = parent.get(section) if isinstance(parent, dict) else None
-        if isinstance(parent, dict) and option not in parent:
-            parent[option] = neutral
+    for parent, option, neutral in neutral_option_slots(filled):
+        parent.setdefault(option, neutral)
     return filled
 
 

@@ -15,7 +15,8 @@ stored transition also gets the labels of the next states of its episode, as the
 With ``dagger_average_rounds`` the actor that leaves the rounds is the mean of the last rounds'
 actors (:func:`mean_parameters`): each round moves the actor by a few cloning steps on a new
 batch of its own states, and its SafeSucc moves with it by several points from one round to the
-next; the mean of such nearby actors along one path is a policy too, and a steadier one.
+next; the mean of such nearby actors along one path is a policy too, meant as a steadier one
+(for VLTSafe it was worse than the last round's actor: the preset's notes).
 
 With ``dagger_retry_share`` a round also re-rolls the scenes that the previous round's fresh
 rollouts failed (each once, with the actor one round further on): more of the data comes from the
