@@ -19,11 +19,13 @@ from vltsafe_bench.training import dagger as dagger_module
 from vltsafe_bench.training import train
 from vltsafe_bench.training.dagger import (
     DAGGER_SEED_RANGE,
+    JOINT_DRAW_ROUNDS,
     dagger_round,
     dagger_seeds,
     failed_fresh_seeds,
     label_rollouts,
     round_seeds,
+    unused_draw,
 )
 
 
@@ -54,6 +56,24 @@ def test_rollout_seeds_are_distinct_training_range_seeds_drawn_by_the_run_seed()
     assert not set(seeds.flat) & set(dagger_seeds(1, rounds=4, episodes=50).flat)
     with pytest.raises(ValueError, match="need more seeds"):
         dagger_seeds(0, rounds=1_000, episodes=1_000)
+
+
+def test_a_longer_run_repeats_the_scenes_of_the_first_twelve_rounds_and_draws_distinct_ones_after_them():
+    twelve, sixteen = dagger_seeds(0, rounds=JOINT_DRAW_ROUNDS, episodes=50), dagger_seeds(0, rounds=16, episodes=50)
+    np.testing.assert_array_equal(sixteen[:JOINT_DRAW_ROUNDS], twelve)
+    np.testing.assert_array_equal(dagger_seeds(0, rounds=14, episodes=50), sixteen[:14])
+    assert len(np.unique(sixteen)) == sixteen.size
+    assert DAGGER_SEED_RANGE[0] <= sixteen.min() and sixteen.max() < DAGGER_SEED_RANGE[1]
+    # the scenes of the published 12-round runs (and of shorter ones) are those they were trained on
+    assert dagger_seeds(0, rounds=4, episodes=50)[0, :3].tolist() == [524258, 879631, 521991]
+
+
+def test_an_unused_draw_skips_the_used_values_and_keeps_its_draw_order():
+    drawn = unused_draw(np.random.default_rng(3), 10, 6, used={0, 1, 2, 3})
+    assert sorted(drawn.tolist()) == [4, 5, 6, 7, 8, 9]
+    assert drawn.tolist() == unused_draw(np.random.default_rng(3), 10, 6, used={0, 1, 2, 3}).tolist()
+    first = np.random.default_rng(3).choice(10, size=6, replace=False)
+    assert drawn[0] == next(value for value in first if value > 3)
 
 
 def test_rollouts_store_every_transition_with_the_experts_label_and_its_margins():

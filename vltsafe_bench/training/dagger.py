@@ -32,8 +32,9 @@ import numpy as np
 
 from vltsafe_bench.eval.periodic import step_in_lockstep
 
-__all__ = ["DAGGER_SEED_RANGE", "ROLLOUT_ENVS", "RoundResult", "dagger_seeds", "round_seeds", "failed_fresh_seeds",
-           "noisy_actions", "store_transition", "label_rollouts", "dagger_round", "mean_parameters"]
+__all__ = ["DAGGER_SEED_RANGE", "JOINT_DRAW_ROUNDS", "ROLLOUT_ENVS", "RoundResult", "dagger_seeds", "unused_draw",
+           "round_seeds", "failed_fresh_seeds", "noisy_actions", "store_transition", "label_rollouts", "dagger_round",
+           "mean_parameters"]
 
 DAGGER_SEED_RANGE = (200_000, 900_000)
 """Reset seeds of the relabelling rollouts: training range, above the demonstrations' seeds
@@ -57,14 +58,38 @@ class RoundResult:
     """Reset seeds of the round's fresh scenes whose rollout was no success: the next round's retries."""
 
 
+JOINT_DRAW_ROUNDS = 12
+"""Rounds whose scenes are drawn in one go (as every recipe of up to 12 rounds has them); the
+rounds after them are drawn one at a time, so that a run with more rounds repeats the first 12 of
+a 12-round run and can go on from its checkpoint."""
+
+
 def dagger_seeds(run_seed: int, rounds: int, episodes: int) -> np.ndarray:
     """``(rounds, episodes)`` distinct reset seeds for a run's rollouts, drawn from
-    :data:`DAGGER_SEED_RANGE` by the run seed (another run seed sees other scenes)."""
+    :data:`DAGGER_SEED_RANGE` by the run seed (another run seed sees other scenes). The first
+    :data:`JOINT_DRAW_ROUNDS` rows do not depend on ``rounds`` beyond them."""
     low, high = DAGGER_SEED_RANGE
     if rounds * episodes > high - low:
         raise ValueError(f"{rounds} rounds of {episodes} episodes need more seeds than {DAGGER_SEED_RANGE} holds")
-    rng = np.random.default_rng([run_seed, 0xDA66E2])
-    return (low + rng.choice(high - low, size=rounds * episodes, replace=False)).reshape(rounds, episodes)
+    joint = min(rounds, JOINT_DRAW_ROUNDS)
+    drawn = np.random.default_rng([run_seed, 0xDA66E2]).choice(high - low, size=joint * episodes, replace=False)
+    rows, used = [drawn.reshape(joint, episodes)], set(drawn.tolist())
+    for index in range(joint, rounds):
+        row = unused_draw(np.random.default_rng([run_seed, 0xDA66E2, index]), high - low, episodes, used)
+        used.update(row.tolist())
+        rows.append(row[None])
+    return low + np.concatenate(rows)
+
+
+def unused_draw(rng: np.random.Generator, population: int, size: int, used: set[int]) -> np.ndarray:
+    """``size`` distinct integers of ``range(population)`` outside ``used``, in the order ``rng``
+    draws them (a draw that meets ``used`` is replaced by further draws)."""
+    kept: list[int] = []
+    while len(kept) < size:
+        taken = used.union(kept)
+        kept += [value for value in rng.choice(population, size=size, replace=False).tolist() if value not in taken]
+        kept = list(dict.fromkeys(kept))[:size]
+    return np.asarray(kept, dtype=np.int64)
 
 
 def round_seeds(fresh: np.ndarray, retries: Sequence[int], retry_share: float) -> tuple[np.ndarray, int]:
