@@ -169,6 +169,13 @@ Presets (``TrainConfig`` defaults are the paper's recipe, so each preset states 
   152 and 158 (AllFragileConst-N6) and 110, 132, 144, 136, 140, 142, 143, 146, 147, 148, 156 and
   160 (RandomConst-N6) of those scenes: the last round's actor was the best and still rising, so
   the earlier rounds only pulled the mean down.
+  Nor did more rounds (``dagger_rounds=16``: rounds 13-16 draw their scenes one at a time, so
+  these runs went on from the seed-0 runs' round-12 checkpoints; recipe ``cpu-cf8c2f``, not
+  adopted; records in ``results/experiments/``). The rise had ended: the actors after rounds
+  13-16 solved 160, 150, 156 and 160 (AllFragileConst-N6) and 160, 161, 159 and 158
+  (RandomConst-N6) of the same 200 scenes, against 158 and 160 after round 12, and the four
+  rounds cost about 14 minutes. The demonstrator itself solves about 83 % of AllFragileConst-N6
+  training-range scenes (above), so the cloned actor is close to all it can copy.
 
   Measured run times are in the README's Status section.
 - ``smoke``: a few hundred steps, for tests and for checking an installation.
