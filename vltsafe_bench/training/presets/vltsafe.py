@@ -175,7 +175,7 @@ Presets (``TrainConfig`` defaults are the paper's recipe, so each preset states 
   13-16 solved 160, 150, 156 and 160 (AllFragileConst-N6) and 160, 161, 159 and 158
   (RandomConst-N6) of the same 200 scenes, against 158 and 160 after round 12, and the four
   rounds cost about 14 minutes. The demonstrator itself solves about 83 % of AllFragileConst-N6
-  training-range scenes (above), so the cloned actor is close to all it can copy.
+  training-range scenes (``DEMO_SEEDED``'s notes), so the cloned actor is close to all it can copy.
 
   Measured run times are in the README's Status section.
 - ``smoke``: a few hundred steps, for tests and for checking an installation.
