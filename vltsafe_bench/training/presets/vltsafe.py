@@ -176,6 +176,13 @@ Presets (``TrainConfig`` defaults are the paper's recipe, so each preset states 
   (RandomConst-N6) of the same 200 scenes, against 158 and 160 after round 12, and the four
   rounds cost about 14 minutes. The demonstrator itself solves about 83 % of AllFragileConst-N6
   training-range scenes (``DEMO_SEEDED``'s notes), so the cloned actor is close to all it can copy.
+  Nor did a stronger pull towards the labels in the RL phase (``bc_weight=5``, from 1; recipe
+  ``cpu-6fabf1``, not adopted; records in ``results/experiments/``; both domains went on from
+  the seed-0 runs' round-12 checkpoints, so their actor left the rounds as ``cpu-ad6cd9``'s). The
+  RL phase still took the actor down: its periodic checks went from 73 to 69 % (AllFragileConst-N6)
+  and from 81 to 77 % (RandomConst-N6) of 100 scenes (``cpu-ad6cd9``: to 65 and 77 %), and its
+  final actor solved 130 and 150 of the 200 training-range scenes against 158 and 160 before
+  the RL phase, with 54 and 34 object failures against 21 and 22.
 
   Measured run times are in the README's Status section.
 - ``smoke``: a few hundred steps, for tests and for checking an installation.
