@@ -10,6 +10,9 @@ a step (:func:`vltsafe_bench.eval.periodic.roll_batch`, as ``scripts/clone_offli
 With ``--noise STD`` each checkpoint is rolled again with Gaussian noise of that std on its
 actions (clipped to the action bounds), once per noise seed, and the scenes that it turns from
 success to failure or back are counted: how close to the edge of success the policy runs.
+With ``--choose-by-critic`` a multi-mode actor is rolled once more taking, in every state, the
+candidate its critic values most instead of the best-scored one: whether the critic ranks the
+actor's own candidates (a critic that cannot is no guide for the RL phase either).
 """
 from __future__ import annotations
 
@@ -25,6 +28,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--first", type=int, default=780_000, help="first reset seed (training range)")
     parser.add_argument("--noise", type=float, default=0.0, help="std of the action noise of the extra rollouts")
     parser.add_argument("--noise-seeds", type=int, default=2, help="noisy rollouts per checkpoint")
+    parser.add_argument("--choose-by-critic", action="store_true",
+                        help="also roll each (multi-mode) actor taking the candidate its critic values most")
     args = parser.parse_args(argv)
     if args.noise < 0:
         parser.error(f"--noise must be >= 0, got {args.noise}")
@@ -59,8 +64,19 @@ def main(argv: list[str] | None = None) -> int:
             actions = np.asarray(self.policy.predict(batch, deterministic=True)[0])
             return noisy_actions(actions, args.noise, self.rng, low, high), None
 
+    class CriticChoice:
+        """The candidate that the model's critic values most (:meth:`ReachAvoidDDPG.critic_choice`)."""
+
+        def __init__(self, model):
+            self.model = model
+
+        def predict(self, batch, deterministic: bool = True):
+            observations, _ = self.model.policy.obs_to_tensor(batch)
+            return self.model.critic_choice(observations).cpu().numpy(), None
+
     for path in args.checkpoints:
-        policy = ReachAvoidDDPG.load(path, device="cpu").policy
+        model = ReachAvoidDDPG.load(path, device="cpu")
+        policy = model.policy
         policy.set_training_mode(False)
         outcomes, _, _ = roll_batch(envs, policy, seeds)
         counts = {o: n for o, n in outcome_counts(outcomes).items() if n}
@@ -70,6 +86,10 @@ def main(argv: list[str] | None = None) -> int:
             changed = sum((a == "success") != (b == "success") for a, b in zip(outcomes, noisy))
             print(f"  noise {args.noise} (seed {noise_seed}): SafeSucc {noisy.count('success')}/{len(noisy)}, "
                   f"{changed} scenes turn between success and failure", flush=True)
+        if args.choose_by_critic:
+            chosen, _, _ = roll_batch(envs, CriticChoice(model), seeds)
+            counts = {o: n for o, n in outcome_counts(chosen).items() if n}
+            print(f"  choosing by the critic: SafeSucc {counts.get('success', 0)}/{len(chosen)} {counts}", flush=True)
     for env in envs:
         env.close()
     return 0

@@ -152,3 +152,16 @@ def test_cloning_through_ddpg_commits_to_one_choice_only_with_modes(modes, tmp_p
     numpy_obs = {k: v[0] for k, v in obs.items()}
     np.testing.assert_allclose(loaded.predict(numpy_obs, deterministic=True)[0],
                                model.predict(numpy_obs, deterministic=True)[0], atol=1e-6)
+
+
+def test_the_critics_choice_is_the_candidate_it_values_most_not_the_best_scored():
+    model = _model(modes=4)
+    obs, _ = _two_choice_demonstrations(n=5)
+    batch = {k: torch.as_tensor(v) for k, v in obs.items()}
+    pre_tanh, scores = model.actor_candidates(batch)
+    candidates = torch.tanh(pre_tanh)  # (5, 4, 3)
+    wanted = (scores.argmax(dim=1) + 1) % 4  # never the candidate the scores choose
+    values = torch.zeros(5 * 4)
+    values[torch.arange(5) * 4 + wanted] = 1.0  # rows are scored candidate by candidate
+    model.critic.q1_forward = lambda _obs, actions: values[:, None]
+    torch.testing.assert_close(model.critic_choice(batch), candidates[torch.arange(5), wanted])

@@ -220,6 +220,16 @@ class ReachAvoidDDPG(DDPG):
         pre_tanh = self._chosen(*self.actor_candidates(observations))
         return th.tanh(pre_tanh), pre_tanh
 
+    def critic_choice(self, observations) -> th.Tensor:
+        """The actor's candidate actions (B, A) that the critic values most (``Q1``), for a batch:
+        a test of the critic, which ranks the candidates the actor's scores choose among."""
+        with th.no_grad():
+            candidates = th.tanh(self.actor_candidates(observations)[0])  # (B, K, A)
+            rows, count = candidates.shape[:2]
+            repeated = {key: value.repeat_interleave(count, dim=0) for key, value in observations.items()}
+            q = self.critic.q1_forward(repeated, candidates.reshape(rows * count, -1)).reshape(rows, count)
+            return candidates[th.arange(rows), q.argmax(dim=1)]
+
     @staticmethod
     def _chosen(candidates: th.Tensor, scores: th.Tensor | None) -> th.Tensor:
         return candidates[:, 0] if scores is None else selected(candidates, scores)
