@@ -1,6 +1,7 @@
 """Where a policy's object failures happen: in the pull-out, on the table, or with the box lifted.
 
     python scripts/diagnose_failures.py results/checkpoints/<run>/best.zip [--scenes 40]
+    python scripts/diagnose_failures.py --method planner --demonstrator --scenes 200 --first 780000
 
 The policy runs whole episodes on training-range scenes (reset seeds ``--first`` onwards, never
 the published bank). Each object failure is put in a phase by the state before its last step:
@@ -8,6 +9,13 @@ the published bank). Each object failure is put in a phase by the state before i
 centre above ``LIFTED_Z``, else ``table``. Printed: the outcomes, then per phase the failures
 and the objects they hit, then one line per failed episode (seed, outcome, step, box height; for
 an object failure also the object and the box's gaps to it, beside and above, in the state before).
+A failed episode whose last state leaves the box no way into the goal region (no grid cell of
+the planner's field, within the arm's reach, has a path there: the part of the region that the
+box can reach is taken by objects it may not touch) is marked ``goal out of reach`` and counted:
+no policy that keeps the constraints solves it from there.
+
+``--demonstrator`` (with ``--method planner``) rolls the planner with the settings of the ``cpu``
+recipes' demonstrator (``DEMO_SEEDED['demo_options']``): how much its learners can copy.
 """
 from __future__ import annotations
 
@@ -36,6 +44,15 @@ def gaps_to_object(box, box_half, obj, obj_half) -> tuple[float, float]:
     return float(np.hypot(*apart)), float((box[2] - box_half[2]) - (obj[2] + obj_half[2]))
 
 
+def goal_out_of_reach(scene) -> bool:
+    """True where no cell of the planner's field (with the top box where it lies) has a path to the
+    goal region: the part of it that the box can reach is blocked."""
+    from vltsafe_bench.planner.field import scene_field
+
+    field, _ = scene_field(scene, include_top_box=True)
+    return not bool(np.isfinite(field.cost).any())
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("checkpoint", nargs="?", help="the policy's checkpoint (none for the planner and scripted)")
@@ -43,7 +60,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--env", default="VLTSafe/AllFragileConst-N6-v0")
     parser.add_argument("--scenes", type=int, default=40)
     parser.add_argument("--first", type=int, default=700_000, help="first reset seed (training range)")
+    parser.add_argument("--demonstrator", action="store_true",
+                        help="with --method planner: the planner with the cpu recipes' demonstrator settings")
     args = parser.parse_args(argv)
+    if args.demonstrator and args.method != "planner":
+        parser.error(f"--demonstrator needs --method planner, got --method {args.method}")
 
     import gymnasium as gym
     import torch
@@ -55,11 +76,17 @@ def main(argv: list[str] | None = None) -> int:
 
     assert_not_training_seed(args.first + args.scenes - 1)
     torch.set_num_threads(1)
-    policy = load_policy(args.method, args.checkpoint)
+    if args.demonstrator:
+        from vltsafe_bench.demonstrations import make_demonstrator
+        from vltsafe_bench.training.config import DEMO_SEEDED
+
+        policy = make_demonstrator("planner", DEMO_SEEDED["demo_options"])
+    else:
+        policy = load_policy(args.method, args.checkpoint)
     env = gym.make(args.env)
     outcomes: Counter[str] = Counter()
     hits: dict[str, Counter[str]] = {phase: Counter() for phase in PHASES}
-    lines = []
+    lines, out_of_reach = [], 0
     for seed in range(args.first, args.first + args.scenes):
         obs, _ = env.reset(seed=seed)
         steps = 0
@@ -84,6 +111,9 @@ def main(argv: list[str] | None = None) -> int:
             i = names.index(info["violated"])  # the scene's clutter rows are in the names' slot order
             beside, above = gaps_to_object(scene.box, scene.box_half, scene.objects[i], scene.object_half[i])
             line += f"  {info['violated']}: {beside:.3f} m beside, {above:+.3f} m above its top"
+        if goal_out_of_reach(scene_from_tokens(obs["tokens"], obs["token_mask"])):
+            out_of_reach += 1
+            line += "  goal out of reach"
         lines.append(line)
     env.close()
     print(f"{args.env}, {args.scenes} scenes from seed {args.first}: " +
@@ -91,6 +121,7 @@ def main(argv: list[str] | None = None) -> int:
     for phase in PHASES:
         objects = ", ".join(f"{name} {count}" for name, count in hits[phase].most_common())
         print(f"object failures, {phase}: {sum(hits[phase].values())}" + (f" ({objects})" if objects else ""))
+    print(f"failures that end with the goal out of reach: {out_of_reach}")
     print("\n".join(lines))
     return 0
 

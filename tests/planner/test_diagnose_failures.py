@@ -42,4 +42,35 @@ def test_the_report_counts_every_scene_and_each_phase(capsys):
     outcomes = dict(part.rsplit(" ", 1) for part in lines[0].split(": ", 1)[1].split(", "))
     assert sum(int(n) for n in outcomes.values()) == 2
     assert [line.split(":")[0] for line in lines[1:4]] == [f"object failures, {p}" for p in diagnose_failures.PHASES]
-    assert len(lines[4:]) == 2 - int(outcomes.get("success", 0))  # one line per episode that failed
+    assert lines[4].startswith("failures that end with the goal out of reach: ")
+    assert len(lines[5:]) == 2 - int(outcomes.get("success", 0))  # one line per episode that failed
+
+
+def _reset_scene(seed: int = 700_000):
+    import gymnasium as gym
+
+    import vltsafe_bench  # noqa: F401 - registers the envs
+    from vltsafe_bench.planner.scene import scene_from_tokens
+
+    env = gym.make("VLTSafe/AllFragileConst-N6-v0")
+    obs, _ = env.reset(seed=seed)
+    env.close()
+    return scene_from_tokens(obs["tokens"], obs["token_mask"])
+
+
+def test_the_goal_is_out_of_reach_only_where_objects_fill_the_part_of_it_the_box_can_reach():
+    from vltsafe_bench.core.margins import GOAL_REGIONS
+
+    scene = _reset_scene()
+    assert not diagnose_failures.goal_out_of_reach(scene)
+    low, high = (np.asarray(corner) for corner in GOAL_REGIONS[scene.target])
+    wall = scene.objects.copy(), scene.object_half.copy()
+    wall[0][0] = [(low[0] + high[0]) / 2, (low[1] + high[1]) / 2, 0.05]  # one object as large as the region
+    wall[1][0] = [(high[0] - low[0]) / 2, (high[1] - low[1]) / 2, 0.05]
+    assert diagnose_failures.goal_out_of_reach(scene._replace(objects=wall[0], object_half=wall[1]))
+
+
+def test_the_demonstrator_option_is_for_the_planner_only(capsys):
+    with pytest.raises(SystemExit):
+        diagnose_failures.main(["--method", "scripted", "--demonstrator"])
+    assert "--demonstrator needs --method planner, got --method scripted" in capsys.readouterr().err
