@@ -9,10 +9,11 @@ the published bank). Each object failure is put in a phase by the state before i
 centre above ``LIFTED_Z``, else ``table``. Printed: the outcomes, then per phase the failures
 and the objects they hit, then one line per failed episode (seed, outcome, step, box height; for
 an object failure also the object and the box's gaps to it, beside and above, in the state before).
-A failed episode whose last state leaves the box no way into the goal region (no grid cell of
-the planner's field, within the arm's reach, has a path there: the part of the region that the
-box can reach is taken by objects it may not touch) is marked ``goal out of reach`` and counted:
-no policy that keeps the constraints solves it from there.
+A failed episode whose last state leaves the planner no way into the goal region (no grid cell
+of its field, within the arm's reach, has a path there: with its margins, the part of the region
+that the box can reach is taken by objects it may not touch, or by the fallen top box) is marked
+``goal out of reach`` and counted. It is the planner's view: a policy that passes closer than the
+planner's margins, or that left the top box elsewhere, may still get in.
 
 ``--demonstrator`` (with ``--method planner``) rolls the planner with the settings of the ``cpu``
 recipes' demonstrator (``DEMO_SEEDED['demo_options']``): how much its learners can copy.
@@ -45,8 +46,8 @@ def gaps_to_object(box, box_half, obj, obj_half) -> tuple[float, float]:
 
 
 def goal_out_of_reach(scene) -> bool:
-    """True where no cell of the planner's field (with the top box where it lies) has a path to the
-    goal region: the part of it that the box can reach is blocked."""
+    """True where no cell of the planner's field (with its margins, and the top box where it lies)
+    has a path to the goal region: for the planner, the part of it that the box can reach is blocked."""
     from vltsafe_bench.planner.field import scene_field
 
     field, _ = scene_field(scene, include_top_box=True)
