@@ -174,8 +174,11 @@ Presets (``TrainConfig`` defaults are the paper's recipe, so each preset states 
   adopted; records in ``results/experiments/``). The rise had ended: the actors after rounds
   13-16 solved 160, 150, 156 and 160 (AllFragileConst-N6) and 160, 161, 159 and 158
   (RandomConst-N6) of the same 200 scenes, against 158 and 160 after round 12, and the four
-  rounds cost about 14 minutes. The demonstrator itself solves about 83 % of AllFragileConst-N6
-  training-range scenes (``DEMO_SEEDED``'s notes), so the cloned actor is close to all it can copy.
+  rounds cost about 14 minutes. On the same 200 AllFragileConst-N6 scenes the demonstrator
+  itself solved 161 (``python scripts/diagnose_failures.py --method planner --demonstrator
+  --scenes 200 --first 780000``; records in the ``cpu-cf8c2f`` folder): the actor after the
+  rounds is at its demonstrator's level, though not on the same scenes (22 fail for both, 20 for
+  the actor only, 17 for the demonstrator only).
   Nor did a stronger pull towards the labels in the RL phase (``bc_weight=5``, from 1; recipe
   ``cpu-6fabf1``, not adopted; records in ``results/experiments/``; both domains went on from
   the seed-0 runs' round-12 checkpoints, so their actor left the rounds as ``cpu-ad6cd9``'s). The
