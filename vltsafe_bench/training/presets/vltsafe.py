@@ -186,6 +186,14 @@ Presets (``TrainConfig`` defaults are the paper's recipe, so each preset states 
   and from 81 to 77 % (RandomConst-N6) of 100 scenes (``cpu-ad6cd9``: to 65 and 77 %), and its
   final actor solved 130 and 150 of the 200 training-range scenes against 158 and 160 before
   the RL phase, with 54 and 34 object failures against 21 and 22.
+  Nor did a longer pre-training of the critic (``critic_pretrain_steps=12_000``, from 3 000;
+  recipe ``cpu-f1262c``, not adopted; records in ``results/experiments/``; the same fork from
+  round 12). Where the critic should guide the RL phase it cannot rank the actor's own
+  candidates: taking the one it values most (``scripts/check_scenes.py --choose-by-critic``)
+  solved 92 (AllFragileConst-N6) and 104 (RandomConst-N6) of the 200 scenes after 12 000 steps
+  and 66 and 107 after 3 000, against 158 and 160 with the actor's scores. The RL phase took the
+  checks from 73 to 66 % and from 81 to 72 %, and the final actor solved 131 and 153 of
+  the 200 scenes. The 9 000 extra steps cost about 39 minutes side by side.
 
   Measured run times are in the README's Status section.
 - ``smoke``: a few hundred steps, for tests and for checking an installation.
