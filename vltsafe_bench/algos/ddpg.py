@@ -228,7 +228,7 @@ class ReachAvoidDDPG(DDPG):
             rows, count = candidates.shape[:2]
             repeated = {key: value.repeat_interleave(count, dim=0) for key, value in observations.items()}
             q = self.critic.q1_forward(repeated, candidates.reshape(rows * count, -1)).reshape(rows, count)
-            return candidates[th.arange(rows), q.argmax(dim=1)]
+            return selected(candidates, q)
 
     @staticmethod
     def _chosen(candidates: th.Tensor, scores: th.Tensor | None) -> th.Tensor:

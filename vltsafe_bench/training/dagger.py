@@ -83,13 +83,12 @@ def dagger_seeds(run_seed: int, rounds: int, episodes: int) -> np.ndarray:
 
 def unused_draw(rng: np.random.Generator, population: int, size: int, used: set[int]) -> np.ndarray:
     """``size`` distinct integers of ``range(population)`` outside ``used``, in the order ``rng``
-    draws them (a draw that meets ``used`` is replaced by further draws)."""
+    draws them (a draw that meets ``used`` or an earlier draw is replaced by further draws)."""
     kept: list[int] = []
     while len(kept) < size:
-        taken = used.union(kept)
+        taken = used.union(kept)  # one draw is distinct in itself; earlier draws are excluded here
         kept += [value for value in rng.choice(population, size=size, replace=False).tolist() if value not in taken]
-        kept = list(dict.fromkeys(kept))[:size]
-    return np.asarray(kept, dtype=np.int64)
+    return np.asarray(kept[:size], dtype=np.int64)
 
 
 def round_seeds(fresh: np.ndarray, retries: Sequence[int], retry_share: float) -> tuple[np.ndarray, int]:
