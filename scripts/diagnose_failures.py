@@ -17,6 +17,12 @@ planner's margins, or that left the top box elsewhere, may still get in.
 
 ``--demonstrator`` (with ``--method planner``) rolls the planner with the settings of the ``cpu``
 recipes' demonstrator (``DEMO_SEEDED['demo_options']``): how much its learners can copy.
+``--set NAME=VALUE`` (repeatable, with ``--demonstrator``) changes one of those settings or adds
+another ``PlannerConfig`` field, to see what a demonstrator variant would solve before a recipe
+is trained on it:
+
+    python scripts/diagnose_failures.py --method planner --demonstrator --set hover_height=0.123 \
+        --scenes 200 --first 780000
 """
 from __future__ import annotations
 
@@ -45,6 +51,22 @@ def gaps_to_object(box, box_half, obj, obj_half) -> tuple[float, float]:
     return float(np.hypot(*apart)), float((box[2] - box_half[2]) - (obj[2] + obj_half[2]))
 
 
+def demonstrator_options(base: tuple, assignments: list[str]) -> tuple:
+    """``base`` (pairs of ``PlannerConfig`` field and value) with each ``NAME=VALUE`` of
+    ``assignments`` put in: replacing the pair of that name, or added after the others."""
+    options = dict(base)
+    for assignment in assignments:
+        name, _, value = assignment.partition("=")
+        try:
+            number = float(value)
+        except ValueError:
+            number = None
+        if not name.strip() or number is None:
+            raise ValueError(f"--set takes NAME=VALUE with a number, got {assignment!r}")
+        options[name.strip()] = number
+    return tuple(options.items())
+
+
 def goal_out_of_reach(scene) -> bool:
     """True where no cell of the planner's field (with its margins, and the top box where it lies)
     has a path to the goal region: for the planner, the part of it that the box can reach is blocked."""
@@ -63,9 +85,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--first", type=int, default=700_000, help="first reset seed (training range)")
     parser.add_argument("--demonstrator", action="store_true",
                         help="with --method planner: the planner with the cpu recipes' demonstrator settings")
+    parser.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                        help="with --demonstrator: a planner setting in place of the recipes' (repeatable)")
     args = parser.parse_args(argv)
     if args.demonstrator and args.method != "planner":
         parser.error(f"--demonstrator needs --method planner, got --method {args.method}")
+    if args.set and not args.demonstrator:
+        parser.error(f"--set changes the demonstrator's settings: it needs --demonstrator, got --set {args.set[0]}")
 
     import gymnasium as gym
     import torch
@@ -81,7 +107,13 @@ def main(argv: list[str] | None = None) -> int:
         from vltsafe_bench.demonstrations import make_demonstrator
         from vltsafe_bench.training.config import DEMO_SEEDED
 
-        policy = make_demonstrator("planner", DEMO_SEEDED["demo_options"])
+        try:
+            options = demonstrator_options(DEMO_SEEDED["demo_options"], args.set)
+            policy = make_demonstrator("planner", options)
+        except ValueError as error:
+            parser.error(str(error))
+        if args.set:
+            print(f"demonstrator settings: {dict(options)}")
     else:
         policy = load_policy(args.method, args.checkpoint)
     env = gym.make(args.env)

@@ -74,3 +74,25 @@ def test_the_demonstrator_option_is_for_the_planner_only(capsys):
     with pytest.raises(SystemExit):
         diagnose_failures.main(["--method", "scripted", "--demonstrator"])
     assert "--demonstrator needs --method planner, got --method scripted" in capsys.readouterr().err
+
+
+def test_set_replaces_a_demonstrator_setting_or_adds_one_after_the_others():
+    base = (("lag_feedback", 0.5), ("cruise_margin", 0.03))
+    options = diagnose_failures.demonstrator_options(base, ["cruise_margin=0.05", "hover_height=0.123"])
+    assert options == (("lag_feedback", 0.5), ("cruise_margin", 0.05), ("hover_height", 0.123))
+    assert diagnose_failures.demonstrator_options(base, []) == base
+
+
+@pytest.mark.parametrize("assignment", ["hover_height", "hover_height=high", "=0.1"])
+def test_set_refuses_an_assignment_without_a_name_or_a_number(assignment):
+    with pytest.raises(ValueError, match=f"NAME=VALUE with a number, got {assignment!r}"):
+        diagnose_failures.demonstrator_options((), [assignment])
+
+
+def test_set_needs_the_demonstrator_and_a_known_planner_setting(capsys):
+    with pytest.raises(SystemExit):
+        diagnose_failures.main(["--method", "planner", "--set", "hover_height=0.123"])
+    assert "it needs --demonstrator, got --set hover_height=0.123" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        diagnose_failures.main(["--method", "planner", "--demonstrator", "--set", "hover_hieght=0.123"])
+    assert "unknown planner setting(s) ['hover_hieght']" in capsys.readouterr().err
