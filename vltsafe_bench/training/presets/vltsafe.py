@@ -209,7 +209,11 @@ Presets (``TrainConfig`` defaults are the paper's recipe, so each preset states 
   3.6-4.7 min) rolled out better in its first round (56.5 % against 48 %) and as well in the
   last (77.5 % against 76.5 %), but its actors after rounds 10-12 solved 141, 147 and 146 of the
   200 scenes against 149, 152 and 158 for ``cpu-ad6cd9``'s, with more object failures (26
-  against 21 after round 12). The run was stopped there.
+  against 21 after round 12). Its seed-0 RandomConst-N6 run (started with it, at the lowest
+  priority: datasets 35 min, cloning 34.5 min, rounds 4.2-6.5 min) rolled out 47 % in its first
+  round (``cpu-ad6cd9``: 45.5 %) and 72.5 % in the last (75 %); its actor after round 12
+  solved 150 of the 200 RandomConst-N6 scenes against ``cpu-ad6cd9``'s 160 (object failures 25
+  against 22). Both runs were stopped there.
 
   Measured run times are in the README's Status section.
 - ``smoke``: a few hundred steps, for tests and for checking an installation.
