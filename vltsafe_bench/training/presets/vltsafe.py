@@ -201,10 +201,10 @@ Presets (``TrainConfig`` defaults are the paper's recipe, so each preset states 
   actor's 21 object failures on the 200 training-range AllFragileConst-N6 scenes above came
   with the box lifted, 9 of them over the object, the box's underside 5-12 mm above its top in
   the step before, 7 of those with the box's centre at 0.116-0.153 m (the hover layer is at
-  0.12 m, where the demonstrator keeps at least 9 mm over an object's top). The demonstrator itself lost
-  nothing: it solved 162 of those scenes against 161 (``python scripts/diagnose_failures.py
-  --method planner --demonstrator --set hover_height=0.123 --set hover_margin=0.007 --scenes
-  200 --first 780000``). Its seed-0 AllFragileConst-N6 run (from scratch, 2026-12-24, beside
+  0.12 m, where the demonstrator keeps at least 9 mm over an object's top). The demonstrator
+  itself lost nothing: it solved 162 of those scenes against 161 (``python
+  scripts/diagnose_failures.py --method planner --demonstrator --set hover_height=0.123 --set
+  hover_margin=0.007 --scenes 200 --first 780000``). Its seed-0 AllFragileConst-N6 run (from scratch, 2026-12-24, beside
   the RandomConst-N6 run at the lowest priority; datasets 11.5 min, cloning 34 min, rounds
   3.6-4.7 min) rolled out better in its first round (56.5 % against 48 %) and as well in the
   last (77.5 % against 76.5 %), but its actors after rounds 10-12 solved 141, 147 and 146 of the
