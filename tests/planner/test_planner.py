@@ -114,6 +114,25 @@ def test_a_wide_pull_margin_turns_further_from_the_mug_and_falls_back_where_noth
     assert P.pull_direction(scene, field, wide).tolist() == straight.tolist()
 
 
+def test_a_pull_that_would_free_the_box_only_near_the_workspace_edge_gives_way_to_one_with_room():
+    from dataclasses import replace
+
+    from vltsafe_bench.planner.pull import is_safe_pull
+
+    # a tall mug ahead of the box's −x face; toward the top goal (+y) the box would be free 3 cm
+    # before the end-effector's reach ends, less than the top box's drag needs
+    mug = obj(0.25 - 0.105 - 0.054 - 0.03, 0.62, MUG, "no_contact")
+    scene = P.scene_from_tokens(*scene_tokens((0.25, 0.62), [mug], target="top_goal"))
+    field, _ = P.scene_field(scene, include_top_box=False)
+    no_reserve = P.DEFAULT_CONFIG
+    assert no_reserve.drag_reserve == 0.0 and P.pull_direction(scene, field)[1] > 0.9  # toward the goal
+    away = P.pull_direction(scene, field, replace(no_reserve, drag_reserve=0.25))
+    assert away[1] < -0.9 and is_safe_pull(scene, away)
+    # where no pull leaves room for the drag, the preference is given up rather than the pull
+    no_room_anywhere = replace(no_reserve, drag_reserve=10.0)
+    assert P.pull_direction(scene, field, no_room_anywhere).tolist() == P.pull_direction(scene, field).tolist()
+
+
 def test_no_safe_pull_means_standing_still():
     # no_contact objects hugging the box on the −x side and both y sides
     objects = [obj(0.25 - 0.105 - 0.054 - 0.012, 0.6, MUG, "no_contact"),
@@ -163,6 +182,26 @@ def test_the_box_is_lifted_over_a_wall_of_no_contact_objects():
     velocity, press = P.transfer_velocity(P.scene_from_tokens(tokens, mask),
                                            *P.scene_field(P.scene_from_tokens(tokens, mask), True), P.DEFAULT_CONFIG)
     assert not press and velocity[2] > 0.5 and np.hypot(*velocity[:2]) < 0.5
+
+
+def test_with_stop_to_descend_the_box_slows_down_for_a_descent_ahead_and_goes_down_in_place():
+    wall = [obj(-0.1, y, WIDE, "no_contact") for y in (0.3, 0.46, 0.62, 0.78)]
+    tokens, mask = scene_tokens((0.15, 0.45), wall, pulled_out_top=(0.4, 0.45))
+    field, obstacles = P.scene_field(P.scene_from_tokens(tokens, mask), True)
+    cruise = float(field.heights[2])
+    stopping = P.PlannerConfig(stop_to_descend=True)
+
+    def velocity_at(x, config):
+        # the box over the wall's far side at cruise height, running toward the goal at 1 m/s
+        moving = scene_tokens((x, 0.45), wall, pulled_out_top=(0.4, 0.45), box_z=cruise, velocity=(-1.0, 0.0, 0.0))
+        return P.transfer_velocity(P.scene_from_tokens(*moving), field, obstacles, config)[0]
+
+    # the path goes down into the goal at x = -0.31
+    for x in (-0.26, -0.29):
+        assert velocity_at(x, P.DEFAULT_CONFIG)[0] < -0.9  # runs on at full speed ...
+        assert abs(velocity_at(x, stopping)[2]) < 0.2  # ... and so, at cruise height, does this one
+    assert -0.5 < velocity_at(-0.26, stopping)[0] < velocity_at(-0.29, stopping)[0] < 0.0  # but slower, and slowing
+    assert velocity_at(-0.31, stopping)[2] < -0.5 and abs(velocity_at(-0.31, stopping)[0]) < 0.05  # down, in place
 
 
 def test_a_goal_covered_by_no_over_objects_leaves_the_box_where_it_is():

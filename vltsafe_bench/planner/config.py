@@ -58,6 +58,12 @@ class PlannerConfig:
     """A wider clearance (m) that the pull-out keeps where some direction allows it, falling back to
     ``pull_margin`` where none does (0: no preference). Slack for a learner that imitates the pull
     only roughly."""
+    drag_reserve: float = 0.0
+    """Room (a share of the pull's remaining release distance) that a pull-out is preferred to
+    leave between its release point and the end of the end-effector's reach (0: no preference).
+    Friction drags the top box along by 12-13 % of the pull, which moves the release point out;
+    a pull that reaches the workspace's edge still under the top box turns back, dragging the top
+    box along or lifting the box with it (a ``stack_fail``)."""
     brake_distance: float = 0.025
     """How far (m) the box runs on after the pull-out ends while it brakes."""
     soft_pull_distance: float = 0.015
@@ -87,6 +93,10 @@ class PlannerConfig:
     ``any_contact`` objects are pushed gently too, so that they are not thrown about)."""
     stop_time: float = 0.12
     """Time constant (s) of the approach to a point where the box must stop (to lift)."""
+    stop_to_descend: bool = False
+    """Approach the place where the path goes down as one where it climbs (decelerate and stop
+    there, then change height): a box that runs on over a descent one cell wide overshoots it,
+    turns back and can keep doing so until the time runs out."""
     height_lead: float = 0.004
     """Commanded height (m) above a layer, so that the box settles inside it."""
     layer_tolerance: float = 0.002

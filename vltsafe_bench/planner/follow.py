@@ -70,13 +70,15 @@ def _steering(path: np.ndarray, here: np.ndarray, blocking: Obstacles, config: P
     in a straight line, but no farther than the first place where the path climbs: there it must
     stop and lift before going on (``stop``; ``z_goal`` is then the top of the climb). It goes
     down only where the path descends at its own cell (a descent farther on waits until it gets
-    there: until then it may still be above something), and keeps moving while it does.
+    there: until then it may still be above something), and keeps moving while it does; with
+    ``stop_to_descend`` it stops there as it does to climb (at its own cell too: the descent may
+    be one cell wide, and a box that moves on while it descends can leave it and turn back).
     """
     z_goal = layer_z = path[0, 2]
-    waypoints, travelled, climbs = [0], 0.0, False
+    waypoints, travelled, stops = [0], 0.0, False
     for k in range(1, len(path)):
         if path[k, 2] > layer_z + 1e-9:  # climbs here: lift in place, to the top of the climb
-            climbs, z_goal = True, path[k, 2]
+            stops, z_goal = True, path[k, 2]
             while k + 1 < len(path) and path[k + 1, 2] > path[k, 2] + 1e-9:
                 k += 1
                 z_goal = path[k, 2]
@@ -84,6 +86,9 @@ def _steering(path: np.ndarray, here: np.ndarray, blocking: Obstacles, config: P
         if path[k, 2] < layer_z - 1e-9:  # descends
             if len(waypoints) == 1:
                 z_goal = path[k, 2]
+            if config.stop_to_descend:  # a descent is a stop: the cell beyond may be blocked below
+                stops = True
+                break
             layer_z = path[k, 2]
             continue
         travelled += float(np.hypot(*(path[k, :2] - path[k - 1, :2])))
@@ -96,7 +101,7 @@ def _steering(path: np.ndarray, here: np.ndarray, blocking: Obstacles, config: P
     farthest = int(np.flatnonzero(visible)[-1])
     if farthest == 0 and len(waypoints) > 1:
         farthest = 1  # out of sight of everything (inside a margin): head for the next waypoint
-    return points[farthest], climbs and farthest == len(waypoints) - 1, z_goal
+    return points[farthest], stops and farthest == len(waypoints) - 1, z_goal
 
 
 def _horizontal_speed(field: Field, layer: int, i: int, j: int, config: PlannerConfig) -> float:

@@ -77,9 +77,11 @@ def pull_direction(scene: Scene, field: Field, config: PlannerConfig = DEFAULT_C
     Candidates fan from +y through −x to −y (and ``fan_overhang_deg`` beyond). A candidate is safe
     if its footprint, swept from here to its release point plus ``brake_distance``, makes no
     contact (see ``_first_contact``) and its release point is within reach; the safe one with the
-    lowest ``release distance + cost-to-go at the end + turn cost`` wins. If none is safe, the one
-    that frees the box farthest (more than a grid step) before its first contact is taken: better
-    than stopping with the top box hanging off the bottom box.
+    lowest ``release distance + cost-to-go at the end + turn cost`` wins, among those that leave
+    room for the top box's drag (``drag_reserve``) and keep ``pull_wide_margin`` if there are any,
+    else among those that leave the room, else those that keep the margin. If none is safe, the
+    one that frees the box farthest (more than a grid step) before its first contact is taken:
+    better than stopping with the top box hanging off the bottom box.
     """
     angles = np.deg2rad(np.arange(90.0 - config.fan_overhang_deg, 270.0 + config.fan_overhang_deg + 1e-9,
                                   config.fan_step_deg))
@@ -89,8 +91,8 @@ def pull_direction(scene: Scene, field: Field, config: PlannerConfig = DEFAULT_C
     contact = _first_contact(scene, directions, run, config)
 
     low, high = np.array([GRID_X[0], GRID_Y[0]]), np.array([GRID_X[-1], GRID_Y[-1]])
-    freed_at = scene.box[:2] + np.where(np.isfinite(release), release, 0.0)[:, None] * directions
-    usable = np.isfinite(release) & ((freed_at >= low - 1e-9) & (freed_at <= high + 1e-9)).all(axis=1)
+    usable = _release_within_reach(scene, directions, release, 0.0, low, high)
+    reserved = _release_within_reach(scene, directions, release, config.drag_reserve, low, high)
     end = np.clip(scene.box[:2] + np.where(np.isfinite(run), run, 0.0)[:, None] * directions, low, high)
     i = np.clip(np.rint((end[:, 0] - GRID_X[0]) / GRID_STEP).astype(int), 0, len(GRID_X) - 1)
     j = np.clip(np.rint((end[:, 1] - GRID_Y[0]) / GRID_STEP).astype(int), 0, len(GRID_Y) - 1)
@@ -99,15 +101,24 @@ def pull_direction(scene: Scene, field: Field, config: PlannerConfig = DEFAULT_C
     speed = float(np.hypot(*velocity))
     turn = speed - directions @ velocity if speed > 1e-6 else np.zeros(len(directions))
     cost = release + to_go + config.pull_turn_weight * turn
-    if config.pull_wide_margin > config.pull_margin:
-        wide = _first_contact(scene, directions, run, replace(config, pull_margin=config.pull_wide_margin))
-        score = np.where(usable & np.isinf(wide), cost, np.inf)
+    clear = np.isinf(contact)
+    wide = (np.isinf(_first_contact(scene, directions, run, replace(config, pull_margin=config.pull_wide_margin)))
+            if config.pull_wide_margin > config.pull_margin else clear)
+    # preferences, best first: room for the drag before a wide margin, a wide margin before none
+    for allowed in (reserved & wide, reserved & clear, usable & wide, usable & clear):
+        score = np.where(allowed, cost, np.inf)
         if np.isfinite(score).any():
             return directions[int(np.argmin(score))]
-    score = np.where(usable & np.isinf(contact), cost, np.inf)
-    if np.isfinite(score).any():
-        return directions[int(np.argmin(score))]
     room = np.where(usable, contact - release, -np.inf)
     if room.max() > GRID_STEP:
         return directions[int(np.argmax(room))]
     return None
+
+
+def _release_within_reach(scene: Scene, directions: np.ndarray, release: np.ndarray, reserve: float,
+                          low: np.ndarray, high: np.ndarray) -> np.ndarray:
+    """``(K,)`` True where the release point along each direction, ``reserve`` times the release
+    distance farther out, lies within the end-effector's reach (``low``..``high``, box centre)."""
+    finite = np.isfinite(release)
+    point = scene.box[:2] + (1.0 + reserve) * np.where(finite, release, 0.0)[:, None] * directions
+    return finite & ((point >= low - 1e-9) & (point <= high + 1e-9)).all(axis=1)
