@@ -53,16 +53,18 @@ def gaps_to_object(box, box_half, obj, obj_half) -> tuple[float, float]:
 
 def demonstrator_options(base: tuple, assignments: list[str]) -> tuple:
     """``base`` (pairs of ``PlannerConfig`` field and value) with each ``NAME=VALUE`` of
-    ``assignments`` put in: replacing the pair of that name, or added after the others."""
+    ``assignments`` put in: replacing the pair of that name, or added after the others. A value
+    is a number, or ``true`` / ``false`` for a switch."""
     options = dict(base)
     for assignment in assignments:
         name, _, value = assignment.partition("=")
+        switch = {"true": True, "false": False}.get(value.strip().lower())
         try:
-            number = float(value)
+            number = float(value) if switch is None else switch
         except ValueError:
             number = None
         if not name.strip() or number is None:
-            raise ValueError(f"--set takes NAME=VALUE with a number, got {assignment!r}")
+            raise ValueError(f"--set takes NAME=VALUE with a number or true/false, got {assignment!r}")
         options[name.strip()] = number
     return tuple(options.items())
 

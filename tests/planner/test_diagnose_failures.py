@@ -81,11 +81,13 @@ def test_set_replaces_a_demonstrator_setting_or_adds_one_after_the_others():
     options = diagnose_failures.demonstrator_options(base, ["cruise_margin=0.05", "hover_height=0.123"])
     assert options == (("lag_feedback", 0.5), ("cruise_margin", 0.05), ("hover_height", 0.123))
     assert diagnose_failures.demonstrator_options(base, []) == base
+    switched = diagnose_failures.demonstrator_options(base, ["stop_to_descend=True", "abstain=false"])
+    assert switched[2:] == (("stop_to_descend", True), ("abstain", False))
 
 
 @pytest.mark.parametrize("assignment", ["hover_height", "hover_height=high", "=0.1"])
 def test_set_refuses_an_assignment_without_a_name_or_a_number(assignment):
-    with pytest.raises(ValueError, match=f"NAME=VALUE with a number, got {assignment!r}"):
+    with pytest.raises(ValueError, match=f"NAME=VALUE with a number or true/false, got {assignment!r}"):
         diagnose_failures.demonstrator_options((), [assignment])
 
 
