@@ -96,7 +96,8 @@ class PlannerConfig:
     stop_to_descend: bool = False
     """Approach the place where the path goes down as one where it climbs (decelerate and stop
     there, then change height): a box that runs on over a descent one cell wide overshoots it,
-    turns back and can keep doing so until the time runs out."""
+    turns back and can keep doing so until the time runs out. (A learner cloned on such a
+    demonstrator learnt to stop and hang above the goal: the vltsafe preset's notes, ``cpu-ed920e``.)"""
     height_lead: float = 0.004
     """Commanded height (m) above a layer, so that the box settles inside it."""
     layer_tolerance: float = 0.002

@@ -214,6 +214,24 @@ Presets (``TrainConfig`` defaults are the paper's recipe, so each preset states 
   round (``cpu-ad6cd9``: 45.5 %) and 72.5 % in the last (75 %); its actor after round 12
   solved 150 of the 200 RandomConst-N6 scenes against ``cpu-ad6cd9``'s 160 (object failures 25
   against 22). Both runs were stopped there.
+  Nor did a demonstrator that solves more of those scenes (``drag_reserve`` 0.25 and
+  ``stop_to_descend`` in ``demo_options``: pull-outs that leave room for the top box's drag, and
+  a stop before each descent as before each climb; recipe ``cpu-ed920e``, not adopted; records
+  in ``results/experiments/``). The demonstrator solved 168 of the 200 training-range
+  AllFragileConst-N6 scenes from 780 000 against 161 (``python scripts/diagnose_failures.py
+  --method planner --demonstrator --set drag_reserve=0.25 --set stop_to_descend=true --scenes 200
+  --first 780000``; none of its object failures with the box lifted, against 3) and 182 of the
+  RandomConst-N6 ones against 181. But its seed-0 AllFragileConst-N6 actors (from scratch,
+  2026-12-24, beside the RandomConst-N6 run at the lowest priority; demonstrations 85 %
+  successful, cloning 33 min, rounds 4.1-5.1 min) rolled out 44.5 % in the first round and
+  57.5-73.5 % after, and after rounds 6, 9, 10, 11 and 12 they solved 123, 131, 121, 130 and 127
+  of the 200 scenes against ``cpu-ad6cd9``'s 145, 140, 149, 152 and 158: fewer object failures
+  after round 12 (12 against 21) but 54 timeouts against 21, and 7 stack failures. In the first
+  100 of those scenes 30 of its failures were timeouts, all with the box lifted, 25 of them
+  hanging at 0.18 m or higher (the cruise layer), 14 where the planner still had a way into the
+  goal (``python scripts/diagnose_failures.py <its round-12.zip> --scenes 100 --first 780000``):
+  the actor learnt to stop before going down, not to go down after. Both runs were stopped there
+  (the RandomConst-N6 run in its cloning).
 
   Measured run times are in the README's Status section.
 - ``smoke``: a few hundred steps, for tests and for checking an installation.
