@@ -224,7 +224,7 @@ Presets (``TrainConfig`` defaults are the paper's recipe, so each preset states 
   RandomConst-N6 ones against 181. But its seed-0 AllFragileConst-N6 actors (from scratch,
   2026-12-24, beside the RandomConst-N6 run at the lowest priority; demonstrations 85 %
   successful, cloning 33 min, rounds 4.1-5.1 min) rolled out 44.5 % in the first round and
-  57.5-73.5 % after, and after rounds 6, 9, 10, 11 and 12 they solved 123, 131, 121, 130 and 127
+  53-73.5 % after, and after rounds 6, 9, 10, 11 and 12 they solved 123, 131, 121, 130 and 127
   of the 200 scenes against ``cpu-ad6cd9``'s 145, 140, 149, 152 and 158: fewer object failures
   after round 12 (12 against 21) but 54 timeouts against 21, and 7 stack failures. In the first
   100 of those scenes 30 of its failures were timeouts, all with the box lifted, 25 of them
