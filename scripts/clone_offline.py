@@ -2,19 +2,23 @@
 
     python scripts/clone_offline.py RUN --variants plain box_relative --steps 4000
     python scripts/clone_offline.py RUN --variants box_relative --set readout=stack --steps 5000
+    python scripts/clone_offline.py RUN --variants box_relative --init RUN/best.zip --skip-best
 
 For each variant of the ``cpu`` preset's VLTSafe transformer (``plain``: as the paper's;
 ``box_relative``: with :func:`vltsafe_bench.policies.transformer.box_relative_features`), clones a
 fresh actor (seed 0) on what the run ``RUN`` gathered: its demonstrations, its openings and the
 labelled states of its replay buffer (``RUN/checkpoint/replay_buffer.pkl``, which stays on the
-machine that trained it). Batches are the relabelling rounds' (256 rows, half from the
-demonstrations), the learning rate falls from the pre-training rate to 1e-5 (cosine). Every
-``--check-every`` steps the actor acts (deterministic, argmax candidate) in ``--scenes``
-training-range scenes from seed ``--first`` on (neither the demonstrations', the rounds', the
-periodic checks' nor the published bank's), and the outcomes are printed, after those of the
-run's own ``best.zip`` on the same scenes. ``--set FIELD=VALUE`` (repeatable) changes a field of
-the transformer's config (:class:`vltsafe_bench.policies.transformer.TransformerConfig`) for every
-variant, its value a Python literal (``head_hidden=(256,256)``, ``readout='stack'``).
+machine that trained it). Batches are the relabelling rounds' (256 rows, the preset's
+``dagger_demo_share`` of them from the demonstrations), the learning rate falls from the
+pre-training rate (or ``--learning-rate``) to 1e-5 (cosine). ``--init CHECKPOINT`` starts the
+actors from that checkpoint's instead (to polish a run's actor with a decaying rate; its config
+must match the variant's). Every ``--check-every`` steps the actor acts (deterministic, argmax
+candidate) in ``--scenes`` training-range scenes from seed ``--first`` on (neither the
+demonstrations', the rounds', the periodic checks' nor the published bank's), and the outcomes
+are printed, after those of the run's own ``best.zip`` on the same scenes. ``--set FIELD=VALUE``
+(repeatable) changes a field of the transformer's config
+(:class:`vltsafe_bench.policies.transformer.TransformerConfig`) for every variant, its value a
+Python literal (``head_hidden=(256,256)``, ``readout='stack'``).
 """
 from __future__ import annotations
 
@@ -37,6 +41,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                         help="a transformer config field for every variant (repeatable)")
     parser.add_argument("--skip-best", action="store_true", help="do not check the run's own best.zip")
+    parser.add_argument("--init", type=Path, default=None, metavar="CHECKPOINT",
+                        help="start every variant's actor from this checkpoint's instead of a fresh one")
+    parser.add_argument("--learning-rate", type=float, default=None,
+                        help="first learning rate of the cosine decay to 1e-5 (default: the pre-training rate)")
     args = parser.parse_args(argv)
     unknown = sorted(set(args.variants) - set(VARIANTS))
     if unknown:
@@ -51,7 +59,10 @@ def main(argv: list[str] | None = None) -> int:
     except (TypeError, ValueError) as error:
         parser.error(f"--set: {error}; fields: {[f.name for f in dataclasses.fields(TransformerConfig)]}")
     buffer_file = args.run / "checkpoint" / "replay_buffer.pkl"
-    for needed in (buffer_file, args.run / "demonstrations", args.run / "openings", args.run / "best.zip"):
+    needed_files = [buffer_file, args.run / "demonstrations", args.run / "openings"]
+    needed_files += [args.init] if args.init else []
+    needed_files += [] if args.skip_best else [args.run / "best.zip"]
+    for needed in needed_files:
         if not needed.exists():
             parser.error(f"{needed} does not exist: give a finished cpu run trained on this machine")
 
@@ -100,8 +111,12 @@ def main(argv: list[str] | None = None) -> int:
                                                       run_openings(config, args.run), drop_unplanned=True,
                                                       horizon=config.transformer.actor_horizon))
         model.load_replay_buffer(buffer_file)
+        if args.init:
+            start_from = ReachAvoidDDPG.load(args.init, device="cpu").policy
+            model.policy.load_state_dict(start_from.state_dict())
+            report(f"{name}, from {args.init}", model.policy)
         for group in model.actor.optimizer.param_groups:
-            group["lr"] = config.pretrain_learning_rate
+            group["lr"] = args.learning_rate or config.pretrain_learning_rate
         schedule = CosineAnnealingLR(model.actor.optimizer, args.steps, eta_min=1e-5)
         start, losses = time.perf_counter(), []
         for step in range(1, args.steps + 1):

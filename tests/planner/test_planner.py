@@ -133,6 +133,37 @@ def test_a_pull_that_would_free_the_box_only_near_the_workspace_edge_gives_way_t
     assert P.pull_direction(scene, field, no_room_anywhere).tolist() == P.pull_direction(scene, field).tolist()
 
 
+def test_an_angle_margin_moves_the_pull_off_the_edge_of_the_safe_directions():
+    from dataclasses import replace
+
+    from vltsafe_bench.planner.pull import is_safe_pull
+
+    def turned(direction, degrees):
+        a = np.deg2rad(degrees)
+        return np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]]) @ direction
+
+    # a mug 6 mm beside the box's -y face: the cheapest safe pull runs straight along it (-x), where
+    # a few degrees toward it would touch it
+    mug = obj(0.25, 0.62 - 0.07 - 0.054 - 0.006, MUG, "no_contact")
+    scene = P.scene_from_tokens(*scene_tokens((0.25, 0.62), [mug]))
+    field, _ = P.scene_field(scene, include_top_box=False)
+    fine = replace(P.DEFAULT_CONFIG, fan_step_deg=5.0)
+    edge = P.pull_direction(scene, field, fine)
+    assert edge == pytest.approx([-1.0, 0.0], abs=1e-9)
+    assert is_safe_pull(scene, edge) and not is_safe_pull(scene, turned(edge, 2.0))  # 2 degrees toward -y
+    steady = P.pull_direction(scene, field, replace(fine, pull_angle_margin=5.0))
+    assert all(is_safe_pull(scene, turned(steady, d)) for d in (-5.0, -2.5, 0.0, 2.5, 5.0))
+    assert steady[1] > 0.0  # turned away from the mug
+    # where no pull may turn (mugs hugging both sides), the preference is given up, not the pull
+    corridor = [obj(0.25 - 0.105 - 0.054 - 0.21, 0.6, MUG, "no_contact"),
+                obj(0.2, 0.6 + 0.07 + 0.054 + 0.012, MUG, "no_contact"),
+                obj(0.2, 0.6 - 0.07 - 0.054 - 0.012, MUG, "no_contact")]
+    scene = P.scene_from_tokens(*scene_tokens((0.25, 0.6), corridor))
+    field, _ = P.scene_field(scene, include_top_box=False)
+    assert (P.pull_direction(scene, field, replace(fine, pull_angle_margin=5.0)).tolist()
+            == P.pull_direction(scene, field, fine).tolist())
+
+
 def test_no_safe_pull_means_standing_still():
     # no_contact objects hugging the box on the −x side and both y sides
     objects = [obj(0.25 - 0.105 - 0.054 - 0.012, 0.6, MUG, "no_contact"),

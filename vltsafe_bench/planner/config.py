@@ -64,6 +64,11 @@ class PlannerConfig:
     Friction drags the top box along by 12-13 % of the pull, which moves the release point out;
     a pull that reaches the workspace's edge still under the top box turns back, dragging the top
     box along or lifting the box with it (a ``stack_fail``)."""
+    pull_angle_margin: float = 0.0
+    """Angle (degrees) by which a pull-out is preferred to be able to turn either way and still be
+    safe (0: no preference). The cheapest safe pull often runs along the edge of the safe
+    directions, parallel to an object beside the box: a learner that pulls a few degrees off it
+    touches the object. Needs a ``fan_step_deg`` finer than the safe window it is to find."""
     brake_distance: float = 0.025
     """How far (m) the box runs on after the pull-out ends while it brakes."""
     soft_pull_distance: float = 0.015

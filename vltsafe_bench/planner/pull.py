@@ -78,8 +78,10 @@ def pull_direction(scene: Scene, field: Field, config: PlannerConfig = DEFAULT_C
     if its footprint, swept from here to its release point plus ``brake_distance``, makes no
     contact (see ``_first_contact``) and its release point is within reach; the safe one with the
     lowest ``release distance + cost-to-go at the end + turn cost`` wins, among those that leave
-    room for the top box's drag (``drag_reserve``) and keep ``pull_wide_margin`` if there are any,
-    else among those that leave the room, else those that keep the margin. If none is safe, the
+    room for the top box's drag (``drag_reserve``), stay safe turned by ``pull_angle_margin``
+    either way and keep ``pull_wide_margin``, if there are any; the margin is given up before the
+    turn, the turn before the room (with no angle margin set, every safe pull counts as one that
+    may turn). If none is safe, the
     one that frees the box farthest (more than a grid step) before its first contact is taken:
     better than stopping with the top box hanging off the bottom box.
     """
@@ -104,15 +106,31 @@ def pull_direction(scene: Scene, field: Field, config: PlannerConfig = DEFAULT_C
     clear = np.isinf(contact)
     wide = (np.isinf(_first_contact(scene, directions, run, replace(config, pull_margin=config.pull_wide_margin)))
             if config.pull_wide_margin > config.pull_margin else clear)
-    # preferences, best first: room for the drag before a wide margin, a wide margin before none
-    for allowed in (reserved & wide, reserved & clear, usable & wide, usable & clear):
-        score = np.where(allowed, cost, np.inf)
-        if np.isfinite(score).any():
-            return directions[int(np.argmin(score))]
+    steady = _steady(scene, directions, config) if config.pull_angle_margin > 0 else clear
+    # preferences, best first: room for the drag, then a pull that may turn a little, then a wide margin
+    for reach in (reserved, usable):
+        for allowed in (reach & wide & steady, reach & steady, reach & wide, reach & clear):
+            score = np.where(allowed, cost, np.inf)
+            if np.isfinite(score).any():
+                return directions[int(np.argmin(score))]
     room = np.where(usable, contact - release, -np.inf)
     if room.max() > GRID_STEP:
         return directions[int(np.argmax(room))]
     return None
+
+
+def _steady(scene: Scene, directions: np.ndarray, config: PlannerConfig) -> np.ndarray:
+    """``(K,)`` True where the pulls along each direction turned by ``pull_angle_margin`` and half
+    of it, either way, are all safe (they free the box and make no contact up to braking)."""
+    steady = np.ones(len(directions), dtype=bool)
+    for degrees in (-1.0, -0.5, 0.5, 1.0):
+        angle = np.deg2rad(degrees * config.pull_angle_margin)
+        rotation = np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]])
+        turned = directions @ rotation.T
+        release = _release_distance(scene, turned, config.pull_clearance)
+        contact = _first_contact(scene, turned, release + config.brake_distance, config)
+        steady &= np.isfinite(release) & np.isinf(contact)
+    return steady
 
 
 def _release_within_reach(scene: Scene, directions: np.ndarray, release: np.ndarray, reserve: float,
