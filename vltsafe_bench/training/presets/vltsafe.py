@@ -179,6 +179,13 @@ Presets (``TrainConfig`` defaults are the paper's recipe, so each preset states 
   --scenes 200 --first 780000``; records in the ``cpu-cf8c2f`` folder): the actor after the
   rounds is at its demonstrator's level, though not on the same scenes (22 fail for both, 20 for
   the actor only, 17 for the demonstrator only).
+  Nor did polishing the last round's actor (the rounds clone at a constant 3e-4): 4 000 more
+  cloning steps on the ``cpu-ad6cd9`` seed-0 AllFragileConst-N6 run's data (its demonstrations,
+  openings and the labelled states of its replay buffer), the rate falling from 3e-4 to 1e-5,
+  took the cloning loss from 0.128 to 0.118, but the actor solved 156 and 154 of the 200
+  training-range scenes after 2 000 and 4 000 steps against 158 before (``python
+  scripts/clone_offline.py RUN --variants box_relative --init RUN/best.zip --skip-best --steps
+  4000``, 2026-12-24, beside two training runs).
   Nor did a stronger pull towards the labels in the RL phase (``bc_weight=5``, from 1; recipe
   ``cpu-6fabf1``, not adopted; records in ``results/experiments/``; both domains went on from
   the seed-0 runs' round-12 checkpoints, so their actor left the rounds as ``cpu-ad6cd9``'s). The
