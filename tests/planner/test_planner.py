@@ -235,6 +235,23 @@ def test_with_stop_to_descend_the_box_slows_down_for_a_descent_ahead_and_goes_do
     assert velocity_at(-0.31, stopping)[2] < -0.5 and abs(velocity_at(-0.31, stopping)[0]) < 0.05  # down, in place
 
 
+def test_with_a_descent_capture_the_box_goes_down_when_it_is_that_near_the_cell_of_the_descent():
+    wall = [obj(-0.1, y, WIDE, "no_contact") for y in (0.3, 0.46, 0.62, 0.78)]
+    tokens, mask = scene_tokens((0.15, 0.45), wall, pulled_out_top=(0.4, 0.45))
+    field, obstacles = P.scene_field(P.scene_from_tokens(tokens, mask), True)
+    capturing = P.PlannerConfig(descent_capture=0.006)
+
+    def vertical_at(x, config):
+        # the box over the wall's far side at cruise height; the path goes down at x = -0.31
+        here = scene_tokens((x, 0.45), wall, pulled_out_top=(0.4, 0.45), box_z=float(field.heights[2]))
+        return P.transfer_velocity(P.scene_from_tokens(*here), field, obstacles, config)[0][2]
+
+    # 5.5 mm short of that cell (its own cell is the one before): only the capture goes down
+    assert vertical_at(-0.3045, P.DEFAULT_CONFIG) > 0.0 and vertical_at(-0.3045, capturing) < -0.5
+    assert vertical_at(-0.2985, capturing) > 0.0  # 11.5 mm short: out of the capture
+    assert vertical_at(-0.306, P.DEFAULT_CONFIG) == vertical_at(-0.306, capturing) < -0.5  # at the cell: both
+
+
 def test_a_goal_covered_by_no_over_objects_leaves_the_box_where_it_is():
     cover = [obj(-0.35, y, (0.12, 0.12, 0.02), "no_over") for y in (0.3, 0.5)]
     tokens, mask = scene_tokens((0.05, 0.45), cover, pulled_out_top=(0.3, 0.45))

@@ -103,6 +103,12 @@ class PlannerConfig:
     there, then change height): a box that runs on over a descent one cell wide overshoots it,
     turns back and can keep doing so until the time runs out. (A learner cloned on such a
     demonstrator learnt to stop and hang above the goal: the vltsafe preset's notes, ``cpu-ed920e``.)"""
+    descent_capture: float = 0.0
+    """Distance (m) from the next cell of the path within which a descent there already starts
+    (0: only a descent at the box's own cell). The box cannot always reach a cell's centre: at the
+    workspace's edge the suction holds it 3-5 mm short of the edge cells, and sitting on the
+    boundary between two cells the descent is commanded on one step and not on the next (a
+    learner cloned on those labels hung at cruise height over the goal)."""
     height_lead: float = 0.004
     """Commanded height (m) above a layer, so that the box settles inside it."""
     layer_tolerance: float = 0.002

@@ -70,7 +70,8 @@ def _steering(path: np.ndarray, here: np.ndarray, blocking: Obstacles, config: P
     in a straight line, but no farther than the first place where the path climbs: there it must
     stop and lift before going on (``stop``; ``z_goal`` is then the top of the climb). It goes
     down only where the path descends at its own cell (a descent farther on waits until it gets
-    there: until then it may still be above something), and keeps moving while it does; with
+    there: until then it may still be above something, unless that is the next cell and the box is
+    within ``descent_capture`` of it), and keeps moving while it does; with
     ``stop_to_descend`` it stops there as it does to climb (at its own cell too: the descent may
     be one cell wide, and a box that moves on while it descends can leave it and turn back).
     """
@@ -84,7 +85,9 @@ def _steering(path: np.ndarray, here: np.ndarray, blocking: Obstacles, config: P
                 z_goal = path[k, 2]
             break
         if path[k, 2] < layer_z - 1e-9:  # descends
-            if len(waypoints) == 1:
+            next_cell_at_hand = (len(waypoints) == 2
+                                 and float(np.hypot(*(path[waypoints[-1], :2] - here))) <= config.descent_capture)
+            if len(waypoints) == 1 or next_cell_at_hand:
                 z_goal = path[k, 2]
             if config.stop_to_descend:  # a descent is a stop: the cell beyond may be blocked below
                 stops = True
