@@ -239,6 +239,16 @@ Presets (``TrainConfig`` defaults are the paper's recipe, so each preset states 
   goal (``python scripts/diagnose_failures.py <its round-12.zip> --scenes 100 --first 780000``):
   the actor learnt to stop before going down, not to go down after. Both runs were stopped there
   (the RandomConst-N6 run in its cloning).
+  Nor did ``drag_reserve`` 0.25 alone (recipe ``cpu-1e5dbf``, not adopted; records in
+  ``results/experiments/``; its demonstrator solved 164 of those AllFragileConst-N6 scenes, 3 stack
+  failures fewer and no scene lost). Its seed-0 AllFragileConst-N6 run (from scratch, 2026-12-24/25,
+  beside other runs and diagnostics: demonstrations 83 % successful, cloning 37 min, rounds 4.2-6.4
+  min) rolled out 44.5 % in the first round and 76.5 % in the last (``cpu-ad6cd9``: 48 and 76.5 %);
+  its actors after rounds 11 and 12 solved 143 and 151 of the 200 scenes against 152 and 158. How
+  far apart seeds of one recipe fall on those scenes: ``cpu-ad6cd9``'s seed-1 and seed-2 actors
+  after the rounds (their ``best.zip``) solved 149 and 147, so the 158 its recipes are held against
+  is the best of three seeds (mean 151.3), and a recipe a few scenes below it on one seed is within
+  that spread.
 
   Measured run times are in the README's Status section.
 - ``smoke``: a few hundred steps, for tests and for checking an installation.
