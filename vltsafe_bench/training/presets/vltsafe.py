@@ -242,7 +242,7 @@ Presets (``TrainConfig`` defaults are the paper's recipe, so each preset states 
   Nor did ``drag_reserve`` 0.25 alone (recipe ``cpu-1e5dbf``, not adopted; records in
   ``results/experiments/``; its demonstrator solved 164 of those AllFragileConst-N6 scenes, 3 stack
   failures fewer and no scene lost). Its seed-0 AllFragileConst-N6 run (from scratch, 2026-12-24/25,
-  beside other runs and diagnostics: demonstrations 83 % successful, cloning 37 min, rounds 4.2-6.4
+  beside other runs and diagnostics: demonstrations 83 % successful, cloning 39 min, rounds 4.4-6.4
   min) rolled out 44.5 % in the first round and 76.5 % in the last (``cpu-ad6cd9``: 48 and 76.5 %);
   its actors after rounds 11 and 12 solved 143 and 151 of the 200 scenes against 152 and 158. How
   far apart seeds of one recipe fall on those scenes: ``cpu-ad6cd9``'s seed-1 and seed-2 actors
