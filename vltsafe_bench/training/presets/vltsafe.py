@@ -249,6 +249,22 @@ Presets (``TrainConfig`` defaults are the paper's recipe, so each preset states 
   after the rounds (their ``best.zip``) solved 149 and 147, so the 158 its recipes are held against
   is the best of three seeds (mean 151.3), and a recipe a few scenes below it on one seed is within
   that spread.
+  Nor did a demonstrator that solves more scenes still (``drag_reserve`` 0.25, ``pull_angle_margin``
+  5 on a ``fan_step_deg`` 5 fan: pull-outs that stay safe turned 5 degrees either way, and
+  ``descent_capture`` 0.005; recipe ``cpu-a38624``, not adopted; records in
+  ``results/experiments/``). Its demonstrator solved 166 of the 200 training-range
+  AllFragileConst-N6 scenes (the same 166 without ``descent_capture``, records of ``cpu-d28b59``)
+  and 184 of the RandomConst-N6 ones, against 161 and 181. Its seed-0 runs (both domains side by
+  side from scratch, 2026-12-25: demonstrations 84 % and 88 % successful, cloning 28 min, rounds
+  3.2-4.3 min) rolled out 45 % and 56 % in the first round and 75 % and 79.5 % in the last
+  (``cpu-ad6cd9``: 48 and 45.5 %, then 76.5 and 75 %), but after round 12 its actors solved 136
+  (AllFragileConst-N6) and 154 (RandomConst-N6) of the 200 scenes against ``cpu-ad6cd9``'s 158
+  and 160 in the same calls, below that recipe's seed spread in AllFragileConst-N6. More of its
+  failures come on the table just after the pull-out (8 object failures against 2) and hanging
+  with the box lifted (30 timeouts against 20; ``scripts/diagnose_failures.py``, whose rollouts
+  gave it 135, records in its folder). With ``cpu-ed920e`` and ``cpu-1e5dbf`` that makes three demonstrators that solve
+  more scenes and clone into worse actors: what the learner needs is a demonstrator it can
+  follow, not one that succeeds more often. The runs were stopped there.
 
   Measured run times are in the README's Status section.
 - ``smoke``: a few hundred steps, for tests and for checking an installation.
