@@ -262,9 +262,9 @@ Presets (``TrainConfig`` defaults are the paper's recipe, so each preset states 
   and 160 in the same calls, below that recipe's seed spread in AllFragileConst-N6. More of its
   failures come on the table just after the pull-out (8 object failures against 2) and hanging
   with the box lifted (30 timeouts against 20; ``scripts/diagnose_failures.py``, whose rollouts
-  gave it 135, records in its folder). With ``cpu-ed920e`` and ``cpu-1e5dbf`` that makes three demonstrators that solve
-  more scenes and clone into worse actors: what the learner needs is a demonstrator it can
-  follow, not one that succeeds more often. The runs were stopped there.
+  gave it 135, records in its folder). With ``cpu-ed920e`` and ``cpu-1e5dbf`` that makes three
+  demonstrators that solve more scenes and clone into worse actors: what the learner needs is a
+  demonstrator it can follow, not one that succeeds more often. The runs were stopped there.
 
   Measured run times are in the README's Status section.
 - ``smoke``: a few hundred steps, for tests and for checking an installation.
