@@ -266,6 +266,17 @@ Presets (``TrainConfig`` defaults are the paper's recipe, so each preset states 
   demonstrators that solve more scenes and clone into worse actors: what the learner needs is a
   demonstrator it can follow, not one that succeeds more often. The runs were stopped there.
 
+  Nor did cloning the rounds on still fewer demonstrations (``dagger_demo_share=0.1``, from
+  0.25, the direction of the one change that helped; recipe ``cpu-596a76``, not adopted; records
+  in ``results/experiments/``). Its seed-0 runs (both domains side by side from scratch,
+  2026-12-25, resumed from a checkpoint in their cloning: demonstrations 83 % and 88 %
+  successful, rounds 3-4 min) rolled out 41 % and 53 % in the first round and 75 % and 71 % in
+  the last, and after round 12 their actors solved 141 (AllFragileConst-N6) and 145
+  (RandomConst-N6) of the 200 training-range scenes against ``cpu-ad6cd9``'s 158 and 160
+  (``scripts/check_scenes.py``; 37 timeouts against 21 in AllFragileConst-N6, 32 object failures
+  against 22 in RandomConst-N6), in AllFragileConst-N6 below that recipe's seed spread (147-158).
+  The runs were stopped there.
+
   Measured run times are in the README's Status section.
 - ``smoke``: a few hundred steps, for tests and for checking an installation.
 
