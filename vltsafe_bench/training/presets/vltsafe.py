@@ -277,6 +277,20 @@ Presets (``TrainConfig`` defaults are the paper's recipe, so each preset states 
   against 22 in RandomConst-N6), in AllFragileConst-N6 below that recipe's seed spread (147-158).
   The runs were stopped there.
 
+  Nor did a demonstrator with more of the planner's lag feedback (``lag_feedback`` 0.75 in
+  ``demo_options``, from 0.5; recipe ``cpu-8c2cce``, not adopted; records in
+  ``results/experiments/``). On the 200 training-range AllFragileConst-N6 scenes from 780 000 it
+  solved 163 (0.5: 161; 1.0: 165; the ``planner`` method itself 164; ``python
+  scripts/diagnose_failures.py --method planner --demonstrator --set lag_feedback=0.75 --scenes
+  200 --first 780000``), and of the failures of each 26-27 end with no way into the goal left at
+  the planner's margins: the box centre reaches only x >= -0.42 m (the mocap's x floor plus the
+  suction offset), 12 of the goal region's 40 cm in x, and objects there block it. Its seed-0
+  AllFragileConst-N6 run (alone from scratch, 2026-12-25: demonstrations 83 % successful in 155 s,
+  openings 184 s, cloning 29 min at a higher loss, 0.108 against 0.094 after 15 k steps, rounds
+  about 3 min) rolled out 41.5 % in the first round and 74 % in the last, and its actors after
+  rounds 11 and 12 solved 142 and 145 of the 200 scenes against ``cpu-ad6cd9``'s 152 and 158 (28
+  object failures against 21), below that recipe's seed spread. The run was stopped there.
+
   Measured run times are in the README's Status section.
 - ``smoke``: a few hundred steps, for tests and for checking an installation.
 
