@@ -266,16 +266,15 @@ Presets (``TrainConfig`` defaults are the paper's recipe, so each preset states 
   demonstrators that solve more scenes and clone into worse actors: what the learner needs is a
   demonstrator it can follow, not one that succeeds more often. The runs were stopped there.
 
-  Nor did cloning the rounds on still fewer demonstrations (``dagger_demo_share=0.1``, from
-  0.25, the direction of the one change that helped; recipe ``cpu-596a76``, not adopted; records
-  in ``results/experiments/``). Its seed-0 runs (both domains side by side from scratch,
-  2026-12-25, resumed from a checkpoint in their cloning: demonstrations 83 % and 88 %
-  successful, rounds 3-4 min) rolled out 41 % and 53 % in the first round and 75 % and 71 % in
-  the last, and after round 12 their actors solved 141 (AllFragileConst-N6) and 145
-  (RandomConst-N6) of the 200 training-range scenes against ``cpu-ad6cd9``'s 158 and 160
-  (``scripts/check_scenes.py``; 37 timeouts against 21 in AllFragileConst-N6, 32 object failures
-  against 22 in RandomConst-N6), in AllFragileConst-N6 below that recipe's seed spread (147-158).
-  The runs were stopped there.
+  Nor did cloning the rounds on still fewer demonstrations (``dagger_demo_share=0.1``, from 0.25,
+  the direction of the one change that helped; recipe ``cpu-596a76``, not adopted; records in
+  ``results/experiments/``). Its seed-0 runs (both domains side by side, 2026-12-25, started from
+  scratch and resumed from a checkpoint in their cloning: demonstrations 83 % and 88 % successful,
+  rounds 3-4 min) rolled out 41 % and 53 % in the first round and 75 % and 71 % in the last, and
+  after round 12 their actors solved 141 (AllFragileConst-N6) and 145 (RandomConst-N6) of the 200
+  training-range scenes against ``cpu-ad6cd9``'s 158 and 160 (``scripts/check_scenes.py``; 37
+  timeouts against 21 in AllFragileConst-N6, 32 object failures against 22 in RandomConst-N6), in
+  AllFragileConst-N6 below that recipe's seed spread (147-158). The runs were stopped there.
 
   Nor did a demonstrator with more of the planner's lag feedback (``lag_feedback`` 0.75 in
   ``demo_options``, from 0.5; recipe ``cpu-8c2cce``, not adopted; records in
@@ -286,10 +285,11 @@ Presets (``TrainConfig`` defaults are the paper's recipe, so each preset states 
   the planner's margins: the box centre reaches only x >= -0.42 m (the mocap's x floor plus the
   suction offset), 12 of the goal region's 40 cm in x, and objects there block it. Its seed-0
   AllFragileConst-N6 run (alone from scratch, 2026-12-25: demonstrations 83 % successful in 155 s,
-  openings 184 s, cloning 29 min at a higher loss, 0.108 against 0.094 after 15 k steps, rounds
-  about 3 min) rolled out 41.5 % in the first round and 74 % in the last, and its actors after
-  rounds 11 and 12 solved 142 and 145 of the 200 scenes against ``cpu-ad6cd9``'s 152 and 158 (28
-  object failures against 21), below that recipe's seed spread. The run was stopped there.
+  openings 184 s, cloning 28 min at a higher loss, 0.105 against ``cpu-ad6cd9``'s 0.092 after the
+  20 k steps, rounds about 3 min) rolled out 41.5 % in the first round and 74 % in the last, and
+  its actors after rounds 11 and 12 solved 142 and 145 of the 200 scenes against ``cpu-ad6cd9``'s
+  152 and 158 (28 object failures against 21), below that recipe's seed spread. The run was
+  stopped there.
 
   Measured run times are in the README's Status section.
 - ``smoke``: a few hundred steps, for tests and for checking an installation.
