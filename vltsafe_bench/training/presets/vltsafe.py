@@ -291,6 +291,20 @@ Presets (``TrainConfig`` defaults are the paper's recipe, so each preset states 
   152 and 158 (28 object failures against 21), below that recipe's seed spread. The run was
   stopped there.
 
+  Nor did more rollouts a round (``dagger_episodes=300``, from 200; recipe ``cpu-5627ae``, not
+  adopted; records in ``results/experiments/``) or more candidate actions
+  (``TransformerConfig(actor_modes=6)``, from 4; recipe ``cpu-1f9bde``, not adopted; records there
+  too). Their seed-0 AllFragileConst-N6 runs (side by side from the cached datasets, 2026-12-25:
+  cloning 26.5 and 27 min, to a loss of 0.086 and 0.112; rounds 3.6-4.2 and 3-3.4 min) rolled out
+  59.3 % and 44.5 % in the first round and 78.7 % and 73.5 % in the last, and their actors after
+  rounds 12 and 11 solved 156 and 134 (300 rollouts) and 152 and 141 (6 candidates) of the 200
+  training-range scenes against ``cpu-ad6cd9``'s 158 (``scripts/check_scenes.py``, in the same
+  calls), within that recipe's seed spread. Nor does combining actors: taking in every state
+  whichever of three actors' actions lies nearest the other two solved 156 with the 300-rollout
+  run's actors after rounds 10-12 and 158 with the three round-12 actors of ``cpu-ad6cd9``,
+  ``cpu-5627ae`` and ``cpu-1f9bde``, no more than the best member (a scratch check, counts in the
+  ``cpu-5627ae`` records). The runs were stopped there.
+
   Measured run times are in the README's Status section.
 - ``smoke``: a few hundred steps, for tests and for checking an installation.
 
