@@ -135,6 +135,70 @@ def test_rollouts_for_a_chunk_actor_store_each_states_later_labels_from_its_own_
         np.testing.assert_array_equal(later[row, 1], expected)
 
 
+class SteerToAxis:
+    """A policy that steers the toy point toward y = 0: it reaches the target from some starts and
+    runs into the obstacle from others."""
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        y = np.asarray(observation["state"], np.float32)[..., 1:2]
+        return np.clip(-y / 0.2, -1.0, 1.0), state
+
+
+def _episodes(buffer, stored: int) -> list[np.ndarray]:
+    """The rows of each episode of a one-env buffer filled by one env, in order."""
+    ends = np.flatnonzero(buffer.dones[:stored, 0])
+    return np.split(np.arange(stored), ends[:-1] + 1)
+
+
+def test_success_labels_give_a_successful_rollout_its_own_actions_and_a_failed_one_the_experts():
+    model, env = _toy_model(demo_share=0.25, demo_episodes=1)
+    outcomes, stored = label_rollouts(env, SteerToAxis(), Constant(0.9), range(30), noise=0.3,
+                                      rng=np.random.default_rng(0), buffer=model.replay_buffer, success_labels=True)
+    buffer = model.replay_buffer
+    episodes = _episodes(buffer, stored)
+    assert len(episodes) == 30 and 0 < outcomes.count("success") < 30
+    for rows, outcome in zip(episodes, outcomes):
+        labels, actions = buffer.expert_actions[rows, 0, 0], buffer.actions[rows, 0, 0]
+        reached = buffer.margins[rows[-1], 0, 0] > 0
+        assert reached == (outcome == "success")
+        if reached:  # the noisy actions that were taken, not the deterministic ones nor the expert's
+            np.testing.assert_array_equal(labels, actions)
+            assert not np.allclose(labels, np.float32(0.9))
+        else:
+            np.testing.assert_array_equal(labels, np.float32(0.9))
+
+
+def test_success_labels_follow_each_episode_when_several_envs_run_in_lockstep():
+    def rolled(envs):
+        model, _ = _toy_model(demo_share=0.25, demo_episodes=1)
+        outcomes, stored = label_rollouts(envs, SteerToAxis(), Constant(0.9), range(40, 52), noise=0.0,
+                                          rng=np.random.default_rng(0), buffer=model.replay_buffer,
+                                          success_labels=True)
+        buffer = model.replay_buffer
+        rows = np.column_stack([buffer.observations["state"][:stored, 0], buffer.expert_actions[:stored, 0]])
+        return outcomes, rows[np.lexsort(rows.T[::-1])]
+
+    _, env = _toy_model(demo_share=0.25, demo_episodes=1)
+    one, several = rolled(env), rolled([PointReachAvoidEnv() for _ in range(4)])
+    assert one[0] == several[0] and 0 < one[0].count("success") < 12
+    np.testing.assert_allclose(one[1], several[1], atol=1e-6)
+
+
+def test_success_labels_are_refused_for_action_chunks_and_without_rounds():
+    from vltsafe_bench.algos import ReachAvoidReplayBuffer
+
+    env = PointReachAvoidEnv()
+    buffer = ReachAvoidReplayBuffer(50, env.observation_space, env.action_space, device="cpu", label_horizon=3)
+    with pytest.raises(ValueError, match="label_horizon is 3"):
+        label_rollouts(env, SteerToAxis(), Constant(0.9), [1], noise=0.0, rng=np.random.default_rng(0),
+                       buffer=buffer, success_labels=True)
+    with pytest.raises(ValueError, match="dagger_success_labels needs dagger_rounds > 0"):
+        dataclasses.replace(TOY, demo_share=0.25, demo_episodes=3, dagger_success_labels=True)
+    with pytest.raises(ValueError, match="actor_horizon=4"):
+        dataclasses.replace(TOY, demo_share=0.25, demo_episodes=3, dagger_rounds=1, dagger_success_labels=True,
+                            transformer=dataclasses.replace(TOY.transformer, actor_modes=2, actor_horizon=4))
+
+
 def test_a_time_limit_end_is_stored_as_a_timeout_not_a_termination():
     model, _ = _toy_model(demo_share=0.25, demo_episodes=1)
     env = gym.wrappers.TimeLimit(PointReachAvoidEnv(), max_episode_steps=1)

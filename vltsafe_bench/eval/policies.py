@@ -213,7 +213,8 @@ NEUTRAL_OPTIONS: dict[tuple[str, ...], Any] = {("transformer", "box_relative"): 
                                                ("transformer", "actor_horizon"): 1,
                                                ("dagger_retry_share",): 0.0,
                                                ("dagger_average_rounds",): 0,
-                                               ("mode_choice_weight",): 0.1}
+                                               ("mode_choice_weight",): 0.1,
+                                               ("dagger_success_labels",): False}
 """Options added after recipes were published (a config field, or a field of a config section),
 at the value that changes nothing: a config that has them at that value names the same recipe
 as one written before they existed."""

@@ -234,7 +234,8 @@ class DemonstrationCallback(BaseCallback):
                 round_seed_list, retried = round_seeds(seeds[index], retries, config.dagger_retry_share)
                 result = dagger_round(model, envs, expert, index, round_seed_list, config.dagger_cloning_steps,
                                       batch_size, config.dagger_demo_share, config.dagger_noise,
-                                      np.random.default_rng([config.seed, index]), retried)
+                                      np.random.default_rng([config.seed, index]), retried,
+                                      config.dagger_success_labels)
                 print(f"relabelling round {index + 1}/{config.dagger_rounds}: SafeSucc "
                       f"{100 * result.success_rate:.1f}% of {result.episodes} rollouts ({result.retried} retried), "
                       f"{result.states} labelled states, cloning loss {result.cloning_loss:.4g}, "

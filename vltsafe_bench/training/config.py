@@ -143,6 +143,11 @@ class TrainConfig:
     rollouts failed (each failed scene once; the rest are fresh scenes); 0: every round fresh.
     No preset uses it: measured on VLTSafe, no better than fresh rounds
     (:mod:`vltsafe_bench.training.presets.vltsafe`)."""
+    dagger_success_labels: bool = False
+    """The states of a relabelling rollout that ends in success are labelled with the actions the
+    actor took there (self-imitation, the rounds' noise included) instead of the expert's: where the
+    actor succeeds its own way (it solves scenes its demonstrator fails) the labels no longer pull
+    it back to the demonstrator's way. Failed rollouts keep the expert's labels."""
     pretrain_learning_rate: float | None = None
     """Learning rate of the pre-training steps (None: ``learning_rate``)."""
     pretrain_batch_size: int | None = None
@@ -214,6 +219,11 @@ class TrainConfig:
                              f"got {self.dagger_average_rounds!r}")
         if self.dagger_rounds and self.dagger_episodes < 1:
             raise ValueError(f"dagger_episodes must be >= 1 when dagger_rounds > 0, got {self.dagger_episodes!r}")
+        if self.dagger_success_labels and not self.dagger_rounds:
+            raise ValueError("dagger_success_labels needs dagger_rounds > 0: it labels the rounds' rollouts")
+        if self.dagger_success_labels and self.transformer.actor_horizon > 1:
+            raise ValueError(f"dagger_success_labels takes one-step labels only, got transformer.actor_horizon="
+                             f"{self.transformer.actor_horizon!r}")
         if self.labels_abstain and self.demo_method != "planner":
             raise ValueError(f"labels_abstain needs the planner as demonstrator (it knows when it has no plan), "
                              f"got demo_method={self.demo_method!r}")

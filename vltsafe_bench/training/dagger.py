@@ -33,7 +33,8 @@ import numpy as np
 from vltsafe_bench.eval.periodic import step_in_lockstep
 
 __all__ = ["DAGGER_SEED_RANGE", "JOINT_DRAW_ROUNDS", "ROLLOUT_ENVS", "RoundResult", "dagger_seeds", "unused_draw",
-           "round_seeds", "failed_fresh_seeds", "noisy_actions", "store_transition", "label_rollouts", "dagger_round",
+           "round_seeds", "failed_fresh_seeds", "noisy_actions", "store_transition", "take_own_actions_as_labels",
+           "label_rollouts", "dagger_round",
            "mean_parameters"]
 
 DAGGER_SEED_RANGE = (200_000, 900_000)
@@ -130,19 +131,31 @@ ROLLOUT_ENVS = 16
 (one observation at a time, its call overhead was about half of a round's time)."""
 
 
+def take_own_actions_as_labels(buffer, rows: Sequence[int]) -> None:
+    """Label the states of ``rows`` (one episode of a one-env buffer) with the actions taken there:
+    self-imitation of a rollout that succeeded, noise included (the noise that worked is kept)."""
+    index = np.asarray(rows, dtype=int)
+    buffer.expert_actions[index, 0] = buffer.actions[index, 0]
+
+
 def label_rollouts(envs, policy, expert, seeds, noise: float, rng: np.random.Generator,
-                   buffer) -> tuple[list[str], int]:
+                   buffer, success_labels: bool = False) -> tuple[list[str], int]:
     """Roll ``policy`` (deterministic, plus Gaussian ``noise`` on its actions) once from each reset
     seed; store every transition in ``buffer`` labelled with ``expert``'s action for its state.
 
     ``envs`` is one env or a list of them, stepped in lockstep (:func:`step_in_lockstep`: the policy
     acts on all running ones in one batch). Returns the episodes' ``info["outcome"]`` (in the order
     of ``seeds``) and the number of transitions stored. A buffer with ``label_horizon`` > 1 also
-    gets each state's label as the later label of the episode's previous transitions."""
+    gets each state's label as the later label of the episode's previous transitions. With
+    ``success_labels`` the states of an episode that ends in success are labelled with the actions
+    it took instead (:func:`take_own_actions_as_labels`; not for action chunks)."""
     envs = list(envs) if isinstance(envs, (list, tuple)) else [envs]
     low, high = envs[0].action_space.low, envs[0].action_space.high
     horizon = getattr(buffer, "label_horizon", 1)
+    if success_labels and horizon > 1:
+        raise ValueError(f"success_labels takes one-step labels only; this buffer's label_horizon is {horizon}")
     recent_rows: dict[int, deque[int]] = {}  # episode -> its last rows in the buffer, most recent last
+    episode_rows: dict[int, list[int]] = {}  # episode -> all its rows, kept only for success_labels
 
     def act(batch, n: int) -> np.ndarray:
         actions = np.asarray(policy.predict(batch, deterministic=True)[0]).reshape(n, -1)
@@ -157,18 +170,27 @@ def label_rollouts(envs, policy, expert, seeds, noise: float, rng: np.random.Gen
             rows.append(buffer.last_row)
             if terminated or truncated:
                 del recent_rows[episode]
+        if success_labels:
+            episode_rows.setdefault(episode, []).append(buffer.last_row)
+            if terminated or truncated:
+                taken = episode_rows.pop(episode)
+                if info.get("outcome") == "success":
+                    take_own_actions_as_labels(buffer, taken)
 
     last_infos, lengths = step_in_lockstep(envs, seeds, act, store)
     return [str(info.get("outcome")) for info in last_infos], sum(lengths)
 
 
 def dagger_round(model, envs, expert, index: int, seeds, cloning_steps: int, batch_size: int, demo_share: float,
-                 noise: float, rng: np.random.Generator, retried: int = 0) -> RoundResult:
+                 noise: float, rng: np.random.Generator, retried: int = 0,
+                 success_labels: bool = False) -> RoundResult:
     """One round: relabelled rollouts (on ``envs``, one env or a list) into ``model.replay_buffer``,
     then ``cloning_steps`` of :meth:`~vltsafe_bench.algos.ReachAvoidDDPG.clone_step`. The first
-    ``retried`` of ``seeds`` are retries (:func:`round_seeds`)."""
+    ``retried`` of ``seeds`` are retries (:func:`round_seeds`); ``success_labels``: see
+    :func:`label_rollouts`."""
     model.policy.set_training_mode(False)
-    outcomes, stored = label_rollouts(envs, model.policy, expert, seeds, noise, rng, model.replay_buffer)
+    outcomes, stored = label_rollouts(envs, model.policy, expert, seeds, noise, rng, model.replay_buffer,
+                                      success_labels)
     losses = [model.clone_step(batch_size, demo_share) for _ in range(cloning_steps)]
     return RoundResult(round=index, episodes=len(outcomes), success_rate=outcomes.count("success") / len(outcomes),
                        states=stored, cloning_loss=float(np.mean(losses[-100:])) if losses else float("nan"),
