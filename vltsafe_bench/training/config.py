@@ -147,7 +147,8 @@ class TrainConfig:
     """The states of a relabelling rollout that ends in success are labelled with the actions the
     actor took there (self-imitation, the rounds' noise included) instead of the expert's: where the
     actor succeeds its own way (it solves scenes its demonstrator fails) the labels no longer pull
-    it back to the demonstrator's way. Failed rollouts keep the expert's labels."""
+    it back to the demonstrator's way. Failed rollouts keep the expert's labels. No preset uses it:
+    measured on VLTSafe, its actors time out more (:mod:`vltsafe_bench.training.presets.vltsafe`)."""
     pretrain_learning_rate: float | None = None
     """Learning rate of the pre-training steps (None: ``learning_rate``)."""
     pretrain_batch_size: int | None = None
