@@ -305,19 +305,20 @@ Presets (``TrainConfig`` defaults are the paper's recipe, so each preset states 
   ``cpu-5627ae`` and ``cpu-1f9bde``, no more than the best member (a scratch check, counts in the
   ``cpu-5627ae`` records). The runs were stopped there.
 
-  Nor did labelling a successful rollout with its own actions (``dagger_success_labels``: self-
-  imitation where the actor succeeds, the expert's labels where it fails; recipe ``cpu-4fde99``,
-  not adopted; records in ``results/experiments/``). Where it came from: the ``cpu-ad6cd9`` seed-0
-  AllFragileConst-N6 actor solves 17 of the 200 training-range scenes that its demonstrator fails,
-  and there the expert's labels pull it back to the demonstrator's way. Its seed-0 runs (both
-  domains side by side from the cached datasets, 2026-12-25: cloning 28.5 min, the same cloned
-  actor as ``cpu-5627ae``'s; rounds 3.5-4.7 min) fitted the rounds' labels more closely (cloning
-  loss 0.10-0.11 against 0.13-0.14) but rolled out worse: 64-68 % in AllFragileConst-N6 rounds 6-8
-  (``cpu-5627ae`` from the same actor: 71-77.7 %), 50.5-61 % in RandomConst-N6 rounds 1-7. Its
-  AllFragileConst-N6 actor after round 8 solved 130 of the 200 scenes against 152 for
-  ``cpu-5627ae``'s round-8 actor in the same call (``cpu-ad6cd9``'s: 138), with 51 timeouts
-  against 32: copying the successful rollouts keeps their hesitations too. The runs were stopped
-  there.
+  Nor did labelling a successful rollout with its own actions (``dagger_success_labels``:
+  self-imitation where the actor succeeds, the expert's labels where it fails; recipe
+  ``cpu-4fde99``, not adopted; records in ``results/experiments/``). Where it came from: the
+  ``cpu-ad6cd9`` seed-0 AllFragileConst-N6 actor solves 17 of the 200 training-range scenes that
+  its demonstrator fails, and there the expert's labels pull it back to the demonstrator's way.
+  Its seed-0 runs (both domains side by side from the cached datasets, 2026-12-25: cloning 28.6
+  and 28.8 min, the same cloned AllFragileConst-N6 actor as ``cpu-5627ae``'s; rounds 3.5-4.7 min)
+  fitted the rounds' labels more closely (cloning loss 0.103-0.116 in both domains against
+  0.125-0.141 for ``cpu-5627ae`` in rounds 1-8) but rolled out worse: 64-68 % in
+  AllFragileConst-N6 rounds 6-8 (``cpu-5627ae`` from the same actor: 71-77.7 %), 50.5-61 % in
+  RandomConst-N6 rounds 1-7. Its AllFragileConst-N6 actor after round 8 solved 130 of the 200
+  scenes against 152 for ``cpu-5627ae``'s round-8 actor in the same call (``cpu-ad6cd9``'s: 138),
+  with 51 timeouts against 32: copying the successful rollouts keeps their hesitations too. The
+  runs were stopped there.
 
   Measured run times are in the README's Status section.
 - ``smoke``: a few hundred steps, for tests and for checking an installation.
