@@ -10,7 +10,13 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import configure
 
 from vltsafe_bench.algos.buffer import ReachAvoidReplayBuffer
-from vltsafe_bench.algos.demo_losses import behaviour_cloning_loss, preactivation_penalty, q_filter, saturation_stats
+from vltsafe_bench.algos.demo_losses import (
+    behaviour_cloning_loss,
+    near_constraint_weights,
+    preactivation_penalty,
+    q_filter,
+    saturation_stats,
+)
 from vltsafe_bench.demonstrations import (
     CUT,
     MAX_OPENINGS,
@@ -50,6 +56,16 @@ def test_behaviour_cloning_loss_counts_kept_rows_over_the_whole_batch():
     assert behaviour_cloning_loss(actions, demo, torch.tensor([[1.0], [1.0]])).item() == pytest.approx(0.5)
     assert behaviour_cloning_loss(actions, demo, torch.tensor([[0.0], [1.0]])).item() == 0.0
     assert behaviour_cloning_loss(actions[:0], demo[:0], torch.ones(0, 1)).item() == 0.0
+
+
+def test_rows_near_a_constraint_weigh_more_and_the_weights_keep_a_mean_of_one():
+    g_next = torch.tensor([[0.001], [0.014], [0.02], [float("inf")]])
+    weights = near_constraint_weights(g_next, margin=0.015, weight=4.0)
+    assert weights.flatten().tolist() == pytest.approx([1.6, 1.6, 0.4, 0.4])
+    assert weights.mean().item() == pytest.approx(1.0)
+    assert near_constraint_weights(g_next, margin=0.015, weight=1.0).flatten().tolist() == [1.0] * 4
+    # a batch with no near row stays uniform
+    assert near_constraint_weights(g_next[2:], margin=0.015, weight=4.0).flatten().tolist() == [1.0, 1.0]
 
 
 def test_preactivation_penalty_and_saturation_stats():
@@ -317,6 +333,45 @@ def test_pretraining_clones_the_demonstrated_action():
     assert (after - 0.6).abs().max() < 0.05 < (before - 0.6).abs().max()
     # the targets start from the pre-trained networks
     assert torch.equal(model.actor_target(obs), model.actor(obs))
+
+
+def _conflicting_labels_buffer(env, n):
+    """Half the rows near a constraint (g 0) labelled +0.6, half far from one (g 0.1) labelled
+    -0.6, all in the same state: the cloned action is the rows' weighted mean."""
+    obs = {"state": np.zeros((n, 2), np.float32)}
+    actions = np.where(np.arange(n)[:, None] % 2 == 0, 0.6, -0.6).astype(np.float32)
+    g_next = np.where(np.arange(n) % 2 == 0, 0.0, 0.1).astype(np.float32)
+    return ReachAvoidReplayBuffer.from_transitions(
+        env.observation_space, env.action_space, obs, obs, actions, np.full(n, -0.1, np.float32), g_next,
+        np.zeros(n, np.float32), device="cpu")
+
+
+@pytest.mark.parametrize("weight, expected", [(1.0, 0.0), (3.0, 0.3)])
+def test_cloning_pulls_harder_towards_the_labels_near_a_constraint(weight, expected):
+    model, env = _toy_model(demo_share=0.25, demo_episodes=1, learning_rate=3e-3, min_learning_rate=None,
+                            near_constraint_weight=weight)
+    model.set_demonstrations(_conflicting_labels_buffer(env, 64))
+    model.pretrain(actor_steps=300, critic_steps=0, batch_size=64)
+    action = model.actor({"state": torch.zeros(1, 2)}).detach()
+    assert action.item() == pytest.approx(expected, abs=0.05)
+
+
+def test_the_near_constraint_weight_reaches_the_model_and_bad_values_are_refused():
+    from vltsafe_bench.eval.policies import NEUTRAL_OPTIONS, recipe_fingerprint
+
+    config = TrainConfig()
+    assert (config.near_constraint_weight, config.near_constraint_margin) == (
+        NEUTRAL_OPTIONS[("near_constraint_weight",)], NEUTRAL_OPTIONS[("near_constraint_margin",)])
+    now = dataclasses.asdict(TOY)
+    before = {k: v for k, v in now.items() if k not in ("near_constraint_weight", "near_constraint_margin")}
+    weighted = dataclasses.asdict(dataclasses.replace(TOY, near_constraint_weight=4.0))
+    assert recipe_fingerprint(now) == recipe_fingerprint(before) != recipe_fingerprint(weighted)
+    model, _ = _toy_model(near_constraint_weight=4.0, near_constraint_margin=0.02)
+    assert (model.near_constraint_weight, model.near_constraint_margin) == (4.0, 0.02)
+    with pytest.raises(ValueError, match="near_constraint_weight must be >= 1 .*got 0.5"):
+        dataclasses.replace(TOY, near_constraint_weight=0.5)
+    with pytest.raises(ValueError, match="near_constraint_margin must be > 0 .*got 0.0"):
+        dataclasses.replace(TOY, near_constraint_margin=0.0)
 
 
 class Saturate(BaseCallback):

@@ -37,8 +37,10 @@ from vltsafe_bench.algos.backup import reach_avoid_target
 from vltsafe_bench.algos.buffer import ReachAvoidReplayBuffer, ReachAvoidReplayBufferSamples
 from vltsafe_bench.algos.demo_losses import (
     MODE_CHOICE_WEIGHT,
+    NEAR_CONSTRAINT_MARGIN,
     behaviour_cloning_loss,
     mode_cloning_loss,
+    near_constraint_weights,
     preactivation_penalty,
     q_filter,
     saturation_stats,
@@ -78,6 +80,10 @@ class ReachAvoidDDPG(DDPG):
     :param preactivation_penalty: weight of ``mean(u²)`` on the actor's pre-tanh outputs ``u``.
     :param mode_choice_weight: weight of the scores' cross-entropy in a multi-mode actor's
         cloning loss (:func:`~vltsafe_bench.algos.demo_losses.mode_cloning_loss`).
+    :param near_constraint_weight: in the cloning steps (pre-training and :meth:`clone_step`, not
+        the RL phase), how much more a labelled row counts whose next state's safety margin is
+        below ``near_constraint_margin`` (m)
+        (:func:`~vltsafe_bench.algos.demo_losses.near_constraint_weights`); 1: every row alike.
     """
 
     # The transformer methods' policies by name. The MLP baseline is passed as the class
@@ -103,6 +109,8 @@ class ReachAvoidDDPG(DDPG):
         use_q_filter: bool = True,
         preactivation_penalty: float = 0.0,
         mode_choice_weight: float = MODE_CHOICE_WEIGHT,
+        near_constraint_weight: float = 1.0,
+        near_constraint_margin: float = NEAR_CONSTRAINT_MARGIN,
         replay_buffer_class: type[ReachAvoidReplayBuffer] = ReachAvoidReplayBuffer,
         _init_setup_model: bool = True,
         **kwargs: Any,
@@ -123,6 +131,11 @@ class ReachAvoidDDPG(DDPG):
                             ("mode_choice_weight", mode_choice_weight)):
             if not value >= 0:
                 raise ValueError(f"{name} must be >= 0, got {value!r}")
+        if not near_constraint_weight >= 1:
+            raise ValueError(f"near_constraint_weight must be >= 1 (1: every row alike), "
+                             f"got {near_constraint_weight!r}")
+        if not near_constraint_margin > 0:
+            raise ValueError(f"near_constraint_margin must be > 0 (metres), got {near_constraint_margin!r}")
         # an actor with action chunks needs each transition's later labels: size the buffer for them
         horizon = getattr((kwargs.get("policy_kwargs") or {}).get("transformer"), "actor_horizon", 1)
         kwargs["replay_buffer_kwargs"] = {"label_horizon": horizon, **(kwargs.get("replay_buffer_kwargs") or {})}
@@ -136,6 +149,8 @@ class ReachAvoidDDPG(DDPG):
         self.use_q_filter = bool(use_q_filter)
         self.preactivation_penalty = float(preactivation_penalty)
         self.mode_choice_weight = float(mode_choice_weight)
+        self.near_constraint_weight = float(near_constraint_weight)
+        self.near_constraint_margin = float(near_constraint_margin)
         self.demo_buffer: ReachAvoidReplayBuffer | None = None
         self.expert = None
         if _init_setup_model:
@@ -290,8 +305,10 @@ class ReachAvoidDDPG(DDPG):
                 else:
                     keep = th.ones_like(expert[:, :1])
                 weight = self.bc_weight
-            else:
-                keep, weight = th.ones_like(expert[:, :1]), 1.0
+            else:  # pure cloning: the rows near a constraint may count more
+                keep = near_constraint_weights(data.g_next[labelled], self.near_constraint_margin,
+                                               self.near_constraint_weight)
+                weight = 1.0
             if scores is None:
                 bc = behaviour_cloning_loss(actions[labelled], expert, keep)
             else:

@@ -13,7 +13,9 @@ with Demonstrations" (Nair et al., 2018) do, on the reach-avoid critic:
 - an actor with several candidate actions (``vltsafe_bench.policies.modes``) clones
   winner-take-all: a demonstrated action trains only the candidate nearest to it, and the
   candidates' scores learn which one that was; with action chunks the candidate nearest the
-  labels of the next steps as well.
+  labels of the next steps as well;
+- the cloning steps may weigh the rows near a constraint more than the others (where a
+  learner's few millimetres of error decide between success and failure).
 
 Every function here takes plain tensors and returns tensors; :class:`ReachAvoidDDPG` wires them.
 """
@@ -21,9 +23,9 @@ from __future__ import annotations
 
 import torch
 
-__all__ = ["q_filter", "behaviour_cloning_loss", "mode_cloning_loss", "chunk_error", "preactivation_penalty",
-           "saturation_stats", "SATURATION_BOUND", "MODE_CHOICE_WEIGHT", "MODE_SPREAD_WEIGHT",
-           "MODE_FUTURE_WEIGHT"]
+__all__ = ["q_filter", "behaviour_cloning_loss", "mode_cloning_loss", "chunk_error", "near_constraint_weights",
+           "preactivation_penalty", "saturation_stats", "SATURATION_BOUND", "MODE_CHOICE_WEIGHT", "MODE_SPREAD_WEIGHT",
+           "MODE_FUTURE_WEIGHT", "NEAR_CONSTRAINT_MARGIN"]
 
 SATURATION_BOUND = 0.99
 """An action entry with ``|a| > SATURATION_BOUND`` counts as at the bound of [-1, 1]."""
@@ -114,6 +116,28 @@ def mode_cloning_loss(candidates: torch.Tensor, scores: torch.Tensor, demo_actio
     choice = torch.nn.functional.cross_entropy(scores, nearest, reduction="none")
     per_row = nearest_error + choice_weight * choice + spread_weight * squared.mean(dim=1)
     return (keep[:, 0] * per_row).mean()
+
+
+NEAR_CONSTRAINT_MARGIN = 0.015
+"""Safety margin (m) below which :func:`near_constraint_weights` counts a row as near a
+constraint: the box 2 cm from an object it may not touch (the margin subtracts the 5 mm contact
+threshold), and clear of the top box's stack margin (2.5 cm while it rests undisturbed)."""
+
+
+def near_constraint_weights(g_next: torch.Tensor, margin: float, weight: float) -> torch.Tensor:
+    """(B, 1) cloning weights: ``weight`` on the rows whose next state's safety margin is below
+    ``margin`` (m; the box within that of an object it may not touch, or the top box near its
+    limit), 1 on the others, rescaled to a mean of 1 over the batch so that the loss keeps its size
+    and only the share of the near rows in it grows. All ones with ``weight == 1``.
+
+    Why: a learner's failures happen in the few states where it passes close to an object (about
+    a tenth of the demonstrators' states lie within 15 mm of their nearest constraint); uniform
+    cloning spends nine tenths of its effort where an error of a few millimetres costs nothing.
+
+    :param g_next: safety margins of the rows' next states, (B, 1), metres (+inf: unconstrained).
+    """
+    raw = 1.0 + (weight - 1.0) * (g_next < margin).to(g_next.dtype)
+    return raw / raw.mean().clamp(min=1e-12)
 
 
 def preactivation_penalty(pre_tanh: torch.Tensor) -> torch.Tensor:

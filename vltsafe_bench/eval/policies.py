@@ -214,7 +214,9 @@ NEUTRAL_OPTIONS: dict[tuple[str, ...], Any] = {("transformer", "box_relative"): 
                                                ("dagger_retry_share",): 0.0,
                                                ("dagger_average_rounds",): 0,
                                                ("mode_choice_weight",): 0.1,
-                                               ("dagger_success_labels",): False}
+                                               ("dagger_success_labels",): False,
+                                               ("near_constraint_weight",): 1.0,
+                                               ("near_constraint_margin",): 0.015}
 """Options added after recipes were published (a config field, or a field of a config section),
 at the value that changes nothing: a config that has them at that value names the same recipe
 as one written before they existed."""

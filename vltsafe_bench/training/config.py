@@ -11,7 +11,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-from vltsafe_bench.algos.demo_losses import MODE_CHOICE_WEIGHT
+from vltsafe_bench.algos.demo_losses import MODE_CHOICE_WEIGHT, NEAR_CONSTRAINT_MARGIN
 from vltsafe_bench.methods import attention_of, builtin_method, method_names
 from vltsafe_bench.policies.transformer import TransformerConfig
 
@@ -159,6 +159,13 @@ class TrainConfig:
     """A multi-mode actor's cloning loss: weight of its scores' cross-entropy (which candidate is
     nearest the label) against that candidate's squared error
     (:func:`vltsafe_bench.algos.demo_losses.mode_cloning_loss`). No preset changes it yet."""
+    near_constraint_weight: float = 1.0
+    """The cloning steps (pre-training and the relabelling rounds, not the RL phase): how much more
+    a labelled row counts whose next state lies within ``near_constraint_margin`` of a constraint
+    (its safety margin below it), the batch's weights rescaled to a mean of 1
+    (:func:`vltsafe_bench.algos.demo_losses.near_constraint_weights`); 1: every row alike."""
+    near_constraint_margin: float = NEAR_CONSTRAINT_MARGIN
+    """Safety margin (m) below which a row counts as near a constraint for ``near_constraint_weight``."""
     labels_abstain: bool = False
     """The planner's hold-still fallback where it has no plan (no pull-out frees the box, no path
     leads to the goal) is no demonstration: such states get no label in the relabelling rounds and
@@ -215,6 +222,11 @@ class TrainConfig:
             raise ValueError("demo_share, bc_weight, dagger_rounds or pre-training steps need demonstrations: set "
                              "demo_episodes > 0 or give a demonstrations folder")
         check_demonstrator(self.demo_method, self.demo_options)
+        if not self.near_constraint_weight >= 1:
+            raise ValueError(f"near_constraint_weight must be >= 1 (1: every row alike), got "
+                             f"{self.near_constraint_weight!r}")
+        if not self.near_constraint_margin > 0:
+            raise ValueError(f"near_constraint_margin must be > 0 (metres), got {self.near_constraint_margin!r}")
         if not 0 <= self.dagger_average_rounds <= self.dagger_rounds:
             raise ValueError(f"dagger_average_rounds must lie in 0..dagger_rounds ({self.dagger_rounds}), "
                              f"got {self.dagger_average_rounds!r}")
