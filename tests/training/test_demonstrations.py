@@ -445,6 +445,24 @@ def test_the_demonstrator_takes_planner_settings_and_names_unknown_ones():
         make_demonstrator("scripted", (("lag_feedback", 0.5),))
 
 
+def test_the_labeller_takes_its_own_planner_settings_when_given():
+    from vltsafe_bench.eval.policies import NEUTRAL_OPTIONS, recipe_fingerprint
+
+    demo = (("lag_feedback", 0.5),)
+    config = dataclasses.replace(TOY, demo_episodes=3, dagger_rounds=1, demo_options=demo)
+    assert config.labeller_options() == demo
+    relabelled = dataclasses.replace(config, label_options=(("lag_feedback", 1.0),))
+    assert relabelled.labeller_options() == (("lag_feedback", 1.0),)
+    assert dataclasses.replace(relabelled, labels_abstain=True).labeller_options() == (
+        ("lag_feedback", 1.0), ("abstain", True))
+    assert NEUTRAL_OPTIONS[("label_options",)] is None is TrainConfig().label_options
+    now = dataclasses.asdict(config)
+    before = {k: v for k, v in now.items() if k != "label_options"}
+    assert recipe_fingerprint(now) == recipe_fingerprint(before) != recipe_fingerprint(dataclasses.asdict(relabelled))
+    with pytest.raises(ValueError, match=r"unknown planner setting\(s\) \['lag'\] in label_options"):
+        dataclasses.replace(config, label_options=(("lag", 1.0),))
+
+
 def test_a_config_with_unknown_demonstrator_settings_is_refused_when_made():
     with pytest.raises(ValueError, match="lag_feedbak"):
         dataclasses.replace(TOY, demo_share=0.25, demo_episodes=2, demo_options=(("lag_feedbak", 0.5),))

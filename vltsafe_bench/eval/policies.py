@@ -216,7 +216,8 @@ NEUTRAL_OPTIONS: dict[tuple[str, ...], Any] = {("transformer", "box_relative"): 
                                                ("mode_choice_weight",): 0.1,
                                                ("dagger_success_labels",): False,
                                                ("near_constraint_weight",): 1.0,
-                                               ("near_constraint_margin",): 0.015}
+                                               ("near_constraint_margin",): 0.015,
+                                               ("label_options",): None}
 """Options added after recipes were published (a config field, or a field of a config section),
 at the value that changes nothing: a config that has them at that value names the same recipe
 as one written before they existed."""

@@ -104,6 +104,10 @@ class TrainConfig:
     demo_options: tuple[tuple[str, Any], ...] = ()
     """``(field, value)`` pairs that replace the planner's ``PlannerConfig`` defaults in the
     demonstrator (and the relabelling expert); empty: the ``planner`` method as evaluated."""
+    label_options: tuple[tuple[str, Any], ...] | None = None
+    """Planner settings of the relabelling expert (the rounds' and the RL phase's labels) when they
+    should differ from the demonstrator's, e.g. a demonstrator with smoother actions to clone and a
+    labeller that succeeds more often; None: ``demo_options``."""
     opening_states: int = 0
     """Reset states of training-range scenes (seeds ``demonstrations.OPENING_SEED_BASE + i``), each
     with the demonstrator's first action and the step it leads to, collected into
@@ -222,6 +226,11 @@ class TrainConfig:
             raise ValueError("demo_share, bc_weight, dagger_rounds or pre-training steps need demonstrations: set "
                              "demo_episodes > 0 or give a demonstrations folder")
         check_demonstrator(self.demo_method, self.demo_options)
+        if self.label_options is not None:
+            try:
+                check_demonstrator(self.demo_method, self.label_options)
+            except ValueError as error:  # the check names demo_options: say which field it was
+                raise ValueError(str(error).replace("demo_options", "label_options")) from None
         if not self.near_constraint_weight >= 1:
             raise ValueError(f"near_constraint_weight must be >= 1 (1: every row alike), got "
                              f"{self.near_constraint_weight!r}")
@@ -254,9 +263,10 @@ class TrainConfig:
                     or self.dagger_rounds)
 
     def labeller_options(self) -> tuple[tuple[str, Any], ...]:
-        """The planner settings of the expert that labels the learner's states: the demonstrator's,
-        and abstaining where it has no plan if ``labels_abstain``."""
-        return (*self.demo_options, ("abstain", True)) if self.labels_abstain else self.demo_options
+        """The planner settings of the expert that labels the learner's states: ``label_options``
+        (None: the demonstrator's), and abstaining where it has no plan if ``labels_abstain``."""
+        options = tuple(self.demo_options if self.label_options is None else self.label_options)
+        return (*options, ("abstain", True)) if self.labels_abstain else options
 
     def resolved_env_id(self) -> str:
         """The env trained in: ``env_id`` if given, else the registered id of the config's cell."""
