@@ -167,7 +167,9 @@ class TrainConfig:
     """The cloning steps (pre-training and the relabelling rounds, not the RL phase): how much more
     a labelled row counts whose next state lies within ``near_constraint_margin`` of a constraint
     (its safety margin below it), the batch's weights rescaled to a mean of 1
-    (:func:`vltsafe_bench.algos.demo_losses.near_constraint_weights`); 1: every row alike."""
+    (:func:`vltsafe_bench.algos.demo_losses.near_constraint_weights`); 1: every row alike. No preset
+    uses it: measured on VLTSafe, its actors hit objects less but time out more
+    (:mod:`vltsafe_bench.training.presets.vltsafe`)."""
     near_constraint_margin: float = NEAR_CONSTRAINT_MARGIN
     """Safety margin (m) below which a row counts as near a constraint for ``near_constraint_weight``."""
     labels_abstain: bool = False

@@ -320,6 +320,27 @@ Presets (``TrainConfig`` defaults are the paper's recipe, so each preset states 
   with 51 timeouts against 32: copying the successful rollouts keeps their hesitations too. The
   runs were stopped there.
 
+  Nor did weighing the cloning rows near a constraint more (``near_constraint_weight=4``: rows
+  whose next state's safety margin is below 15 mm count four times as much, the batch's weights
+  rescaled to a mean of 1; recipe ``cpu-04ab24``, not adopted; records in
+  ``results/experiments/``). Where it came from: 13 of the ``cpu-ad6cd9`` seed-0
+  AllFragileConst-N6 actor's 21 object failures on the 200 training-range scenes come with the box
+  lifted, a few millimetres over the object, and about a tenth of the demonstrated states lie that
+  near a constraint. Its seed-0 runs (both domains side by side from the cached datasets,
+  2026-12-25: cloning 26.4 min, rounds 3.1-3.7 min) rolled out 52 % and 46.5 % in the first round
+  and 76 % and 73 % in the last, and after round 12 their actors solved 149 (AllFragileConst-N6)
+  and 152 (RandomConst-N6) of the 200 scenes against ``cpu-ad6cd9``'s 158 and 160 in the same
+  calls. In AllFragileConst-N6 the weights did what they were for, 8 object failures with the box
+  lifted against 13 (16 in all against 21), but it timed out in 35 scenes against 21, 14 of them
+  with the planner still having a way into the goal against 7 (``scripts/diagnose_failures.py``,
+  records in its folder). Of seven such timeouts traced step by step (a scratch check, not in the
+  repo; output in its folder), three of this actor's and four of ``cpu-ad6cd9``'s, six end with
+  the box at cruise height at or beside the goal region, three of them against the edge of the
+  mocap's y range (0.3 or 0.8 m) and two against the box's x floor (-0.42 m), where the
+  relabelling expert's labels turn from step to step between pushing on along the limit and going
+  down; in the seventh the box hovers at 0.12 m over the middle of the table while the labels say
+  climb. The runs were stopped there.
+
   Measured run times are in the README's Status section.
 - ``smoke``: a few hundred steps, for tests and for checking an installation.
 
