@@ -397,3 +397,23 @@ def test_lag_feedback_blends_lag_compensation_with_plain_feed_forward():
     assert np.allclose(P.action_for_velocity(wanted, moving, False, lag_feedback=0.0), DT * wanted / ACTION_SCALE)
     half = P.action_for_velocity(wanted, moving, False, lag_feedback=0.5)
     assert np.allclose(half, ((0.5 * P.LAG_S + DT) * wanted - 0.5 * P.LAG_S * moving) / ACTION_SCALE)
+
+
+def test_settling_on_its_own_cell_the_box_goes_down_without_darting_at_the_cell_centre():
+    wall = [obj(-0.1, y, WIDE, "no_contact") for y in (0.3, 0.46, 0.62, 0.78)]
+    tokens, mask = scene_tokens((0.15, 0.45), wall, pulled_out_top=(0.4, 0.45))
+    field, obstacles = P.scene_field(P.scene_from_tokens(tokens, mask), True)
+    settling = P.PlannerConfig(settle_on_own_cell=True)
+
+    def velocity_at(x, y, config):
+        # the box at rest at cruise height over the cell where the path goes down into the goal (x = -0.31)
+        here = scene_tokens((x, y), wall, pulled_out_top=(0.4, 0.45), box_z=float(field.heights[2]))
+        return P.transfer_velocity(P.scene_from_tokens(*here), field, obstacles, config)[0]
+
+    for x, y in ((-0.311, 0.45), (-0.309, 0.451)):  # a millimetre off the cell's centre, either side
+        darting, settled = velocity_at(x, y, P.DEFAULT_CONFIG), velocity_at(x, y, settling)
+        assert np.hypot(*darting[:2]) > 0.1  # toward a point a millimetre away, at the cell's speed
+        assert np.hypot(*settled[:2]) < 0.02  # eased in: about distance / stop_time
+        assert darting[2] < -0.5 and settled[2] < -0.5  # both go down
+    # farther along the path nothing changes: the box steers at a waypoint ahead as before
+    assert np.allclose(velocity_at(-0.2, 0.45, settling), velocity_at(-0.2, 0.45, P.DEFAULT_CONFIG))

@@ -109,6 +109,13 @@ class PlannerConfig:
     workspace's edge the suction holds it 3-5 mm short of the edge cells, and sitting on the
     boundary between two cells the descent is commanded on one step and not on the next (a
     learner cloned on those labels hung at cruise height over the goal)."""
+    settle_on_own_cell: bool = False
+    """Where the box steers at the centre of its own cell (the path goes up or down right there),
+    approach it as a stop (speed at most distance / ``stop_time``) instead of heading there at the
+    cell's speed: a point millimetres away otherwise gets the full speed in its direction, which
+    turns from step to step as the box passes it, and for good at the workspace's edge, where the
+    box cannot reach the edge cells' centres (a learner's rollouts hang there, at cruise height
+    beside the goal, while the labels flip: the vltsafe preset's notes, ``cpu-04ab24``)."""
     height_lead: float = 0.004
     """Commanded height (m) above a layer, so that the box settles inside it."""
     layer_tolerance: float = 0.002

@@ -133,7 +133,8 @@ def transfer_velocity(scene: Scene, field: Field, obstacles: Obstacles,
     speed = _horizontal_speed(field, layer, i, j, config)
     offset = point - here
     distance = float(np.hypot(*offset))
-    if stop:  # approach the point where the box must stop and lift
+    settle = config.settle_on_own_cell and bool(np.allclose(point, path[0, :2]))
+    if stop or settle:  # approach the point where the box must stop and lift (or change height here)
         horizontal = offset / config.stop_time
         horizontal *= min(1.0, speed / max(float(np.hypot(*horizontal)), 1e-9))
     else:
