@@ -107,7 +107,7 @@ class TrainConfig:
     label_options: tuple[tuple[str, Any], ...] | None = None
     """Planner settings of the relabelling expert (the rounds' and the RL phase's labels) when they
     should differ from the demonstrator's, e.g. a demonstrator with smoother actions to clone and a
-    labeller that succeeds more often; None: ``demo_options``."""
+    labeller that succeeds more often; None: ``demo_options``. No preset uses it yet."""
     opening_states: int = 0
     """Reset states of training-range scenes (seeds ``demonstrations.OPENING_SEED_BASE + i``), each
     with the demonstrator's first action and the step it leads to, collected into
