@@ -132,9 +132,10 @@ class Demonstrations:
 _WORKER: dict[str, Any] = {}
 
 
-def check_demonstrator(method: str, options: tuple = ()) -> dict[str, Any]:
+def check_demonstrator(method: str, options: tuple = (), field: str = "demo_options") -> dict[str, Any]:
     """``options`` as a dict of :class:`~vltsafe_bench.planner.PlannerConfig` fields, after
-    checking that they are planner settings (other demonstrators take none) with known names."""
+    checking that they are planner settings (other demonstrators take none) with known names;
+    an error names them as the config's ``field``."""
     options = dict(options)
     if not options:
         return options
@@ -142,10 +143,10 @@ def check_demonstrator(method: str, options: tuple = ()) -> dict[str, Any]:
         raise ValueError(f"demonstrator options are planner settings; demo_method {method!r} takes none")
     from vltsafe_bench.planner import PlannerConfig
 
-    known = {field.name for field in dataclasses.fields(PlannerConfig)}
+    known = {setting.name for setting in dataclasses.fields(PlannerConfig)}
     unknown = sorted(set(options) - known)
     if unknown:
-        raise ValueError(f"unknown planner setting(s) {unknown} in demo_options; valid: {sorted(known)}")
+        raise ValueError(f"unknown planner setting(s) {unknown} in {field}; valid: {sorted(known)}")
     return options
 
 

@@ -229,10 +229,7 @@ class TrainConfig:
                              "demo_episodes > 0 or give a demonstrations folder")
         check_demonstrator(self.demo_method, self.demo_options)
         if self.label_options is not None:
-            try:
-                check_demonstrator(self.demo_method, self.label_options)
-            except ValueError as error:  # the check names demo_options: say which field it was
-                raise ValueError(str(error).replace("demo_options", "label_options")) from None
+            check_demonstrator(self.demo_method, self.label_options, field="label_options")
         if not self.near_constraint_weight >= 1:
             raise ValueError(f"near_constraint_weight must be >= 1 (1: every row alike), got "
                              f"{self.near_constraint_weight!r}")
