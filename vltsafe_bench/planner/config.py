@@ -115,7 +115,8 @@ class PlannerConfig:
     cell's speed: a point millimetres away otherwise gets the full speed in its direction, which
     turns from step to step as the box passes it, and for good at the workspace's edge, where the
     box cannot reach the edge cells' centres (a learner's rollouts hang there, at cruise height
-    beside the goal, while the labels flip: the vltsafe preset's notes, ``cpu-04ab24``)."""
+    beside the goal, while the labels flip: the vltsafe preset's notes, ``cpu-04ab24``). No preset
+    uses it: as the VLTSafe demonstrator and labeller it made no better actors (``cpu-5831f9``)."""
     height_lead: float = 0.004
     """Commanded height (m) above a layer, so that the box settles inside it."""
     layer_tolerance: float = 0.002

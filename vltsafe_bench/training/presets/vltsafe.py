@@ -341,6 +341,21 @@ Presets (``TrainConfig`` defaults are the paper's recipe, so each preset states 
   down; in the seventh the box hovers at 0.12 m over the middle of the table while the labels say
   climb. The runs were stopped there.
 
+  Nor did a demonstrator and labeller that settle on their own cell (``settle_on_own_cell`` in
+  ``demo_options``, so in the relabelling expert too; recipe ``cpu-5831f9``, not adopted; records
+  in ``results/experiments/``). Where it came from: the timeouts of ``cpu-04ab24`` above, where
+  the labels flip at the workspace's edge; with it the demonstrator solved 167 of the 200
+  training-range AllFragileConst-N6 scenes against 161 and lost none (``python
+  scripts/diagnose_failures.py --method planner --demonstrator --set settle_on_own_cell=true
+  --scenes 200 --first 780000``). Its seed-0 AllFragileConst-N6 run (2026-12-25, mostly alone,
+  interrupted after round 10 and resumed from its checkpoint: demonstrations 84 % successful in
+  280 s, openings 264 s, cloning 30.3 min to a loss of 0.066 against ``cpu-ad6cd9``'s 0.091,
+  rounds 2.9-5.1 min) rolled out 51 % in the first round and 71-81 % in rounds 10-12
+  (``cpu-ad6cd9``: 48 and 72-76.5 %), but its actors after rounds 10-12 solved 144, 152 and 148 of
+  the 200 scenes against ``cpu-ad6cd9``'s 149, 152 and 158 (27 object failures and 25 timeouts
+  after round 12, against 21 and 21): the labels' flips at the edge were not what kept the actor
+  from the goal. The run was stopped there, and its RandomConst-N6 run in its demonstrations.
+
   Measured run times are in the README's Status section.
 - ``smoke``: a few hundred steps, for tests and for checking an installation.
 
