@@ -302,7 +302,8 @@ DEMO_SEEDED: dict[str, Any] = dict(
   AllFragileConst-N6, 88 % in RandomConst-N6). More scenes help the cloned actor: on
   held-out planner states of AllFragileConst-N6 its squared action error after 20 k cloning
   steps was 0.14 with 3 000 episodes against 0.15 with 500, and it solved 17 % of 100
-  training-range checks against 6-11 %.
+  training-range checks against 6-11 %. After the relabelling rounds 3 000 made no better actor
+  (``cpu-5903cb``, in the VLTSafe presets' notes).
 - The demonstrator is the planner with ``lag_feedback=0.5``: it makes up for half of the
   end-effector's lag instead of all of it. Its actions change half as much from step to step
   (0.06 against 0.12 in x), which the actor can follow: after 2 500 cloning steps the held-out

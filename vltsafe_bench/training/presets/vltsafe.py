@@ -356,6 +356,15 @@ Presets (``TrainConfig`` defaults are the paper's recipe, so each preset states 
   after round 12, against 21 and 21): the labels' flips at the edge were not what kept the actor
   from the goal. The run was stopped there, and its RandomConst-N6 run in its demonstrations.
 
+  Nor did twice the demonstrations (``demo_episodes=3_000``, from 1 500; recipe ``cpu-5903cb``,
+  not adopted; records in ``results/experiments/``). Its seed-0 AllFragileConst-N6 run (alone from
+  scratch, 2026-12-25: demonstrations 84 % successful in 406 s, openings 250 s, cloning 33.2 min
+  to a loss of 0.107 against ``cpu-ad6cd9``'s 0.091, rounds 3.4-3.8 min) rolled out 54.5 % in the
+  first round and 71-77 % in rounds 6-12 (``cpu-ad6cd9``: 48 and 66.5-79 %), but its actors after
+  rounds 7, 10, 11 and 12 solved 150, 142, 146 and 147 of the 200 training-range scenes against
+  ``cpu-ad6cd9``'s 148, 149, 152 and 158 (after round 12: 21 object failures and 31 timeouts,
+  against 21 and 21), within that recipe's seed spread. The run was stopped there.
+
   Measured run times are in the README's Status section.
 - ``smoke``: a few hundred steps, for tests and for checking an installation.
 
