@@ -365,6 +365,15 @@ Presets (``TrainConfig`` defaults are the paper's recipe, so each preset states 
   ``cpu-ad6cd9``'s 148, 149, 152 and 158 (after round 12: 21 object failures and 31 timeouts,
   against 21 and 21), within that recipe's seed spread. The run was stopped there.
 
+  How far one set of 200 scenes can be trusted: on a second set (seeds 950 000 + i, ``python
+  scripts/check_scenes.py --env VLTSafe/AllFragileConst-N6-v0 --first 950000 --scenes 200 ...``,
+  2026-12-25; records in the ``cpu-5903cb`` folder) ``cpu-ad6cd9``'s seed-0, seed-1 and seed-2
+  actors solved 149, 142 and 151 (from seed 780 000: 158, 149 and 147), and the round-12 actors of
+  ``cpu-5903cb``, ``cpu-5627ae``, ``cpu-1f9bde`` and ``cpu-5831f9`` solved 152, 148, 148 and 143
+  (from 780 000: 147, 156, 152 and 148). The 158 the recipes above were held against was the best
+  of many actors on one set, so it is optimistic: a recipe a few scenes below it there is not
+  worse. None of these actors solved 160 of 200 on the second set.
+
   Measured run times are in the README's Status section.
 - ``smoke``: a few hundred steps, for tests and for checking an installation.
 
