@@ -381,8 +381,8 @@ Presets (``TrainConfig`` defaults are the paper's recipe, so each preset states 
   and the cloning loss of ``cpu-ad6cd9`` stays near 0.09-0.1 from 2 500 to 20 000 steps. Their
   seed-0 AllFragileConst-N6 runs (side by side, 2026-12-25: the first from scratch, demonstrations
   83 % successful in 340 s, openings 231 s, cloning 29 min; the second from those datasets,
-  cloning 41 min, rounds 4-5.3 min) fitted the labels a little more closely (cloning loss 0.089 and
-  0.087 after the 20 k steps, 0.130 and 0.131 in round 12, against 0.092 and 0.136) and rolled out
+  cloning 41 min, rounds 4-5.3 min) fitted the labels a little more closely (cloning loss 0.088 and
+  0.086 after the 20 k steps, 0.130 and 0.131 in round 12, against 0.091 and 0.136) and rolled out
   72-79.5 % and 68.5-79 % in rounds 6-12 (``cpu-ad6cd9``: 66.5-79 %), but their actors after round
   12 solved 150 and 149 (``cpu-5016d1``) and 150 and 153 (``cpu-33786c``) of the two sets of 200
   training-range scenes (seeds 780 000 + i and 950 000 + i) against ``cpu-ad6cd9``'s 158 and 149,
