@@ -390,6 +390,20 @@ Presets (``TrainConfig`` defaults are the paper's recipe, so each preset states 
   capacity of the networks is not what keeps the actor below its demonstrator. Both runs were
   stopped there.
 
+  How much a labeller with narrower margins could add where the demonstrator has no way into the
+  goal: with its hard margin cut from 5 to 2 mm and its goal inset from 4 to 1 mm, the
+  demonstrator solved 163 of the 200 training-range AllFragileConst-N6 scenes from 780 000 against
+  161 (three timeouts and one object failure turned into successes, two new object failures), and
+  25 of its failures still ended with the goal out of reach at the planner's margins; with no
+  margin beyond the contact threshold, no inset and a 1 cm comfort margin it solved 156 (16 object
+  failures against 5; ``python scripts/diagnose_failures.py --method planner --demonstrator --set
+  hard_margin=0.002 --set goal_inset=0.001 --scenes 200 --first 780000``, 2026-12-25; records in
+  ``results/experiments/demonstrator-margins-AllFragileConst-N6/``). In about one scene in eight
+  the part of the goal region that the box can reach (x >= -0.42 m) is taken by objects it may not
+  touch, and narrower margins open few of those: a fallback to narrower margins where the labeller
+  has none would label about three more scenes in 200, not the ten the actor lacks. No run was
+  trained on it.
+
   Measured run times are in the README's Status section.
 - ``smoke``: a few hundred steps, for tests and for checking an installation.
 
